@@ -1,0 +1,1 @@
+//! Far level: sort-and-sweep (being written).

@@ -1,0 +1,405 @@
+//! Near level of collision detection: the sensitivity cells of Agapov, Pogorelov & Bidulya.
+//!
+//! The sensitivity cell of edge `j` (from vertex `v_j` to `v_{j+1}`, unit direction `e_j`) of a
+//! counter-clockwise polygon is bounded by the edge, the parallel line at the depth of
+//! sensitivity `d` inside, and the inner bisectors `b_j`, `b_{j+1}` of the two neighbouring
+//! angles. A point `r` of the other polygon is tested with the paper's oriented distances
+//!
+//! ```text
+//! d_e      =  (e_j     x (r - v_j    ))_z     depth below the edge line, > 0 inside
+//! d_b      =  (b_j     x (r - v_j    ))_z     <= 0 on the cell's side of b_j
+//! d_b_next = -(b_{j+1} x (r - v_{j+1}))_z     <  0 on the cell's side of b_{j+1}
+//! ```
+//!
+//! and lies in the cell when `-margin < d_e <= d`, `d_b <= 0` and `d_b_next < 0`. The start
+//! bisector is inclusive and the end bisector exclusive, so a point exactly on a bisector belongs
+//! to exactly one of the two cells that share it. When the two bisectors of a short edge cross
+//! before depth `d`, the same three conditions describe a triangle; no special case is needed.
+//! `margin >= 0` lets a step pick up vertices just outside the edge as zero-force elements.
+//!
+//! In a non-convex polygon thinner than `2 d` the cells of opposite edges can overlap; a vertex
+//! then takes only its shallowest cell (at most one contact per vertex per polygon). A vertex that
+//! is inside the other polygon but in none of its cells has gone deeper than `d`: it creates no
+//! contact and is counted, since the dynamics treat it as a fault.
+
+use ballast_geom::{Polygon, Pose, Vec2, cross};
+
+/// Which body of a detected pair owns the penetrating vertex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum VertexOwner {
+    /// The vertex belongs to the first body of the pair and the edge to the second.
+    First,
+    /// The vertex belongs to the second body and the edge to the first.
+    Second,
+}
+
+/// Shape of the cells: depth of sensitivity and outward margin, m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellParams {
+    /// Depth of sensitivity `d` (> 0): deeper vertices create no contact.
+    pub depth: f64,
+    /// Outward margin (>= 0): vertices up to this far outside the edge are reported with a
+    /// negative depth, for zero-force contact elements that are ready before impact.
+    pub margin: f64,
+}
+
+impl CellParams {
+    /// Cells of depth `depth` without outward margin, as in the paper.
+    pub fn with_depth(depth: f64) -> Self {
+        Self { depth, margin: 0.0 }
+    }
+}
+
+/// One vertex inside one sensitivity cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VertexEdgeContact {
+    /// Which body owns the vertex; the other owns the edge.
+    pub owner: VertexOwner,
+    /// Index of the vertex in its polygon.
+    pub vertex: u32,
+    /// Index of the edge (from vertex `edge` to `edge + 1`) in the other polygon.
+    pub edge: u32,
+    /// Penetration depth `d_e`, m: positive inside, in `(-margin, d]`.
+    pub depth: f64,
+    /// Outward unit normal of the edge, world frame: the direction that pushes the vertex out.
+    pub normal: Vec2,
+    /// World position of the vertex, m.
+    pub position: Vec2,
+}
+
+/// Where a point stands with respect to the cells of one polygon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CellHit {
+    /// In the cell of `edge`, at depth `depth` (the shallowest such cell).
+    Cell {
+        /// The edge.
+        edge: usize,
+        /// Its `d_e`.
+        depth: f64,
+    },
+    /// Inside the polygon but deeper than `d` below every edge whose bisector wedge holds it.
+    Deep,
+    /// Outside every cell and not inside the polygon.
+    Outside,
+}
+
+/// Classifies `point`, given in the polygon's own frame, against the polygon's cells.
+pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit {
+    if point.distance_squared(polygon.centroid())
+        > (polygon.bounding_radius() + cell.margin).powi(2)
+    {
+        return CellHit::Outside;
+    }
+    let n = polygon.len();
+    let vertices = polygon.vertices();
+    let directions = polygon.edge_directions();
+    let bisectors = polygon.bisectors();
+    let mut best: Option<(usize, f64)> = None;
+    for j in 0..n {
+        let k = if j + 1 == n { 0 } else { j + 1 };
+        let rel = point - vertices[j];
+        let d_e = cross(directions[j], rel);
+        if d_e <= -cell.margin || d_e > cell.depth {
+            continue;
+        }
+        let d_b = cross(bisectors[j], rel);
+        let d_b_next = -cross(bisectors[k], point - vertices[k]);
+        if d_b <= 0.0 && d_b_next < 0.0 && best.is_none_or(|(_, d)| d_e < d) {
+            best = Some((j, d_e));
+        }
+    }
+    match best {
+        Some((edge, depth)) => CellHit::Cell { edge, depth },
+        None if polygon.contains_point(point) => CellHit::Deep,
+        None => CellHit::Outside,
+    }
+}
+
+/// Counts of a near-level pass.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NearLevelCounts {
+    /// Contacts reported.
+    pub contacts: usize,
+    /// Vertices inside the other polygon deeper than the depth of sensitivity (a fault).
+    pub deep_vertices: usize,
+}
+
+impl std::ops::AddAssign for NearLevelCounts {
+    fn add_assign(&mut self, rhs: Self) {
+        self.contacts += rhs.contacts;
+        self.deep_vertices += rhs.deep_vertices;
+    }
+}
+
+/// The near-level test of one pair, both directions: vertices of `first` against the cells of
+/// `second`, then vertices of `second` against the cells of `first`. Polygons are in their body
+/// frames, placed by their poses. Contacts are appended to `out` in a fixed order (owner, then
+/// vertex index).
+pub fn detect_pair(
+    first: &Polygon,
+    first_pose: &Pose,
+    second: &Polygon,
+    second_pose: &Pose,
+    cell: CellParams,
+    out: &mut Vec<VertexEdgeContact>,
+) -> NearLevelCounts {
+    let mut counts = one_direction(
+        first,
+        first_pose,
+        second,
+        second_pose,
+        VertexOwner::First,
+        cell,
+        out,
+    );
+    counts += one_direction(
+        second,
+        second_pose,
+        first,
+        first_pose,
+        VertexOwner::Second,
+        cell,
+        out,
+    );
+    counts
+}
+
+/// Vertices of `vertex_polygon` against the cells of `edge_polygon`. The vertices are mapped
+/// into the edge polygon's frame (one rigid transform per vertex) so that its precomputed edge
+/// directions and bisectors are used as they are.
+fn one_direction(
+    vertex_polygon: &Polygon,
+    vertex_pose: &Pose,
+    edge_polygon: &Polygon,
+    edge_pose: &Pose,
+    owner: VertexOwner,
+    cell: CellParams,
+    out: &mut Vec<VertexEdgeContact>,
+) -> NearLevelCounts {
+    let mut counts = NearLevelCounts::default();
+    let vertex_rotation = vertex_pose.rotation();
+    for (i, v) in vertex_polygon.vertices().iter().enumerate() {
+        let world = vertex_pose.position + vertex_rotation.rotate(*v);
+        let local = edge_pose.inverse_transform_point(world);
+        match classify_point(edge_polygon, local, cell) {
+            CellHit::Cell { edge, depth } => {
+                counts.contacts += 1;
+                out.push(VertexEdgeContact {
+                    owner,
+                    vertex: i as u32,
+                    edge: edge as u32,
+                    depth,
+                    normal: edge_pose.transform_vector(edge_polygon.edge_normal(edge)),
+                    position: world,
+                });
+            }
+            CellHit::Deep => counts.deep_vertices += 1,
+            CellHit::Outside => {}
+        }
+    }
+    counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use std::f64::consts::FRAC_PI_4;
+
+    fn v(x: f64, y: f64) -> Vec2 {
+        Vec2::new(x, y)
+    }
+
+    fn unit_square() -> Polygon {
+        Polygon::rectangle(2.0, 2.0).unwrap()
+    }
+
+    #[test]
+    fn point_just_below_an_edge_is_in_its_cell() {
+        let sq = unit_square(); // edges: 0 bottom, 1 right, 2 top, 3 left
+        let hit = classify_point(&sq, v(0.2, 0.95), CellParams::with_depth(0.1));
+        match hit {
+            CellHit::Cell { edge, depth } => {
+                assert_eq!(edge, 2);
+                assert_relative_eq!(depth, 0.05, epsilon = 1e-14);
+            }
+            other => panic!("expected the top cell, got {other:?}"),
+        }
+        assert_eq!(
+            classify_point(&sq, v(0.2, 1.05), CellParams::with_depth(0.1)),
+            CellHit::Outside
+        );
+    }
+
+    #[test]
+    fn vertex_deeper_than_d_is_counted_not_contacted() {
+        let sq = unit_square();
+        assert_eq!(
+            classify_point(&sq, v(0.2, 0.5), CellParams::with_depth(0.1)),
+            CellHit::Deep
+        );
+        // Through detect_pair: a small triangle whose tip is 0.5 deep in the square.
+        let tri = Polygon::try_new(vec![v(-0.1, 0.0), v(0.1, 0.0), v(0.0, -0.3)]).unwrap();
+        let (tri, _) = tri.centered();
+        let mut out = Vec::new();
+        let counts = detect_pair(
+            &tri,
+            &Pose::new(v(0.0, 0.7), 0.0),
+            &sq,
+            &Pose::default(),
+            CellParams::with_depth(0.1),
+            &mut out,
+        );
+        assert!(counts.deep_vertices >= 1, "{counts:?}");
+    }
+
+    #[test]
+    fn point_on_a_bisector_belongs_to_exactly_one_cell() {
+        let sq = unit_square();
+        // On the bisector of vertex 2 (corner (1, 1)), 0.05 inside both the right and top edges.
+        let p = v(0.95, 0.95);
+        let hit = classify_point(&sq, p, CellParams::with_depth(0.1));
+        // Vertex 2 is the start of edge 2 (inclusive) and the end of edge 1 (exclusive).
+        assert_eq!(
+            hit,
+            CellHit::Cell {
+                edge: 2,
+                depth: 0.050000000000000044
+            }
+        );
+        // Count membership over all cells directly, with the exact rules.
+        let mut members = 0;
+        for j in 0..4 {
+            let k = (j + 1) % 4;
+            let rel = p - sq.vertex(j);
+            let d_e = cross(sq.edge_direction(j), rel);
+            let in_cell = d_e > 0.0
+                && d_e <= 0.1
+                && cross(sq.bisector(j), rel) <= 0.0
+                && -cross(sq.bisector(k), p - sq.vertex(k)) < 0.0;
+            members += in_cell as usize;
+        }
+        assert_eq!(members, 1);
+    }
+
+    #[test]
+    fn short_edge_cell_is_a_triangle() {
+        // A thin wedge: edge 1 from (1, 0) to (1, 0.1) is short; its bisectors cross at depth
+        // 0.05 < d = 0.2, so its cell is the triangle with apex near (0.95, 0.05).
+        let p =
+            Polygon::try_new(vec![v(-1.0, 0.0), v(1.0, 0.0), v(1.0, 0.1), v(-1.0, 0.1)]).unwrap();
+        let cell = CellParams::with_depth(0.2);
+        assert!(matches!(
+            classify_point(&p, v(0.99, 0.05), cell),
+            CellHit::Cell { edge: 1, .. }
+        ));
+        // Deeper than the apex along the mid-line: no longer in edge 1's cell.
+        let hit = classify_point(&p, v(0.9, 0.05), cell);
+        assert!(!matches!(hit, CellHit::Cell { edge: 1, .. }), "{hit:?}");
+    }
+
+    #[test]
+    fn reflex_vertex_cells_cover_the_corner_without_overlap() {
+        // L-shape with reflex vertex 3 at (1, 1); edges 2 ((2,1)->(1,1)) and 3 ((1,1)->(1,2)).
+        let l = Polygon::try_new(vec![
+            v(0.0, 0.0),
+            v(2.0, 0.0),
+            v(2.0, 1.0),
+            v(1.0, 1.0),
+            v(1.0, 2.0),
+            v(0.0, 2.0),
+        ])
+        .unwrap();
+        let cell = CellParams::with_depth(0.2);
+        // Just below edge 2 near the reflex corner.
+        assert!(matches!(
+            classify_point(&l, v(1.1, 0.95), cell),
+            CellHit::Cell { edge: 2, .. }
+        ));
+        // Just left of edge 3 near the corner.
+        assert!(matches!(
+            classify_point(&l, v(0.95, 1.1), cell),
+            CellHit::Cell { edge: 3, .. }
+        ));
+        // In the quadrant beyond both edge ends, the bisector (-1,-1)/sqrt(2) (the line y = x)
+        // splits it: above the diagonal is edge 3's cell (depth = distance to the line x = 1),
+        // below it edge 2's (depth = distance to y = 1).
+        match classify_point(&l, v(0.9, 0.95), cell) {
+            CellHit::Cell { edge: 3, depth } => assert_relative_eq!(depth, 0.1, epsilon = 1e-14),
+            other => panic!("{other:?}"),
+        }
+        match classify_point(&l, v(0.95, 0.9), cell) {
+            CellHit::Cell { edge: 2, depth } => assert_relative_eq!(depth, 0.1, epsilon = 1e-14),
+            other => panic!("{other:?}"),
+        }
+        // Outside, in the notch: nothing.
+        assert_eq!(classify_point(&l, v(1.5, 1.5), cell), CellHit::Outside);
+    }
+
+    #[test]
+    fn parallel_edges_resting_give_two_contacts() {
+        // A 1 x 0.5 block whose bottom edge sinks 0.01 into the top of a wide floor.
+        let (floor, _) = Polygon::rectangle(10.0, 1.0).unwrap().centered();
+        let (block, _) = Polygon::rectangle(1.0, 0.5).unwrap().centered();
+        let mut out = Vec::new();
+        let counts = detect_pair(
+            &block,
+            &Pose::new(v(0.0, 0.5 + 0.25 - 0.01), 0.0),
+            &floor,
+            &Pose::default(),
+            CellParams::with_depth(0.05),
+            &mut out,
+        );
+        assert_eq!(counts.contacts, 2);
+        assert_eq!(counts.deep_vertices, 0);
+        for c in &out {
+            assert_eq!(c.owner, VertexOwner::First);
+            assert_eq!(c.edge, 2);
+            assert_relative_eq!(c.depth, 0.01, epsilon = 1e-12);
+            assert_relative_eq!(c.normal.y, 1.0, epsilon = 1e-14);
+        }
+    }
+
+    #[test]
+    fn both_directions_are_tested() {
+        // Two squares rotated 45 degrees against each other, corner into edge both ways:
+        // the diamond's bottom corner enters the square's top edge.
+        let (sq, _) = unit_square().centered();
+        let mut out = Vec::new();
+        let diamond_pose = Pose::new(v(0.0, 1.0 + 2f64.sqrt() - 0.02), FRAC_PI_4);
+        let counts = detect_pair(
+            &sq,
+            &Pose::default(),
+            &sq,
+            &diamond_pose,
+            CellParams::with_depth(0.1),
+            &mut out,
+        );
+        assert_eq!(counts.contacts, 1);
+        assert_eq!(out[0].owner, VertexOwner::Second);
+        assert_relative_eq!(out[0].depth, 0.02, epsilon = 1e-12);
+        let counts = detect_pair(
+            &sq,
+            &diamond_pose,
+            &sq,
+            &Pose::default(),
+            CellParams::with_depth(0.1),
+            &mut out,
+        );
+        assert_eq!(counts.contacts, 1);
+        assert_eq!(out[1].owner, VertexOwner::First);
+    }
+
+    #[test]
+    fn margin_reports_vertices_just_outside() {
+        let sq = unit_square();
+        let cell = CellParams {
+            depth: 0.1,
+            margin: 0.05,
+        };
+        match classify_point(&sq, v(0.2, 1.03), cell) {
+            CellHit::Cell { edge: 2, depth } => assert_relative_eq!(depth, -0.03, epsilon = 1e-14),
+            other => panic!("{other:?}"),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Ballast stone generator from a grading curve and shape statistics. (Being written.)

@@ -1,0 +1,3 @@
+//! cargo xtask: validation suites, oracle and benchmarks.
+
+fn main() {}
