@@ -1,17 +1,28 @@
 //! # ballast-contact
 //!
 //! Contact detection and contact forces between polygonal stones, after Agapov, Pogorelov &
-//! Bidulya, "Simulation of track ballast":
+//! Bidulya, "Simulation of track ballast". The stages of the paper's loop live here:
 //!
 //! - [`far_level`]: square hulls (axis-aligned boxes) in persistent sorted bound lists per axis,
 //!   updated by insertion sort (sort and sweep, "linked linear lists" of Muth, Eberhard & Luding
 //!   2002), maintaining the collision heap of overlapping pairs; optional circle-hull filter.
 //! - [`near_level`]: the sensitivity cells of each edge, tested against the other polygon's
 //!   vertices, both ways.
+//! - [`elements`]: contact force elements created when a vertex enters a cell, kept with their
+//!   friction history while the contact lasts, destroyed when it breaks.
+//! - [`force_law`]: the linear visco-elastic normal force and two-mode dry friction of one
+//!   element, with its analytic Jacobian.
+//! - [`material`]: contact materials, pair laws and the restitution-to-damping relation.
 
+pub mod elements;
 pub mod far_level;
+pub mod force_law;
+pub mod material;
 pub mod near_level;
 
-pub use near_level::{
-    CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_pair,
+pub use force_law::{
+    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns,
+    contact_force, contact_force_and_jacobian,
 };
+pub use material::{ContactLaw, ContactMaterial, NormalDamping};
+pub use near_level::{CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_pair};

@@ -1,0 +1,222 @@
+//! Contact force elements: created when the near level reports a vertex in a sensitivity cell,
+//! kept with their friction history while the contact lasts, destroyed when it breaks (items 3
+//! and 4 of the paper's loop).
+//!
+//! An element is keyed by `(vertex body, vertex, edge body, edge)`, so the same vertex in the same
+//! cell on the next step finds its element and its tangential spring. When the vertex slides
+//! across a corner onto a neighbouring edge of the same body the key changes; the history is then
+//! transferred deliberately: the new element inherits the spring projected onto its own tangent,
+//! `xi_new = xi_old (t_old . t_new)`. Keeping the displacement (rather than resetting it) keeps a
+//! stone that sticks on a corner from losing its hold for one step; projecting it keeps the
+//! stored energy from growing (`|t_old . t_new| <= 1`).
+
+use crate::force_law::{ContactForce, ContactGeometry, FrictionMode};
+use crate::material::ContactLaw;
+
+/// Identity of a contact element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ElementKey {
+    /// Body owning the vertex.
+    pub vertex_body: u32,
+    /// Vertex index in that body's polygon.
+    pub vertex: u32,
+    /// Body owning the edge.
+    pub edge_body: u32,
+    /// Edge index in that body's polygon.
+    pub edge: u32,
+}
+
+impl ElementKey {
+    fn prefix(&self) -> (u32, u32, u32) {
+        (self.vertex_body, self.vertex, self.edge_body)
+    }
+}
+
+/// A contact that the near level found this step, before it is matched with the history.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectedContact {
+    /// Its key.
+    pub key: ElementKey,
+    /// Where it sits on both bodies.
+    pub geometry: ContactGeometry,
+    /// The force law of the pair.
+    pub law: ContactLaw,
+}
+
+/// A live contact force element with its committed state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactElement {
+    /// Its key.
+    pub key: ElementKey,
+    /// Where it sits on both bodies.
+    pub geometry: ContactGeometry,
+    /// The force law of the pair.
+    pub law: ContactLaw,
+    /// Committed tangential spring displacement `xi`, m.
+    pub spring: f64,
+    /// Committed friction mode.
+    pub mode: FrictionMode,
+    /// Accepted steps this element has lived.
+    pub age: u32,
+}
+
+/// What one synchronisation did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ElementChanges {
+    /// Elements that continued from the previous step.
+    pub kept: usize,
+    /// New elements.
+    pub created: usize,
+    /// New elements that took over a neighbouring edge's spring.
+    pub transferred: usize,
+    /// Elements whose contact broke.
+    pub destroyed: usize,
+}
+
+/// The set of live contact elements, sorted by key (so iteration order is deterministic).
+#[derive(Debug, Clone, Default)]
+pub struct ContactElements {
+    elements: Vec<ContactElement>,
+    previous: Vec<ContactElement>,
+}
+
+impl ContactElements {
+    /// An empty set.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The live elements, sorted by key.
+    pub fn as_slice(&self) -> &[ContactElement] {
+        &self.elements
+    }
+
+    /// Mutable access, for restoring a checkpoint.
+    pub fn as_mut_vec(&mut self) -> &mut Vec<ContactElement> {
+        &mut self.elements
+    }
+
+    /// Number of live elements.
+    pub fn len(&self) -> usize {
+        self.elements.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.elements.is_empty()
+    }
+
+    /// Replaces the live set by this step's detections (which must be sorted by key, without
+    /// duplicates), keeping the history of continuing contacts, transferring it across corners,
+    /// and destroying the rest. Uses internal buffers; no allocation in steady state.
+    pub fn synchronize(&mut self, detected: &[DetectedContact]) -> ElementChanges {
+        debug_assert!(detected.windows(2).all(|w| w[0].key < w[1].key));
+        std::mem::swap(&mut self.elements, &mut self.previous);
+        self.elements.clear();
+        let mut changes = ElementChanges::default();
+        let old = &self.previous;
+        let mut cursor = 0;
+        for d in detected {
+            while cursor < old.len() && old[cursor].key < d.key {
+                cursor += 1;
+            }
+            if cursor < old.len() && old[cursor].key == d.key {
+                let mut e = old[cursor];
+                e.geometry = d.geometry;
+                e.law = d.law;
+                e.age += 1;
+                self.elements.push(e);
+                changes.kept += 1;
+                continue;
+            }
+            let mut element = ContactElement {
+                key: d.key,
+                geometry: d.geometry,
+                law: d.law,
+                spring: 0.0,
+                mode: FrictionMode::Sticking,
+                age: 0,
+            };
+            // A vertex that has slid onto another edge of the same body: an old element with the
+            // same (vertex body, vertex, edge body) whose own key is no longer detected.
+            let start = old.partition_point(|e| e.key.prefix() < d.key.prefix());
+            let end = old.partition_point(|e| e.key.prefix() <= d.key.prefix());
+            if let Some(source) = old[start..end].iter().find(|e| {
+                detected.binary_search_by(|x| x.key.cmp(&e.key)).is_err()
+            }) {
+                let projection = source.geometry.edge_direction_local.dot(d.geometry.edge_direction_local);
+                element.spring = source.spring * projection;
+                element.mode = source.mode;
+                changes.transferred += 1;
+            }
+            self.elements.push(element);
+            changes.created += 1;
+        }
+        changes.destroyed = old.len() - changes.kept;
+        changes
+    }
+
+    /// Commits the state of an accepted step: `forces[i]` is the evaluation of element `i`.
+    pub fn commit(&mut self, forces: &[ContactForce]) {
+        debug_assert_eq!(forces.len(), self.elements.len());
+        for (e, f) in self.elements.iter_mut().zip(forces) {
+            e.spring = f.spring;
+            e.mode = f.mode;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ballast_geom::Vec2;
+
+    fn detected(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32, direction: Vec2) -> DetectedContact {
+        DetectedContact {
+            key: ElementKey { vertex_body, vertex, edge_body, edge },
+            geometry: ContactGeometry {
+                vertex_local: Vec2::ZERO,
+                edge_start_local: Vec2::ZERO,
+                edge_direction_local: direction,
+            },
+            law: ContactLaw::default(),
+        }
+    }
+
+    fn force_with_spring(spring: f64) -> ContactForce {
+        ContactForce { spring, mode: FrictionMode::Sticking, ..Default::default() }
+    }
+
+    #[test]
+    fn history_survives_and_broken_contacts_go() {
+        let mut set = ContactElements::new();
+        let a = detected(0, 1, 2, 3, Vec2::X);
+        let b = detected(1, 0, 2, 0, Vec2::X);
+        let c = set.synchronize(&[a, b]);
+        assert_eq!((c.created, c.kept, c.destroyed), (2, 0, 0));
+        set.commit(&[force_with_spring(1e-4), force_with_spring(2e-4)]);
+        let c = set.synchronize(&[a]);
+        assert_eq!((c.created, c.kept, c.destroyed), (0, 1, 1));
+        assert_eq!(set.as_slice()[0].spring, 1e-4);
+        assert_eq!(set.as_slice()[0].age, 1);
+    }
+
+    #[test]
+    fn sliding_across_a_corner_transfers_the_projected_spring() {
+        let mut set = ContactElements::new();
+        let before = detected(0, 1, 2, 3, Vec2::X);
+        set.synchronize(&[before]);
+        set.commit(&[force_with_spring(1e-3)]);
+        // The vertex moved onto edge 4, turned by 60 degrees.
+        let after = detected(0, 1, 2, 4, Vec2::from_angle(std::f64::consts::FRAC_PI_3));
+        let c = set.synchronize(&[after]);
+        assert_eq!((c.created, c.transferred, c.destroyed), (1, 1, 1));
+        approx::assert_relative_eq!(set.as_slice()[0].spring, 0.5e-3, epsilon = 1e-15);
+        // A contact of another vertex does not inherit it.
+        let mut set2 = ContactElements::new();
+        set2.synchronize(&[before]);
+        set2.commit(&[force_with_spring(1e-3)]);
+        set2.synchronize(&[detected(0, 2, 2, 4, Vec2::X)]);
+        assert_eq!(set2.as_slice()[0].spring, 0.0);
+    }
+}

@@ -1,0 +1,426 @@
+//! The force law of one vertex-edge contact element and its analytic derivatives.
+//!
+//! Geometry (Agapov, Pogorelov & Bidulya; point-plane contact of Pogorelov et al. 2001): the
+//! vertex `p` of the *vertex body* V penetrates edge `(a, a + L t)` of the *edge body* E, whose
+//! outward unit normal is `n` (`t` is the edge direction, `n = (t.y, -t.x)`). With `r_V = p - x_V`,
+//! `r_E = p - x_E` the lever arms and `v_rel` the velocity of the vertex relative to the material
+//! point of E under it,
+//!
+//! ```text
+//! delta    = n . (a - p)                          penetration, m
+//! v_rel    = v_V + w_V perp(r_V) - v_E - w_E perp(r_E)
+//! delta'   = -n . v_rel                           penetration rate
+//! v_t      =  t . v_rel                           sliding velocity
+//! F_n      = max(0, k_n delta + c_n delta')       linear visco-elastic, never pulling
+//! xi*      = xi_n + h v_t                         trial tangential spring (backward Euler)
+//! F_t*     = -k_t xi* - c_t v_t                   sticking
+//! F_t      = F_t*                 if |F_t*| <= mu F_n   (sticking)
+//!          = -mu F_n sign(F_t*)   otherwise, with xi = mu F_n sign(xi*) / k_t (sliding)
+//! F        = F_n n + F_t t        on V at p; -F on E at p; torques r x F.
+//! ```
+//!
+//! The tangential spring is a scalar along `t`: in 2D the contact frame has one tangent, so
+//! "rotating the stored displacement with the frame" is automatic. Resetting `xi` to the cap in
+//! sliding (Cundall & Strack 1979; Luding 2008) keeps the spring from storing energy friction has
+//! already dissipated.
+//!
+//! Derivatives: for each generalised coordinate `u` of either body (position or velocity) the
+//! derivative of every intermediate above is propagated forward (`d delta`, `d v_rel`, `d n`,
+//! ...), which gives exact columns of `dF/dq` and `dF/dv` without finite differences. In the
+//! sliding mode the sign is held fixed; the Jacobian of a clipped normal force is zero. These
+//! are the derivatives of the branch the current iterate is in: at a mode switch the Jacobian is
+//! that of the branch chosen, which Newton tolerates (it only affects convergence speed).
+
+use crate::material::ContactLaw;
+use ballast_geom::{Vec2, cross, perp};
+
+/// Position and velocity of a rigid body (3 DOF about its centroid).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodyState {
+    /// Centroid, m.
+    pub position: Vec2,
+    /// Rotation angle, rad.
+    pub angle: f64,
+    /// Centroid velocity, m/s.
+    pub velocity: Vec2,
+    /// Angular velocity, rad/s.
+    pub angular_velocity: f64,
+}
+
+/// Where the contact sits on each body, in the body frames (fixed for the element's lifetime).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactGeometry {
+    /// The vertex, in the vertex body's frame, m.
+    pub vertex_local: Vec2,
+    /// Start of the edge, in the edge body's frame, m.
+    pub edge_start_local: Vec2,
+    /// Unit direction of the edge, in the edge body's frame.
+    pub edge_direction_local: Vec2,
+}
+
+/// Friction mode of a contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FrictionMode {
+    /// Held by the tangential spring-dashpot.
+    #[default]
+    Sticking,
+    /// At the Coulomb cap.
+    Sliding,
+}
+
+/// The evaluated contact: generalised forces on both bodies and the trial state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactForce {
+    /// Force on the vertex body (the edge body gets its opposite), N.
+    pub force: Vec2,
+    /// Torque on the vertex body about its centroid, N m.
+    pub torque_vertex: f64,
+    /// Torque on the edge body about its centroid, N m.
+    pub torque_edge: f64,
+    /// Normal force `F_n >= 0`, N.
+    pub normal_force: f64,
+    /// Tangential force `F_t` along the edge direction, N.
+    pub tangential_force: f64,
+    /// Penetration `delta`, m.
+    pub depth: f64,
+    /// Sliding velocity `v_t`, m/s.
+    pub sliding_velocity: f64,
+    /// Tangential spring displacement to commit if this iterate is accepted, m.
+    pub spring: f64,
+    /// Friction mode of this iterate.
+    pub mode: FrictionMode,
+    /// World position of the contact point (the vertex), m.
+    pub point: Vec2,
+    /// World outward normal of the edge.
+    pub normal: Vec2,
+}
+
+/// Derivatives of the six generalised forces `(F_V.x, F_V.y, tau_V, F_E.x, F_E.y, tau_E)` with
+/// respect to the six coordinates `(x_V, y_V, theta_V, x_E, y_E, theta_E)` (`dq`) and their
+/// rates (`dv`): `dq[row][col]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactJacobian {
+    /// `d(generalised force) / d(position)`.
+    pub dq: [[f64; 6]; 6],
+    /// `d(generalised force) / d(velocity)`.
+    pub dv: [[f64; 6]; 6],
+}
+
+/// Which columns of the Jacobian to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JacobianColumns {
+    /// Only each body's own 3x3 blocks (rows of V against columns of V, E against E): the
+    /// block-diagonal simplification of the paper.
+    OwnBlocks,
+    /// All 6x6 (the coupling blocks too), for the full sparse Jacobian.
+    All,
+}
+
+/// World-frame quantities shared by the force and its derivatives.
+struct Kinematics {
+    p: Vec2,
+    r_v: Vec2,
+    r_e: Vec2,
+    a: Vec2,
+    r_a: Vec2,
+    n: Vec2,
+    t: Vec2,
+    v_rel: Vec2,
+}
+
+fn kinematics(geometry: &ContactGeometry, vertex: &BodyState, edge: &BodyState) -> Kinematics {
+    let rot_v = Vec2::from_angle(vertex.angle);
+    let rot_e = Vec2::from_angle(edge.angle);
+    let r_v = rot_v.rotate(geometry.vertex_local);
+    let p = vertex.position + r_v;
+    let r_a = rot_e.rotate(geometry.edge_start_local);
+    let a = edge.position + r_a;
+    let t = rot_e.rotate(geometry.edge_direction_local);
+    let n = Vec2::new(t.y, -t.x);
+    let r_e = p - edge.position;
+    let v_rel = vertex.velocity + vertex.angular_velocity * perp(r_v)
+        - edge.velocity
+        - edge.angular_velocity * perp(r_e);
+    Kinematics { p, r_v, r_e, a, r_a, n, t, v_rel }
+}
+
+/// Evaluates the contact force for the current states. `spring` is the committed tangential
+/// displacement `xi_n` and `h` the step over which `v_t` accumulates into it.
+pub fn contact_force(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+) -> ContactForce {
+    let k = kinematics(geometry, vertex, edge);
+    force_from_kinematics(law, &k, spring, h)
+}
+
+fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) -> ContactForce {
+    let depth = k.n.dot(k.a - k.p);
+    let depth_rate = -k.n.dot(k.v_rel);
+    let sliding_velocity = k.t.dot(k.v_rel);
+    let normal_force = (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0);
+    let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
+        let trial_spring = spring + h * sliding_velocity;
+        let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
+        let cap = law.friction * normal_force;
+        if trial.abs() <= cap {
+            (trial, trial_spring, FrictionMode::Sticking)
+        } else {
+            let sign = trial.signum();
+            let reset = if law.tangential_stiffness > 0.0 { -sign * cap / law.tangential_stiffness } else { 0.0 };
+            (sign * cap, reset, FrictionMode::Sliding)
+        }
+    } else {
+        (0.0, 0.0, FrictionMode::Sliding)
+    };
+    let force = normal_force * k.n + tangential_force * k.t;
+    ContactForce {
+        force,
+        torque_vertex: cross(k.r_v, force),
+        torque_edge: -cross(k.r_e, force),
+        normal_force,
+        tangential_force,
+        depth,
+        sliding_velocity,
+        spring: new_spring,
+        mode,
+        point: k.p,
+        normal: k.n,
+    }
+}
+
+/// Derivatives of the intermediate quantities along one coordinate.
+#[derive(Default, Clone, Copy)]
+struct Seed {
+    dp: Vec2,
+    dr_v: Vec2,
+    dr_e: Vec2,
+    da: Vec2,
+    rotates_edge: bool,
+    dv_rel: Vec2,
+}
+
+/// Evaluates the force and its Jacobian columns.
+pub fn contact_force_and_jacobian(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+    columns: JacobianColumns,
+) -> (ContactForce, ContactJacobian) {
+    let k = kinematics(geometry, vertex, edge);
+    let f = force_from_kinematics(law, &k, spring, h);
+    let mut jac = ContactJacobian::default();
+    if f.normal_force <= 0.0 {
+        // A clipped (separating) contact exerts nothing, whatever the coordinates nearby.
+        return (f, jac);
+    }
+    let (w_v, w_e) = (vertex.angular_velocity, edge.angular_velocity);
+    let ex = Vec2::X;
+    let ey = Vec2::Y;
+    // Position seeds (x_V, y_V, theta_V, x_E, y_E, theta_E).
+    let position_seeds = [
+        Seed { dp: ex, dr_e: ex, dv_rel: -w_e * perp(ex), ..Default::default() },
+        Seed { dp: ey, dr_e: ey, dv_rel: -w_e * perp(ey), ..Default::default() },
+        Seed {
+            dp: perp(k.r_v),
+            dr_v: perp(k.r_v),
+            dr_e: perp(k.r_v),
+            dv_rel: -(w_v - w_e) * k.r_v,
+            ..Default::default()
+        },
+        Seed { da: ex, dr_e: -ex, dv_rel: w_e * perp(ex), ..Default::default() },
+        Seed { da: ey, dr_e: -ey, dv_rel: w_e * perp(ey), ..Default::default() },
+        Seed { da: perp(k.r_a), rotates_edge: true, ..Default::default() },
+    ];
+    // Velocity seeds (v_V.x, v_V.y, w_V, v_E.x, v_E.y, w_E): only v_rel moves.
+    let velocity_seeds = [ex, ey, perp(k.r_v), -ex, -ey, -perp(k.r_e)];
+    let wanted = |row_body: usize, col: usize| match columns {
+        JacobianColumns::All => true,
+        JacobianColumns::OwnBlocks => col / 3 == row_body,
+    };
+    for col in 0..6 {
+        let position = position_seeds[col];
+        let d_pos = directional(law, &k, &f, h, &position);
+        let velocity = Seed { dv_rel: velocity_seeds[col], ..Default::default() };
+        let d_vel = directional(law, &k, &f, h, &velocity);
+        for row in 0..6 {
+            if wanted(row / 3, col) {
+                jac.dq[row][col] = d_pos[row];
+                jac.dv[row][col] = d_vel[row];
+            }
+        }
+    }
+    (f, jac)
+}
+
+/// Forward derivative of the six generalised forces along one seed.
+fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &Seed) -> [f64; 6] {
+    let (dn, dt) = if s.rotates_edge { (perp(k.n), perp(k.t)) } else { (Vec2::ZERO, Vec2::ZERO) };
+    let d_depth = dn.dot(k.a - k.p) + k.n.dot(s.da - s.dp);
+    let d_rate = -(dn.dot(k.v_rel) + k.n.dot(s.dv_rel));
+    let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
+    let d_fn = law.normal_stiffness * d_depth + law.normal_damping * d_rate;
+    let d_ft = match f.mode {
+        _ if law.friction <= 0.0 => 0.0,
+        FrictionMode::Sticking => -(law.tangential_stiffness * h + law.tangential_damping) * d_vt,
+        FrictionMode::Sliding => f.tangential_force.signum() * law.friction * d_fn,
+    };
+    let d_force = d_fn * k.n + f.normal_force * dn + d_ft * k.t + f.tangential_force * dt;
+    let d_tau_v = cross(s.dr_v, f.force) + cross(k.r_v, d_force);
+    let d_tau_e = -(cross(s.dr_e, f.force) + cross(k.r_e, d_force));
+    [d_force.x, d_force.y, d_tau_v, -d_force.x, -d_force.y, d_tau_e]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn law(friction: f64) -> ContactLaw {
+        ContactLaw {
+            normal_stiffness: 2.0e5,
+            normal_damping: 150.0,
+            tangential_stiffness: 8.0e4,
+            tangential_damping: 20.0,
+            friction,
+        }
+    }
+
+    fn geometry() -> ContactGeometry {
+        ContactGeometry {
+            vertex_local: Vec2::new(0.013, -0.021),
+            edge_start_local: Vec2::new(-0.02, 0.015),
+            edge_direction_local: Vec2::new(0.8, -0.6),
+        }
+    }
+
+    /// States in which the vertex is inside the edge body by about 1 mm, moving.
+    fn states() -> (BodyState, BodyState) {
+        let edge = BodyState {
+            position: Vec2::new(0.0, 0.0),
+            angle: 0.3,
+            velocity: Vec2::new(0.02, -0.01),
+            angular_velocity: 0.7,
+        };
+        let g = geometry();
+        let rot = Vec2::from_angle(edge.angle);
+        let a = edge.position + rot.rotate(g.edge_start_local);
+        let t = rot.rotate(g.edge_direction_local);
+        let n = Vec2::new(t.y, -t.x);
+        let target = a + 0.01 * t - 0.001 * n; // 1 mm inside
+        let angle_v = -0.4;
+        let position_v = target - Vec2::from_angle(angle_v).rotate(g.vertex_local);
+        let vertex = BodyState {
+            position: position_v,
+            angle: angle_v,
+            velocity: Vec2::new(-0.05, 0.03),
+            angular_velocity: -1.1,
+        };
+        (vertex, edge)
+    }
+
+    fn generalised(f: &ContactForce) -> [f64; 6] {
+        [f.force.x, f.force.y, f.torque_vertex, -f.force.x, -f.force.y, f.torque_edge]
+    }
+
+    fn perturbed(vertex: &BodyState, edge: &BodyState, col: usize, eps: f64, velocity: bool) -> (BodyState, BodyState) {
+        let (mut v, mut e) = (*vertex, *edge);
+        let body = if col < 3 { &mut v } else { &mut e };
+        match (col % 3, velocity) {
+            (0, false) => body.position.x += eps,
+            (1, false) => body.position.y += eps,
+            (2, false) => body.angle += eps,
+            (0, true) => body.velocity.x += eps,
+            (1, true) => body.velocity.y += eps,
+            _ => body.angular_velocity += eps,
+        }
+        (v, e)
+    }
+
+    fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
+        let (vertex, edge) = states();
+        let (law, g, h) = (law(friction), geometry(), 1e-4);
+        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+        assert_eq!(f.mode, expect);
+        assert!(f.normal_force > 0.0);
+        for velocity in [false, true] {
+            for col in 0..6 {
+                let eps = if velocity { 1e-6 } else { 1e-8 };
+                let (vp, ep) = perturbed(&vertex, &edge, col, eps, velocity);
+                let (vm, em) = perturbed(&vertex, &edge, col, -eps, velocity);
+                let fp = generalised(&contact_force(&law, &g, spring, h, &vp, &ep));
+                let fm = generalised(&contact_force(&law, &g, spring, h, &vm, &em));
+                for row in 0..6 {
+                    let fd = (fp[row] - fm[row]) / (2.0 * eps);
+                    let an = if velocity { jac.dv[row][col] } else { jac.dq[row][col] };
+                    let scale = fd.abs().max(an.abs()).max(1e-3 * law.normal_stiffness * 1e-2);
+                    assert!(
+                        (fd - an).abs() / scale < 1e-6,
+                        "row {row} col {col} velocity {velocity}: fd {fd} analytic {an}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_frictionless() {
+        check_against_finite_differences(0.0, 0.0, FrictionMode::Sliding);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_sticking() {
+        check_against_finite_differences(0.8, 1e-4, FrictionMode::Sticking);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_sliding() {
+        check_against_finite_differences(0.3, 5e-3, FrictionMode::Sliding);
+    }
+
+    #[test]
+    fn own_blocks_are_the_diagonal_of_all() {
+        let (vertex, edge) = states();
+        let (_, all) = contact_force_and_jacobian(&law(0.5), &geometry(), 0.0, 1e-4, &vertex, &edge, JacobianColumns::All);
+        let (_, own) = contact_force_and_jacobian(&law(0.5), &geometry(), 0.0, 1e-4, &vertex, &edge, JacobianColumns::OwnBlocks);
+        for row in 0..6 {
+            for col in 0..6 {
+                let expected = if row / 3 == col / 3 { all.dq[row][col] } else { 0.0 };
+                assert_eq!(own.dq[row][col], expected);
+            }
+        }
+    }
+
+    #[test]
+    fn force_never_pulls_and_newtons_third_law_holds() {
+        let (mut vertex, edge) = states();
+        let g = geometry();
+        let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
+        assert_relative_eq!(f.depth, 0.001, epsilon = 1e-12);
+        // Total torque about the origin vanishes: both forces act at the same point.
+        let tau_total = f.torque_vertex + f.torque_edge + cross(vertex.position, f.force) + cross(edge.position, -f.force);
+        assert!(tau_total.abs() < 1e-12, "{tau_total}");
+        // Pulling apart fast: the damping term would pull, the force clips at zero.
+        vertex.velocity = 10.0 * f.normal;
+        let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
+        assert_eq!(f.normal_force, 0.0);
+        assert_eq!(f.tangential_force, 0.0);
+    }
+
+    #[test]
+    fn sliding_caps_friction_and_resets_the_spring() {
+        let (vertex, edge) = states();
+        let law = law(0.3);
+        let f = contact_force(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge);
+        assert_eq!(f.mode, FrictionMode::Sliding);
+        assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
+        assert_relative_eq!(law.tangential_stiffness * f.spring.abs(), 0.3 * f.normal_force, epsilon = 1e-9);
+    }
+}
