@@ -141,10 +141,14 @@ impl ContactElements {
             // same (vertex body, vertex, edge body) whose own key is no longer detected.
             let start = old.partition_point(|e| e.key.prefix() < d.key.prefix());
             let end = old.partition_point(|e| e.key.prefix() <= d.key.prefix());
-            if let Some(source) = old[start..end].iter().find(|e| {
-                detected.binary_search_by(|x| x.key.cmp(&e.key)).is_err()
-            }) {
-                let projection = source.geometry.edge_direction_local.dot(d.geometry.edge_direction_local);
+            if let Some(source) = old[start..end]
+                .iter()
+                .find(|e| detected.binary_search_by(|x| x.key.cmp(&e.key)).is_err())
+            {
+                let projection = source
+                    .geometry
+                    .edge_direction_local
+                    .dot(d.geometry.edge_direction_local);
                 element.spring = source.spring * projection;
                 element.mode = source.mode;
                 changes.transferred += 1;
@@ -171,9 +175,20 @@ mod tests {
     use super::*;
     use ballast_geom::Vec2;
 
-    fn detected(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32, direction: Vec2) -> DetectedContact {
+    fn detected(
+        vertex_body: u32,
+        vertex: u32,
+        edge_body: u32,
+        edge: u32,
+        direction: Vec2,
+    ) -> DetectedContact {
         DetectedContact {
-            key: ElementKey { vertex_body, vertex, edge_body, edge },
+            key: ElementKey {
+                vertex_body,
+                vertex,
+                edge_body,
+                edge,
+            },
             geometry: ContactGeometry {
                 vertex_local: Vec2::ZERO,
                 edge_start_local: Vec2::ZERO,
@@ -184,7 +199,11 @@ mod tests {
     }
 
     fn force_with_spring(spring: f64) -> ContactForce {
-        ContactForce { spring, mode: FrictionMode::Sticking, ..Default::default() }
+        ContactForce {
+            spring,
+            mode: FrictionMode::Sticking,
+            ..Default::default()
+        }
     }
 
     #[test]

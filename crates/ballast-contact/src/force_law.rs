@@ -141,7 +141,16 @@ fn kinematics(geometry: &ContactGeometry, vertex: &BodyState, edge: &BodyState) 
     let v_rel = vertex.velocity + vertex.angular_velocity * perp(r_v)
         - edge.velocity
         - edge.angular_velocity * perp(r_e);
-    Kinematics { p, r_v, r_e, a, r_a, n, t, v_rel }
+    Kinematics {
+        p,
+        r_v,
+        r_e,
+        a,
+        r_a,
+        n,
+        t,
+        v_rel,
+    }
 }
 
 /// Evaluates the contact force for the current states. `spring` is the committed tangential
@@ -165,13 +174,18 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
     let normal_force = (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0);
     let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
         let trial_spring = spring + h * sliding_velocity;
-        let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
+        let trial =
+            -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
         let cap = law.friction * normal_force;
         if trial.abs() <= cap {
             (trial, trial_spring, FrictionMode::Sticking)
         } else {
             let sign = trial.signum();
-            let reset = if law.tangential_stiffness > 0.0 { -sign * cap / law.tangential_stiffness } else { 0.0 };
+            let reset = if law.tangential_stiffness > 0.0 {
+                -sign * cap / law.tangential_stiffness
+            } else {
+                0.0
+            };
             (sign * cap, reset, FrictionMode::Sliding)
         }
     } else {
@@ -226,8 +240,18 @@ pub fn contact_force_and_jacobian(
     let ey = Vec2::Y;
     // Position seeds (x_V, y_V, theta_V, x_E, y_E, theta_E).
     let position_seeds = [
-        Seed { dp: ex, dr_e: ex, dv_rel: -w_e * perp(ex), ..Default::default() },
-        Seed { dp: ey, dr_e: ey, dv_rel: -w_e * perp(ey), ..Default::default() },
+        Seed {
+            dp: ex,
+            dr_e: ex,
+            dv_rel: -w_e * perp(ex),
+            ..Default::default()
+        },
+        Seed {
+            dp: ey,
+            dr_e: ey,
+            dv_rel: -w_e * perp(ey),
+            ..Default::default()
+        },
         Seed {
             dp: perp(k.r_v),
             dr_v: perp(k.r_v),
@@ -235,9 +259,23 @@ pub fn contact_force_and_jacobian(
             dv_rel: -(w_v - w_e) * k.r_v,
             ..Default::default()
         },
-        Seed { da: ex, dr_e: -ex, dv_rel: w_e * perp(ex), ..Default::default() },
-        Seed { da: ey, dr_e: -ey, dv_rel: w_e * perp(ey), ..Default::default() },
-        Seed { da: perp(k.r_a), rotates_edge: true, ..Default::default() },
+        Seed {
+            da: ex,
+            dr_e: -ex,
+            dv_rel: w_e * perp(ex),
+            ..Default::default()
+        },
+        Seed {
+            da: ey,
+            dr_e: -ey,
+            dv_rel: w_e * perp(ey),
+            ..Default::default()
+        },
+        Seed {
+            da: perp(k.r_a),
+            rotates_edge: true,
+            ..Default::default()
+        },
     ];
     // Velocity seeds (v_V.x, v_V.y, w_V, v_E.x, v_E.y, w_E): only v_rel moves.
     let velocity_seeds = [ex, ey, perp(k.r_v), -ex, -ey, -perp(k.r_e)];
@@ -248,7 +286,10 @@ pub fn contact_force_and_jacobian(
     for col in 0..6 {
         let position = position_seeds[col];
         let d_pos = directional(law, &k, &f, h, &position);
-        let velocity = Seed { dv_rel: velocity_seeds[col], ..Default::default() };
+        let velocity = Seed {
+            dv_rel: velocity_seeds[col],
+            ..Default::default()
+        };
         let d_vel = directional(law, &k, &f, h, &velocity);
         for row in 0..6 {
             if wanted(row / 3, col) {
@@ -262,7 +303,11 @@ pub fn contact_force_and_jacobian(
 
 /// Forward derivative of the six generalised forces along one seed.
 fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &Seed) -> [f64; 6] {
-    let (dn, dt) = if s.rotates_edge { (perp(k.n), perp(k.t)) } else { (Vec2::ZERO, Vec2::ZERO) };
+    let (dn, dt) = if s.rotates_edge {
+        (perp(k.n), perp(k.t))
+    } else {
+        (Vec2::ZERO, Vec2::ZERO)
+    };
     let d_depth = dn.dot(k.a - k.p) + k.n.dot(s.da - s.dp);
     let d_rate = -(dn.dot(k.v_rel) + k.n.dot(s.dv_rel));
     let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
@@ -275,7 +320,9 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_force = d_fn * k.n + f.normal_force * dn + d_ft * k.t + f.tangential_force * dt;
     let d_tau_v = cross(s.dr_v, f.force) + cross(k.r_v, d_force);
     let d_tau_e = -(cross(s.dr_e, f.force) + cross(k.r_e, d_force));
-    [d_force.x, d_force.y, d_tau_v, -d_force.x, -d_force.y, d_tau_e]
+    [
+        d_force.x, d_force.y, d_tau_v, -d_force.x, -d_force.y, d_tau_e,
+    ]
 }
 
 #[cfg(test)]
@@ -327,10 +374,23 @@ mod tests {
     }
 
     fn generalised(f: &ContactForce) -> [f64; 6] {
-        [f.force.x, f.force.y, f.torque_vertex, -f.force.x, -f.force.y, f.torque_edge]
+        [
+            f.force.x,
+            f.force.y,
+            f.torque_vertex,
+            -f.force.x,
+            -f.force.y,
+            f.torque_edge,
+        ]
     }
 
-    fn perturbed(vertex: &BodyState, edge: &BodyState, col: usize, eps: f64, velocity: bool) -> (BodyState, BodyState) {
+    fn perturbed(
+        vertex: &BodyState,
+        edge: &BodyState,
+        col: usize,
+        eps: f64,
+        velocity: bool,
+    ) -> (BodyState, BodyState) {
         let (mut v, mut e) = (*vertex, *edge);
         let body = if col < 3 { &mut v } else { &mut e };
         match (col % 3, velocity) {
@@ -347,7 +407,8 @@ mod tests {
     fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
         let (law, g, h) = (law(friction), geometry(), 1e-4);
-        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+        let (f, jac) =
+            contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
         assert_eq!(f.mode, expect);
         assert!(f.normal_force > 0.0);
         for velocity in [false, true] {
@@ -359,8 +420,15 @@ mod tests {
                 let fm = generalised(&contact_force(&law, &g, spring, h, &vm, &em));
                 for row in 0..6 {
                     let fd = (fp[row] - fm[row]) / (2.0 * eps);
-                    let an = if velocity { jac.dv[row][col] } else { jac.dq[row][col] };
-                    let scale = fd.abs().max(an.abs()).max(1e-3 * law.normal_stiffness * 1e-2);
+                    let an = if velocity {
+                        jac.dv[row][col]
+                    } else {
+                        jac.dq[row][col]
+                    };
+                    let scale = fd
+                        .abs()
+                        .max(an.abs())
+                        .max(1e-3 * law.normal_stiffness * 1e-2);
                     assert!(
                         (fd - an).abs() / scale < 1e-6,
                         "row {row} col {col} velocity {velocity}: fd {fd} analytic {an}"
@@ -388,11 +456,31 @@ mod tests {
     #[test]
     fn own_blocks_are_the_diagonal_of_all() {
         let (vertex, edge) = states();
-        let (_, all) = contact_force_and_jacobian(&law(0.5), &geometry(), 0.0, 1e-4, &vertex, &edge, JacobianColumns::All);
-        let (_, own) = contact_force_and_jacobian(&law(0.5), &geometry(), 0.0, 1e-4, &vertex, &edge, JacobianColumns::OwnBlocks);
+        let (_, all) = contact_force_and_jacobian(
+            &law(0.5),
+            &geometry(),
+            0.0,
+            1e-4,
+            &vertex,
+            &edge,
+            JacobianColumns::All,
+        );
+        let (_, own) = contact_force_and_jacobian(
+            &law(0.5),
+            &geometry(),
+            0.0,
+            1e-4,
+            &vertex,
+            &edge,
+            JacobianColumns::OwnBlocks,
+        );
         for row in 0..6 {
             for col in 0..6 {
-                let expected = if row / 3 == col / 3 { all.dq[row][col] } else { 0.0 };
+                let expected = if row / 3 == col / 3 {
+                    all.dq[row][col]
+                } else {
+                    0.0
+                };
                 assert_eq!(own.dq[row][col], expected);
             }
         }
@@ -405,7 +493,10 @@ mod tests {
         let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
         assert_relative_eq!(f.depth, 0.001, epsilon = 1e-12);
         // Total torque about the origin vanishes: both forces act at the same point.
-        let tau_total = f.torque_vertex + f.torque_edge + cross(vertex.position, f.force) + cross(edge.position, -f.force);
+        let tau_total = f.torque_vertex
+            + f.torque_edge
+            + cross(vertex.position, f.force)
+            + cross(edge.position, -f.force);
         assert!(tau_total.abs() < 1e-12, "{tau_total}");
         // Pulling apart fast: the damping term would pull, the force clips at zero.
         vertex.velocity = 10.0 * f.normal;
@@ -420,7 +511,15 @@ mod tests {
         let law = law(0.3);
         let f = contact_force(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge);
         assert_eq!(f.mode, FrictionMode::Sliding);
-        assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
-        assert_relative_eq!(law.tangential_stiffness * f.spring.abs(), 0.3 * f.normal_force, epsilon = 1e-9);
+        assert_relative_eq!(
+            f.tangential_force.abs(),
+            0.3 * f.normal_force,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            law.tangential_stiffness * f.spring.abs(),
+            0.3 * f.normal_force,
+            epsilon = 1e-9
+        );
     }
 }

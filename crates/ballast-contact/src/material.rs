@@ -60,51 +60,72 @@ pub struct ContactLaw {
 #[error("restitution {0} is outside the range (0, 1] a linear dashpot can give")]
 pub struct RestitutionOutOfRange(pub f64);
 
-impl ContactLaw {
-    /// The law between materials `a` and `b` for a pair of effective mass `effective_mass`, kg
-    /// (`m1 m2 / (m1 + m2)`, or the moving body's mass against a fixed one).
+/// The law of a pair of materials before the pair's effective mass is known: restitution-based
+/// damping needs the mass, so its damping ratio is solved once per material pair and the dashpot
+/// follows per contact as `c_n = 2 zeta sqrt(k_n m_eff)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairLaw {
+    base: ContactLaw,
+    damping_ratio: Option<f64>,
+}
+
+impl PairLaw {
+    /// The law between materials `a` and `b`.
     ///
     /// Combination rules (stated, since the paper gives none): stiffnesses and dashpots in series
     /// scaled so that equal materials give their own value (`2 k1 k2 / (k1 + k2)`); friction the
-    /// smaller of the two (the weaker surface governs); restitution the smaller of the two.
+    /// smaller of the two (the weaker surface governs); restitution the smaller of the two; if one
+    /// material gives a dashpot and the other a restitution, the restitution governs.
     pub fn between(
         a: &ContactMaterial,
         b: &ContactMaterial,
-        effective_mass: f64,
     ) -> Result<Self, RestitutionOutOfRange> {
-        let series = |x: f64, y: f64| if x + y > 0.0 { 2.0 * x * y / (x + y) } else { 0.0 };
-        let normal_stiffness = series(a.normal_stiffness, b.normal_stiffness);
-        let normal_damping = match (a.normal_damping, b.normal_damping) {
-            (NormalDamping::Coefficient(x), NormalDamping::Coefficient(y)) => series(x, y),
-            (da, db) => {
-                let e = restitution_of(da, normal_stiffness, effective_mass)
-                    .min(restitution_of(db, normal_stiffness, effective_mass));
-                let zeta = damping_ratio_for_restitution(e)?;
-                2.0 * zeta * (normal_stiffness * effective_mass).sqrt()
+        let series = |x: f64, y: f64| {
+            if x + y > 0.0 {
+                2.0 * x * y / (x + y)
+            } else {
+                0.0
+            }
+        };
+        let (normal_damping, damping_ratio) = match (a.normal_damping, b.normal_damping) {
+            (NormalDamping::Coefficient(x), NormalDamping::Coefficient(y)) => (series(x, y), None),
+            (NormalDamping::Restitution(x), NormalDamping::Restitution(y)) => {
+                (0.0, Some(damping_ratio_for_restitution(x.min(y))?))
+            }
+            (NormalDamping::Restitution(e), _) | (_, NormalDamping::Restitution(e)) => {
+                (0.0, Some(damping_ratio_for_restitution(e)?))
             }
         };
         Ok(Self {
-            normal_stiffness,
-            normal_damping,
-            tangential_stiffness: series(a.tangential_stiffness, b.tangential_stiffness),
-            tangential_damping: series(a.tangential_damping, b.tangential_damping),
-            friction: a.friction.min(b.friction),
+            base: ContactLaw {
+                normal_stiffness: series(a.normal_stiffness, b.normal_stiffness),
+                normal_damping,
+                tangential_stiffness: series(a.tangential_stiffness, b.tangential_stiffness),
+                tangential_damping: series(a.tangential_damping, b.tangential_damping),
+                friction: a.friction.min(b.friction),
+            },
+            damping_ratio,
         })
     }
 
-    /// Damping ratio `zeta = c_n / (2 sqrt(k_n m_eff))` of this law for `effective_mass`.
-    pub fn damping_ratio(&self, effective_mass: f64) -> f64 {
-        self.normal_damping / (2.0 * (self.normal_stiffness * effective_mass).sqrt())
+    /// The law of one contact of this pair with effective mass `effective_mass`, kg
+    /// (`m1 m2 / (m1 + m2)`, or the moving body's mass against a fixed or driven one).
+    #[inline]
+    pub fn law(&self, effective_mass: f64) -> ContactLaw {
+        match self.damping_ratio {
+            None => self.base,
+            Some(zeta) => ContactLaw {
+                normal_damping: 2.0 * zeta * (self.base.normal_stiffness * effective_mass).sqrt(),
+                ..self.base
+            },
+        }
     }
 }
 
-/// The restitution a damping specification gives for a stiffness and effective mass.
-fn restitution_of(damping: NormalDamping, stiffness: f64, effective_mass: f64) -> f64 {
-    match damping {
-        NormalDamping::Restitution(e) => e,
-        NormalDamping::Coefficient(c) => {
-            restitution_no_tension(c / (2.0 * (stiffness * effective_mass).sqrt()))
-        }
+impl ContactLaw {
+    /// Damping ratio `zeta = c_n / (2 sqrt(k_n m_eff))` of this law for `effective_mass`.
+    pub fn damping_ratio(&self, effective_mass: f64) -> f64 {
+        self.normal_damping / (2.0 * (self.normal_stiffness * effective_mass).sqrt())
     }
 }
 
@@ -186,7 +207,11 @@ mod tests {
             assert_relative_eq!(restitution_with_tension(zeta), e_pull, epsilon = 1e-5);
             let omega_d = (1.0 - zeta * zeta).sqrt();
             assert_relative_eq!(std::f64::consts::PI / omega_d, tc_pull, epsilon = 1e-5);
-            assert_relative_eq!(damping_ratio_for_restitution(e).unwrap(), zeta, epsilon = 1e-4);
+            assert_relative_eq!(
+                damping_ratio_for_restitution(e).unwrap(),
+                zeta,
+                epsilon = 1e-4
+            );
         }
     }
 
@@ -207,10 +232,20 @@ mod tests {
             tangential_stiffness: 5e5,
             tangential_damping: 0.0,
         };
-        let law = ContactLaw::between(&stone, &stone, 2.0).unwrap();
+        let law = PairLaw::between(&stone, &stone).unwrap().law(2.0);
         assert_relative_eq!(law.normal_stiffness, 1e6);
-        assert_relative_eq!(restitution_no_tension(law.damping_ratio(2.0)), 0.5, epsilon = 1e-9);
-        let wall = ContactMaterial { friction: 0.3, ..stone };
-        assert_eq!(ContactLaw::between(&stone, &wall, 2.0).unwrap().friction, 0.3);
+        assert_relative_eq!(
+            restitution_no_tension(law.damping_ratio(2.0)),
+            0.5,
+            epsilon = 1e-9
+        );
+        let wall = ContactMaterial {
+            friction: 0.3,
+            ..stone
+        };
+        assert_eq!(
+            PairLaw::between(&stone, &wall).unwrap().law(2.0).friction,
+            0.3
+        );
     }
 }

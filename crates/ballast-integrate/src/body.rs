@@ -1,0 +1,46 @@
+//! Bodies: a validated polygon in its body frame (centroid at the origin), its material and mass
+//! properties, and how it moves.
+//!
+//! A 2D body is a prism of out-of-plane thickness `t`: mass `m = rho t A` (kg) and moment of
+//! inertia `I = rho t J` (kg m^2), with `A` the area and `J` the polar second moment of area about
+//! the centroid. Only dynamic bodies carry degrees of freedom (x, y, angle); fixed and driven
+//! bodies are boundary conditions, which keeps a scene from paying for what it does not model.
+
+use crate::motion::PrescribedMotion;
+use ballast_geom::{Polygon, Vec2};
+
+/// How a body moves.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BodyKind {
+    /// Free rigid body with 3 DOF, under gravity, contacts and its applied load.
+    Dynamic,
+    /// Never moves (walls, floors, inclines).
+    Fixed,
+    /// Follows a prescribed trajectory (a vibrating box, a driven sleeper).
+    Driven(PrescribedMotion),
+}
+
+/// A body of the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Body {
+    /// Shape in the body frame, centroid at the origin.
+    pub shape: Polygon,
+    /// Index of its material in the world's material table.
+    pub material: usize,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Moment of inertia about the centroid, kg m^2.
+    pub inertia: f64,
+    /// How it moves.
+    pub kind: BodyKind,
+    /// Constant applied force on the centroid (besides gravity), N.
+    pub applied_force: Vec2,
+}
+
+impl Body {
+    /// Whether the body has degrees of freedom.
+    #[inline]
+    pub fn is_dynamic(&self) -> bool {
+        matches!(self.kind, BodyKind::Dynamic)
+    }
+}

@@ -1,0 +1,58 @@
+//! The explicit reference integrator: symplectic (semi-implicit) Euler,
+//!
+//! ```text
+//! v_{n+1} = v_n + h M^{-1} F(q_n, v_n, t_n)
+//! q_{n+1} = q_n + h v_{n+1}
+//! ```
+//!
+//! Why this one: it needs one force evaluation per step (as velocity Verlet does, but without a
+//! second velocity-dependent evaluation, which Verlet cannot do consistently with a dashpot);
+//! it is the leapfrog/central-difference scheme, symplectic for conservative forces, stable for
+//! `h omega <= 2` undamped and `h omega <= 2 (sqrt(1 + zeta^2) - zeta)` with the dashpot acting on
+//! the lagged velocity. Friction springs accumulate `xi += h v_t(q_n, v_n)`.
+
+use crate::error::StepError;
+use crate::newton::DofData;
+use crate::world::{Evaluation, World};
+use ballast_contact::BodyState;
+
+/// Buffers of the explicit integrator.
+#[derive(Debug, Default)]
+pub(crate) struct Explicit {
+    /// Forces of the step (at its start).
+    pub evaluation: Evaluation,
+    /// States proposed for the step's end.
+    pub next: Vec<BodyState>,
+}
+
+impl Explicit {
+    /// Proposes one step of length `h` into `self.next`, leaving the world unchanged. Contacts
+    /// must be current for the world's states.
+    pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<(), StepError> {
+        let t = world.time();
+        world.evaluate(world.states(), h, None, &mut self.evaluation);
+        self.next.clear();
+        self.next.extend_from_slice(world.states());
+        for (k, &b) in dofs.bodies.iter().enumerate() {
+            let f = self.evaluation.body_forces[b as usize];
+            let s = &mut self.next[b as usize];
+            s.velocity.x += h * f[0] / dofs.mass[3 * k];
+            s.velocity.y += h * f[1] / dofs.mass[3 * k + 1];
+            s.angular_velocity += h * f[2] / dofs.mass[3 * k + 2];
+            s.position += h * s.velocity;
+            s.angle += h * s.angular_velocity;
+            if !(s.position.is_finite()
+                && s.velocity.is_finite()
+                && s.angle.is_finite()
+                && s.angular_velocity.is_finite())
+            {
+                return Err(StepError::NonFinite {
+                    time: t + h,
+                    body: Some(b),
+                });
+            }
+        }
+        world.apply_prescribed(&mut self.next, t + h);
+        Ok(())
+    }
+}

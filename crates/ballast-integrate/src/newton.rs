@@ -1,0 +1,485 @@
+//! Newton iterations of an implicit step, shared by Park's method and its trapezoidal start-up.
+//!
+//! Both write the new velocity and acceleration as linear functions of the new positions,
+//! `v = alpha q + b_v` and `a = alpha v + b_a`, so the step solves
+//!
+//! ```text
+//! G(q) = M (alpha^2 q + alpha b_v + b_a) - F(q, alpha q + b_v, t_{n+1}) = 0
+//! J    = dG/dq = alpha^2 M - dF/dq - alpha dF/dv
+//! ```
+//!
+//! (Park 1975; OpenSees `ParkLMS3`: `K + c2 C + c3 M` with `c2 = alpha`, `c3 = alpha^2`). The
+//! Jacobian is simplified in one of three ways ([`JacobianMode`]); the converged answer does not
+//! depend on the choice, only the number of iterations does. Iteration stops when both the
+//! residual (as an acceleration, m/s^2) and the last increment (as a length, m; rotations times the
+//! body's radius) are below their tolerances.
+
+use crate::error::StepError;
+use crate::world::{Evaluation, World};
+use ballast_contact::{BodyState, JacobianColumns};
+use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+use rayon::prelude::*;
+
+/// How the Newton matrix is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum JacobianMode {
+    /// No contact Jacobian: `J = alpha^2 M` (the iteration the paper compares against).
+    None,
+    /// Each body's own 3x3 block of `dF/dq` and `dF/dv`, solved body by body in parallel: the
+    /// block-diagonal method of the paper.
+    #[default]
+    Block,
+    /// All blocks including the coupling between touching bodies, as a sparse matrix solved by
+    /// LU (faer), reusing the symbolic factorisation while the contact pattern is unchanged.
+    Full,
+}
+
+/// Newton settings (scene settings with defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewtonSettings {
+    /// Residual tolerance, as an acceleration, m/s^2.
+    pub residual_tolerance: f64,
+    /// Increment tolerance, m (rotations scaled by the body's bounding radius).
+    pub increment_tolerance: f64,
+    /// Iterations after which the step is declared not converged.
+    pub max_iterations: usize,
+}
+
+impl Default for NewtonSettings {
+    fn default() -> Self {
+        Self {
+            residual_tolerance: 1e-3,
+            increment_tolerance: 1e-9,
+            max_iterations: 50,
+        }
+    }
+}
+
+/// The linear form of the new velocity and acceleration in the new positions.
+pub(crate) struct ImplicitForm<'a> {
+    pub alpha: f64,
+    pub b_v: &'a [f64],
+    pub b_a: &'a [f64],
+}
+
+/// Outcome of a converged solve.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct NewtonOutcome {
+    pub iterations: usize,
+}
+
+/// The symbolic LU kept while the contact pattern does not change.
+#[derive(Default)]
+struct SparseCache {
+    coupling: Vec<(u32, u32)>,
+    pattern: Option<(
+        SymbolicSparseColMat<usize>,
+        Argsort<usize>,
+        SymbolicLu<usize>,
+    )>,
+    indices: Vec<Pair<usize, usize>>,
+    values: Vec<f64>,
+    symbolic_reuses: usize,
+    symbolic_builds: usize,
+}
+
+/// Newton solver state and buffers (reused from step to step: no allocation in steady state
+/// except the sparse factorisation).
+pub(crate) struct NewtonSolver {
+    pub mode: JacobianMode,
+    pub settings: NewtonSettings,
+    /// Forces at the accepted iterate.
+    pub evaluation: Evaluation,
+    /// States at the accepted iterate (all bodies).
+    pub trial: Vec<BodyState>,
+    q: Vec<f64>,
+    residual: Vec<f64>,
+    increment: Vec<f64>,
+    blocks: Vec<[[f64; 3]; 3]>,
+    sparse: SparseCache,
+}
+
+impl std::fmt::Debug for NewtonSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NewtonSolver")
+            .field("mode", &self.mode)
+            .field("settings", &self.settings)
+            .finish()
+    }
+}
+
+/// Per-DOF data of the dynamic bodies.
+pub(crate) struct DofData {
+    /// Body id of each dynamic body.
+    pub bodies: Vec<u32>,
+    /// Index of each body among the dynamic ones (`u32::MAX` if none).
+    pub slot: Vec<u32>,
+    /// `(m, m, I)` per dynamic body, flattened.
+    pub mass: Vec<f64>,
+    /// `(1, 1, radius)` per dynamic body: scales rotations to lengths in the tolerances.
+    pub length_scale: Vec<f64>,
+}
+
+impl DofData {
+    pub fn of(world: &World) -> Self {
+        let bodies = world.dof_bodies().to_vec();
+        let mut slot = vec![u32::MAX; world.bodies().len()];
+        let mut mass = Vec::with_capacity(3 * bodies.len());
+        let mut length_scale = Vec::with_capacity(3 * bodies.len());
+        for (k, &b) in bodies.iter().enumerate() {
+            slot[b as usize] = k as u32;
+            let body = &world.bodies()[b as usize];
+            mass.extend([body.mass, body.mass, body.inertia]);
+            length_scale.extend([1.0, 1.0, body.shape.bounding_radius()]);
+        }
+        Self {
+            bodies,
+            slot,
+            mass,
+            length_scale,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.mass.len()
+    }
+}
+
+/// Reads the DOF vector (positions or velocities) out of the states.
+pub(crate) fn gather(states: &[BodyState], dofs: &DofData, positions: bool, out: &mut Vec<f64>) {
+    out.clear();
+    for &b in &dofs.bodies {
+        let s = &states[b as usize];
+        if positions {
+            out.extend([s.position.x, s.position.y, s.angle]);
+        } else {
+            out.extend([s.velocity.x, s.velocity.y, s.angular_velocity]);
+        }
+    }
+}
+
+impl NewtonSolver {
+    pub fn new(mode: JacobianMode, settings: NewtonSettings) -> Self {
+        Self {
+            mode,
+            settings,
+            evaluation: Evaluation::default(),
+            trial: Vec::new(),
+            q: Vec::new(),
+            residual: Vec::new(),
+            increment: Vec::new(),
+            blocks: Vec::new(),
+            sparse: SparseCache::default(),
+        }
+    }
+
+    /// Symbolic factorisations built and reused so far (full mode).
+    pub fn symbolic_counts(&self) -> (usize, usize) {
+        (self.sparse.symbolic_builds, self.sparse.symbolic_reuses)
+    }
+
+    /// Solves `G(q) = 0` from `predictor` for the step ending at `t_new`. On success
+    /// `self.trial` and `self.evaluation` hold the accepted states and forces.
+    pub fn solve(
+        &mut self,
+        world: &World,
+        dofs: &DofData,
+        h: f64,
+        t_new: f64,
+        form: &ImplicitForm<'_>,
+        predictor: &[f64],
+    ) -> Result<NewtonOutcome, StepError> {
+        let n = dofs.len();
+        self.trial.clear();
+        self.trial.extend_from_slice(world.states());
+        world.apply_prescribed(&mut self.trial, t_new);
+        self.q.clear();
+        self.q.extend_from_slice(predictor);
+        self.residual.resize(n, 0.0);
+        self.increment.resize(n, 0.0);
+        let alpha = form.alpha;
+        let columns = match self.mode {
+            JacobianMode::None => None,
+            JacobianMode::Block => Some(JacobianColumns::OwnBlocks),
+            JacobianMode::Full => Some(JacobianColumns::All),
+        };
+        let mut last_increment = f64::INFINITY;
+        let mut residual_norm = f64::INFINITY;
+        for iteration in 0..=self.settings.max_iterations {
+            // States of the iterate: v = alpha q + b_v.
+            for (k, &b) in dofs.bodies.iter().enumerate() {
+                let s = &mut self.trial[b as usize];
+                let i = 3 * k;
+                s.position.x = self.q[i];
+                s.position.y = self.q[i + 1];
+                s.angle = self.q[i + 2];
+                s.velocity.x = alpha * self.q[i] + form.b_v[i];
+                s.velocity.y = alpha * self.q[i + 1] + form.b_v[i + 1];
+                s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
+            }
+            world.evaluate(&self.trial, h, columns, &mut self.evaluation);
+            // G = M a - F, a = alpha v + b_a.
+            residual_norm = 0.0;
+            for (k, &b) in dofs.bodies.iter().enumerate() {
+                let s = &self.trial[b as usize];
+                let f = self.evaluation.body_forces[b as usize];
+                let v = [s.velocity.x, s.velocity.y, s.angular_velocity];
+                for c in 0..3 {
+                    let i = 3 * k + c;
+                    let a = alpha * v[c] + form.b_a[i];
+                    self.residual[i] = dofs.mass[i] * a - f[c];
+                    residual_norm = f64::max(
+                        residual_norm,
+                        (self.residual[i] / dofs.mass[i]).abs() * dofs.length_scale[i],
+                    );
+                }
+            }
+            if !residual_norm.is_finite() {
+                return Err(StepError::NonFinite {
+                    time: t_new,
+                    body: first_non_finite(&self.residual, dofs),
+                });
+            }
+            let converged_increment = last_increment <= self.settings.increment_tolerance;
+            if residual_norm <= self.settings.residual_tolerance && converged_increment {
+                return Ok(NewtonOutcome {
+                    iterations: iteration,
+                });
+            }
+            if iteration == self.settings.max_iterations {
+                break;
+            }
+            self.linear_solve(world, dofs, alpha)?;
+            last_increment = 0.0;
+            for i in 0..n {
+                self.q[i] += self.increment[i];
+                last_increment = f64::max(
+                    last_increment,
+                    self.increment[i].abs() * dofs.length_scale[i],
+                );
+            }
+            // One more evaluation is needed to know the residual at the new iterate, unless the
+            // increment already says it cannot have moved.
+            if last_increment == 0.0 && residual_norm <= self.settings.residual_tolerance {
+                return Ok(NewtonOutcome {
+                    iterations: iteration + 1,
+                });
+            }
+        }
+        Err(StepError::NewtonFailed {
+            time: t_new,
+            iterations: self.settings.max_iterations,
+            residual: residual_norm,
+            increment: last_increment,
+        })
+    }
+
+    /// `increment = -J^{-1} G` for the chosen Jacobian mode.
+    fn linear_solve(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
+        let a2 = alpha * alpha;
+        match self.mode {
+            JacobianMode::None => {
+                for i in 0..dofs.len() {
+                    self.increment[i] = -self.residual[i] / (a2 * dofs.mass[i]);
+                }
+            }
+            JacobianMode::Block => {
+                self.blocks.clear();
+                self.blocks.extend(dofs.mass.chunks(3).map(|m| {
+                    [
+                        [a2 * m[0], 0.0, 0.0],
+                        [0.0, a2 * m[1], 0.0],
+                        [0.0, 0.0, a2 * m[2]],
+                    ]
+                }));
+                for (e, jac) in world
+                    .elements()
+                    .as_slice()
+                    .iter()
+                    .zip(&self.evaluation.jacobians)
+                {
+                    for (body, offset) in [(e.key.vertex_body, 0), (e.key.edge_body, 3)] {
+                        let slot = dofs.slot[body as usize];
+                        if slot == u32::MAX {
+                            continue;
+                        }
+                        let block = &mut self.blocks[slot as usize];
+                        for r in 0..3 {
+                            for c in 0..3 {
+                                block[r][c] -= jac.dq[offset + r][offset + c]
+                                    + alpha * jac.dv[offset + r][offset + c];
+                            }
+                        }
+                    }
+                }
+                let residual = &self.residual;
+                self.increment
+                    .par_chunks_mut(3)
+                    .zip(self.blocks.par_iter())
+                    .enumerate()
+                    .with_min_len(256)
+                    .for_each(|(k, (dq, block))| {
+                        let g = [residual[3 * k], residual[3 * k + 1], residual[3 * k + 2]];
+                        let x = solve3(block, g);
+                        dq[0] = -x[0];
+                        dq[1] = -x[1];
+                        dq[2] = -x[2];
+                    });
+            }
+            JacobianMode::Full => self.sparse_solve(world, dofs, alpha)?,
+        }
+        Ok(())
+    }
+
+    fn sparse_solve(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
+        let n = dofs.len();
+        let a2 = alpha * alpha;
+        let elements = world.elements().as_slice();
+        let cache = &mut self.sparse;
+        // Pattern: diagonal blocks of all dynamic bodies, then per element the blocks it touches.
+        let coupling_now = elements.iter().map(|e| {
+            (
+                dofs.slot[e.key.vertex_body as usize],
+                dofs.slot[e.key.edge_body as usize],
+            )
+        });
+        let same =
+            cache.pattern.is_some() && cache.coupling.iter().copied().eq(coupling_now.clone());
+        if !same {
+            cache.coupling.clear();
+            cache.coupling.extend(coupling_now);
+            cache.indices.clear();
+            for k in 0..n / 3 {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        cache.indices.push(Pair::new(3 * k + r, 3 * k + c));
+                    }
+                }
+            }
+            for &(sv, se) in &cache.coupling {
+                for (rs, cs) in [(sv, sv), (sv, se), (se, sv), (se, se)] {
+                    if rs == u32::MAX || cs == u32::MAX {
+                        continue;
+                    }
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            cache
+                                .indices
+                                .push(Pair::new(3 * rs as usize + r, 3 * cs as usize + c));
+                        }
+                    }
+                }
+            }
+            let (sym, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &cache.indices)
+                .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+            let lu = SymbolicLu::try_new(sym.as_ref())
+                .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+            cache.pattern = Some((sym, argsort, lu));
+            cache.symbolic_builds += 1;
+        } else {
+            cache.symbolic_reuses += 1;
+        }
+        cache.values.clear();
+        for k in 0..n / 3 {
+            for r in 0..3 {
+                for c in 0..3 {
+                    cache.values.push(if r == c {
+                        a2 * dofs.mass[3 * k + r]
+                    } else {
+                        0.0
+                    });
+                }
+            }
+        }
+        for (&(sv, se), jac) in cache.coupling.iter().zip(&self.evaluation.jacobians) {
+            for ((rs, ro), (cs, co)) in [
+                ((sv, 0), (sv, 0)),
+                ((sv, 0), (se, 3)),
+                ((se, 3), (sv, 0)),
+                ((se, 3), (se, 3)),
+            ] {
+                if rs == u32::MAX || cs == u32::MAX {
+                    continue;
+                }
+                for r in 0..3 {
+                    for c in 0..3 {
+                        cache
+                            .values
+                            .push(-(jac.dq[ro + r][co + c] + alpha * jac.dv[ro + r][co + c]));
+                    }
+                }
+            }
+        }
+        let (sym, argsort, sym_lu) = cache.pattern.as_ref().expect("pattern built above");
+        let matrix = SparseColMat::new_from_argsort(sym.clone(), argsort, &cache.values)
+            .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+        let lu = Lu::try_new_with_symbolic(sym_lu.clone(), matrix.as_ref())
+            .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+        let rhs = faer::Col::<f64>::from_fn(n, |i| -self.residual[i]);
+        let x = faer::prelude::Solve::solve(&lu, &rhs);
+        for i in 0..n {
+            self.increment[i] = x[i];
+        }
+        Ok(())
+    }
+}
+
+/// Solves a 3x3 system by Gaussian elimination with partial pivoting (the blocks are not
+/// symmetric once friction couples the directions).
+fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
+    let mut a = [
+        [m[0][0], m[0][1], m[0][2], b[0]],
+        [m[1][0], m[1][1], m[1][2], b[1]],
+        [m[2][0], m[2][1], m[2][2], b[2]],
+    ];
+    for col in 0..3 {
+        let pivot = (col..3)
+            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
+            .unwrap_or(col);
+        a.swap(col, pivot);
+        let p = a[col][col];
+        for row in col + 1..3 {
+            let f = a[row][col] / p;
+            for k in col..4 {
+                a[row][k] -= f * a[col][k];
+            }
+        }
+    }
+    let mut x = [0.0; 3];
+    for row in (0..3).rev() {
+        let mut s = a[row][3];
+        for k in row + 1..3 {
+            s -= a[row][k] * x[k];
+        }
+        x[row] = s / a[row][row];
+    }
+    x
+}
+
+fn first_non_finite(values: &[f64], dofs: &DofData) -> Option<u32> {
+    values
+        .iter()
+        .position(|v| !v.is_finite())
+        .map(|i| dofs.bodies[i / 3])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn solve3_inverts_a_non_symmetric_block() {
+        let m = [[4.0, 1.0, -2.0], [0.5, 3.0, 1.0], [2.0, -1.0, 5.0]];
+        let x = [1.0, -2.0, 0.5];
+        let b = [
+            m[0][0] * x[0] + m[0][1] * x[1] + m[0][2] * x[2],
+            m[1][0] * x[0] + m[1][1] * x[1] + m[1][2] * x[2],
+            m[2][0] * x[0] + m[2][1] * x[1] + m[2][2] * x[2],
+        ];
+        let y = solve3(&m, b);
+        for k in 0..3 {
+            assert!((x[k] - y[k]).abs() < 1e-14);
+        }
+    }
+}

@@ -1,0 +1,126 @@
+//! Park's stiffly stable method (Park 1975, J. Appl. Mech. 42), with the trapezoidal start-up.
+//!
+//! ```text
+//! v_{n+1} = (10 q_{n+1} - 15 q_n + 6 q_{n-1} - q_{n-2}) / (6 h)
+//! a_{n+1} = (10 v_{n+1} - 15 v_n + 6 v_{n-1} - v_{n-2}) / (6 h)
+//! ```
+//!
+//! i.e. `v = alpha q + b_v`, `a = alpha v + b_a` with `alpha = 10 / (6 h)` (the weights average
+//! BDF2 and BDF3; the method is second order, unconditionally stable for linear problems, and
+//! damps unresolved stiff modes). It is not self-starting: two trapezoidal steps
+//! (`v = 2/h (q_{n+1} - q_n) - v_n`, `a = 2/h (v_{n+1} - v_n) - a_n`) build the history, and the
+//! start-up is repeated whenever the step size changes (OpenSees `ParkLMS3` does the same).
+
+use crate::error::StepError;
+use crate::newton::{DofData, ImplicitForm, JacobianMode, NewtonSettings, NewtonSolver, gather};
+use crate::world::World;
+
+/// History and solver of Park's method.
+#[derive(Debug)]
+pub(crate) struct Park {
+    pub solver: NewtonSolver,
+    /// Positions at n, n-1, n-2 (DOF vectors).
+    q_hist: [Vec<f64>; 3],
+    /// Velocities at n, n-1, n-2.
+    v_hist: [Vec<f64>; 3],
+    /// Acceleration at n.
+    a_now: Vec<f64>,
+    /// Step size of the history, and how many steps of it exist (0 = restart).
+    h: f64,
+    steps_in_history: usize,
+    b_v: Vec<f64>,
+    b_a: Vec<f64>,
+    predictor: Vec<f64>,
+    alpha: f64,
+}
+
+impl Park {
+    pub fn new(mode: JacobianMode, settings: NewtonSettings) -> Self {
+        Self {
+            solver: NewtonSolver::new(mode, settings),
+            q_hist: Default::default(),
+            v_hist: Default::default(),
+            a_now: Vec::new(),
+            h: 0.0,
+            steps_in_history: 0,
+            b_v: Vec::new(),
+            b_a: Vec::new(),
+            predictor: Vec::new(),
+            alpha: 0.0,
+        }
+    }
+
+    /// Forgets the history: the next step starts up with trapezoidal steps again.
+    pub fn restart(&mut self) {
+        self.steps_in_history = 0;
+    }
+
+    /// Proposes one step of length `h` (into `self.solver.trial` and `self.solver.evaluation`),
+    /// leaving the world and the history unchanged; returns the Newton iterations. Contacts must
+    /// be current. [`Park::accept`] then records it.
+    pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<usize, StepError> {
+        let n = dofs.len();
+        if h != self.h || self.q_hist[0].len() != n {
+            self.steps_in_history = 0;
+        }
+        if self.steps_in_history == 0 {
+            // Fresh history from the current state; a_n from the forces now.
+            self.h = h;
+            gather(world.states(), dofs, true, &mut self.q_hist[0]);
+            gather(world.states(), dofs, false, &mut self.v_hist[0]);
+            world.evaluate(world.states(), h, None, &mut self.solver.evaluation);
+            self.a_now.clear();
+            for (k, &b) in dofs.bodies.iter().enumerate() {
+                let f = self.solver.evaluation.body_forces[b as usize];
+                self.a_now
+                    .extend((0..3).map(|c| f[c] / dofs.mass[3 * k + c]));
+            }
+        }
+        let t_new = world.time() + h;
+        self.b_v.resize(n, 0.0);
+        self.b_a.resize(n, 0.0);
+        let (q, v, a) = (&self.q_hist, &self.v_hist, &self.a_now);
+        let alpha = if self.steps_in_history < 2 {
+            let alpha = 2.0 / h;
+            for i in 0..n {
+                self.b_v[i] = -alpha * q[0][i] - v[0][i];
+                self.b_a[i] = -alpha * v[0][i] - a[i];
+            }
+            alpha
+        } else {
+            let s = 1.0 / (6.0 * h);
+            for i in 0..n {
+                self.b_v[i] = s * (-15.0 * q[0][i] + 6.0 * q[1][i] - q[2][i]);
+                self.b_a[i] = s * (-15.0 * v[0][i] + 6.0 * v[1][i] - v[2][i]);
+            }
+            10.0 * s
+        };
+        // Predictor: second-order Taylor from the current state.
+        self.predictor.clear();
+        self.predictor
+            .extend((0..n).map(|i| q[0][i] + h * v[0][i] + 0.5 * h * h * a[i]));
+        let form = ImplicitForm {
+            alpha,
+            b_v: &self.b_v,
+            b_a: &self.b_a,
+        };
+        let outcome = self
+            .solver
+            .solve(world, dofs, h, t_new, &form, &self.predictor)?;
+        self.alpha = alpha;
+        Ok(outcome.iterations)
+    }
+
+    /// Records the proposed step in the history (the caller accepts it into the world).
+    pub fn accept(&mut self, dofs: &DofData) {
+        let (n, alpha) = (dofs.len(), self.alpha);
+        self.q_hist.rotate_right(1);
+        self.v_hist.rotate_right(1);
+        gather(&self.solver.trial, dofs, true, &mut self.q_hist[0]);
+        gather(&self.solver.trial, dofs, false, &mut self.v_hist[0]);
+        for i in 0..n {
+            self.a_now[i] = alpha * self.v_hist[0][i] + self.b_a[i];
+        }
+        self.steps_in_history += 1;
+    }
+}
