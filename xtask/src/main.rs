@@ -1,10 +1,8 @@
 //! `cargo xtask <task>`: the validation suites, the parry2d oracle and the benchmarks of ballast.
-//! Each task is one module; `main` only dispatches.
-
-mod bench_contact;
-mod oracle;
+//! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
+use xtask::{bench_contact, oracle, stability, validate};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -19,11 +17,17 @@ enum Task {
     Oracle(oracle::Args),
     /// Far-level and near-level timings on dense random beds.
     BenchContact(bench_contact::Args),
+    /// Dynamics against closed-form results; prints a table, fails on any miss.
+    Validate(validate::Args),
+    /// Largest stable step of each method on three scenes; CSV, chart and table in docs/.
+    Stability(stability::Args),
 }
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().task {
         Task::Oracle(args) => oracle::run(args),
         Task::BenchContact(args) => bench_contact::run(args),
+        Task::Validate(args) => validate::run(args),
+        Task::Stability(args) => stability::run(args),
     }
 }

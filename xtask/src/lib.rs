@@ -1,0 +1,7 @@
+//! The tasks of `cargo xtask`, as a library so that the validation cases also run as tests
+//! (`xtask/tests/`). Each task is one module with an `Args` and a `run`.
+
+pub mod bench_contact;
+pub mod oracle;
+pub mod stability;
+pub mod validate;
