@@ -35,6 +35,8 @@ pub struct Body {
     pub kind: BodyKind,
     /// Constant applied force on the centroid (besides gravity), N.
     pub applied_force: Vec2,
+    /// Unbalanced-mass vibrator: adds `mass * a(t)` of this vibration.
+    pub exciter: Option<crate::motion::Vibration>,
 }
 
 impl Body {

@@ -30,7 +30,7 @@ impl Explicit {
     /// must be current for the world's states.
     pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<(), StepError> {
         let t = world.time();
-        world.evaluate(world.states(), h, None, &mut self.evaluation);
+        world.evaluate(world.states(), t, h, None, &mut self.evaluation);
         self.next.clear();
         self.next.extend_from_slice(world.states());
         for (k, &b) in dofs.bodies.iter().enumerate() {

@@ -138,12 +138,7 @@ impl Integrator {
     }
 
     /// One attempt: the world changes only if the step is accepted.
-    fn try_step(
-        &mut self,
-        world: &mut World,
-        h: f64,
-        report: &mut StepReport,
-    ) -> Result<(), StepError> {
+    fn try_step(&mut self, world: &mut World, h: f64, report: &mut StepReport) -> Result<(), StepError> {
         let stale = self
             .dofs
             .as_ref()
@@ -161,10 +156,7 @@ impl Integrator {
             Method::Explicit => {
                 self.explicit.propose(world, dofs, h)?;
                 report.force_evaluations += 1;
-                (
-                    &self.explicit.next,
-                    &self.explicit.evaluation.contact_forces,
-                )
+                (&self.explicit.next, &self.explicit.evaluation.contact_forces)
             }
             Method::Park(_) => {
                 let iterations = self.park.propose(world, dofs, h)?;

@@ -23,6 +23,4 @@ pub use error::StepError;
 pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
 pub use newton::{JacobianMode, NewtonSettings};
-pub use world::{
-    BodyDef, DetectionReport, DetectionSettings, Evaluation, Material, World, WorldError,
-};
+pub use world::{BodyDef, DetectionReport, DetectionSettings, Evaluation, Material, World, WorldError};

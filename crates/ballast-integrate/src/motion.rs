@@ -1,21 +1,24 @@
-//! Prescribed (kinematic) motion: a vibrating box or a driven sleeper follows a given trajectory
-//! and carries no degrees of freedom in the system.
+//! Prescribed (kinematic) motion and harmonic excitation.
+//!
+//! A vibrating box or a driven sleeper follows a given trajectory and carries no degrees of
+//! freedom in the system; a sleeper with an unbalanced-mass vibrator is a dynamic body with the
+//! harmonic force of its [`Vibration`].
 
 use ballast_geom::{Pose, Vec2};
 
-/// A sinusoidal vibration with a start, a linear ramp of the amplitude, and a stop.
-///
-/// Displacement from the base pose: `s(t) = A(t) (a_x sin(w tau + phase), a_y sin(w tau))`,
-/// `tau = t - start`, `w = 2 pi frequency`, with the envelope `A(t)` rising linearly from 0 to 1
-/// over `ramp` after `start` and falling back to 0 over `ramp` before `stop`.
+/// A harmonic vibration with a smooth start and stop:
+/// `u_y(t) = a_y s(t) sin(w tau)`, `u_x(t) = a_x s(t) sin(w tau - lag)`, `tau = t - start`,
+/// `w = 2 pi frequency`. The envelope `s(t)` is 0 before `start` and after `stop`, 1 between
+/// the ramps, and follows half a cosine `(1 - cos(pi u)) / 2` over `ramp` seconds after `start`
+/// and before `stop`, so displacement and velocity are continuous when `ramp > 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Vibration {
     /// Amplitudes along x and y, m (vertical: `(0, A)`, horizontal: `(A, 0)`, combined: both).
     pub amplitude: Vec2,
     /// Frequency, Hz.
     pub frequency: f64,
-    /// Phase of the horizontal component relative to the vertical one, rad.
-    pub phase: f64,
+    /// Lag of the horizontal component behind the vertical one, rad.
+    pub lag: f64,
     /// Start time, s.
     pub start: f64,
     /// Ramp duration at both ends, s (0 for an abrupt start and stop).
@@ -25,72 +28,101 @@ pub struct Vibration {
 }
 
 impl Vibration {
-    /// Envelope value and its rate at time `t`.
-    fn envelope(&self, t: f64) -> (f64, f64) {
-        if t <= self.start || t >= self.stop {
-            return (0.0, 0.0);
+    /// The envelope and its first two time derivatives at `t`.
+    fn envelope(&self, t: f64) -> (f64, f64, f64) {
+        if t < self.start || t > self.stop {
+            return (0.0, 0.0, 0.0);
         }
         if self.ramp <= 0.0 {
-            return (1.0, 0.0);
+            return (1.0, 0.0, 0.0);
         }
-        let up = (t - self.start) / self.ramp;
-        let down = (self.stop - t) / self.ramp;
-        if up < 1.0 && up <= down {
-            (up, 1.0 / self.ramp)
-        } else if down < 1.0 {
-            (down, -1.0 / self.ramp)
+        let rate = std::f64::consts::PI / self.ramp;
+        let (rise, fall) = (t - self.start, self.stop - t);
+        if rise < self.ramp {
+            let a = rate * rise;
+            (
+                0.5 * (1.0 - a.cos()),
+                0.5 * rate * a.sin(),
+                0.5 * rate * rate * a.cos(),
+            )
+        } else if fall < self.ramp {
+            let a = rate * fall;
+            (
+                0.5 * (1.0 - a.cos()),
+                -0.5 * rate * a.sin(),
+                0.5 * rate * rate * a.cos(),
+            )
         } else {
-            (1.0, 0.0)
+            (1.0, 0.0, 0.0)
         }
     }
 
-    /// Displacement and velocity at time `t`.
-    pub fn displacement_and_velocity(&self, t: f64) -> (Vec2, Vec2) {
-        let (env, env_rate) = self.envelope(t);
-        if env == 0.0 && env_rate == 0.0 {
-            return (Vec2::ZERO, Vec2::ZERO);
+    /// Displacement, velocity and acceleration at `t` (m, m/s, m/s^2).
+    pub fn kinematics(&self, t: f64) -> (Vec2, Vec2, Vec2) {
+        let (s, ds, dds) = self.envelope(t);
+        if s == 0.0 && ds == 0.0 && dds == 0.0 {
+            return (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO);
         }
         let w = std::f64::consts::TAU * self.frequency;
         let tau = t - self.start;
-        let shape = Vec2::new(
-            self.amplitude.x * (w * tau + self.phase).sin(),
-            self.amplitude.y * (w * tau).sin(),
-        );
-        let shape_rate = Vec2::new(
-            self.amplitude.x * w * (w * tau + self.phase).cos(),
-            self.amplitude.y * w * (w * tau).cos(),
-        );
-        (env * shape, env_rate * shape + env * shape_rate)
+        // d^k/dt^k of a s(t) sin(w tau - lag), by the product rule.
+        let component = |a: f64, lag: f64| {
+            let (sin, cos) = (w * tau - lag).sin_cos();
+            (
+                a * s * sin,
+                a * (ds * sin + s * w * cos),
+                a * (dds * sin + 2.0 * ds * w * cos - s * w * w * sin),
+            )
+        };
+        let (ux, vx, ax) = component(self.amplitude.x, self.lag);
+        let (uy, vy, ay) = component(self.amplitude.y, 0.0);
+        (Vec2::new(ux, uy), Vec2::new(vx, vy), Vec2::new(ax, ay))
     }
 
-    /// Peak acceleration of the steady vibration, m/s^2 (`A w^2` per axis, the larger).
+    /// Peak acceleration of the steady vibration, m/s^2 (`A w^2`, the larger axis).
     pub fn peak_acceleration(&self) -> f64 {
         let w = std::f64::consts::TAU * self.frequency;
         self.amplitude.max_element() * w * w
     }
 }
 
-/// The trajectory of a driven body: a base pose moving at constant velocity plus an optional
-/// vibration.
+/// The trajectory of a driven body: a base pose moving at constant velocity and angular
+/// velocity plus an optional vibration of the centroid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrescribedMotion {
-    /// Pose at `t = 0`.
+    /// Pose at `t = 0` (set by the world to the body's initial pose).
     pub base: Pose,
     /// Constant drift velocity, m/s.
     pub velocity: Vec2,
+    /// Constant angular velocity, rad/s.
+    pub angular_velocity: f64,
     /// Optional vibration about the drifting pose.
     pub vibration: Option<Vibration>,
 }
 
 impl PrescribedMotion {
+    /// A vibration about the initial pose.
+    pub fn vibrating(vibration: Vibration) -> Self {
+        Self {
+            base: Pose::default(),
+            velocity: Vec2::ZERO,
+            angular_velocity: 0.0,
+            vibration: Some(vibration),
+        }
+    }
+
     /// Pose, velocity and angular velocity at time `t`.
-    pub fn at(&self, t: f64) -> (Pose, Vec2) {
-        let (s, v) = self.vibration.map_or((Vec2::ZERO, Vec2::ZERO), |vib| {
-            vib.displacement_and_velocity(t)
-        });
+    pub fn at(&self, t: f64) -> (Pose, Vec2, f64) {
+        let (s, v, _) = self
+            .vibration
+            .map_or((Vec2::ZERO, Vec2::ZERO, Vec2::ZERO), |vib| vib.kinematics(t));
         (
-            Pose::new(self.base.position + self.velocity * t + s, self.base.angle),
+            Pose::new(
+                self.base.position + self.velocity * t + s,
+                self.base.angle + self.angular_velocity * t,
+            ),
             self.velocity + v,
+            self.angular_velocity,
         )
     }
 }
@@ -101,29 +133,29 @@ mod tests {
     use approx::assert_relative_eq;
 
     #[test]
-    fn velocity_is_the_derivative_of_displacement() {
+    fn velocity_and_acceleration_are_derivatives_of_displacement() {
         let vib = Vibration {
             amplitude: Vec2::new(0.007, 0.007),
             frequency: 45.0,
-            phase: 0.5,
+            lag: 0.5,
             start: 0.1,
             ramp: 0.05,
             stop: 1.0,
         };
         for t in [0.12, 0.2, 0.5, 0.97] {
             let eps = 1e-7;
-            let (sp, _) = vib.displacement_and_velocity(t + eps);
-            let (sm, _) = vib.displacement_and_velocity(t - eps);
-            let (_, v) = vib.displacement_and_velocity(t);
+            let (sp, vp, _) = vib.kinematics(t + eps);
+            let (sm, vm, _) = vib.kinematics(t - eps);
+            let (_, v, a) = vib.kinematics(t);
             let fd = (sp - sm) / (2.0 * eps);
+            let fa = (vp - vm) / (2.0 * eps);
             assert_relative_eq!(fd.x, v.x, epsilon = 1e-5);
             assert_relative_eq!(fd.y, v.y, epsilon = 1e-5);
+            assert_relative_eq!(fa.x, a.x, epsilon = 1e-2, max_relative = 1e-6);
+            assert_relative_eq!(fa.y, a.y, epsilon = 1e-2, max_relative = 1e-6);
         }
-        assert_eq!(
-            vib.displacement_and_velocity(0.05),
-            (Vec2::ZERO, Vec2::ZERO)
-        );
-        assert_eq!(vib.displacement_and_velocity(1.5), (Vec2::ZERO, Vec2::ZERO));
+        assert_eq!(vib.kinematics(0.05).0, Vec2::ZERO);
+        assert_eq!(vib.kinematics(1.5).0, Vec2::ZERO);
         assert_relative_eq!(
             vib.peak_acceleration(),
             0.007 * (std::f64::consts::TAU * 45.0).powi(2)

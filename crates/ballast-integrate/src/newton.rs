@@ -73,11 +73,7 @@ pub(crate) struct NewtonOutcome {
 #[derive(Default)]
 struct SparseCache {
     coupling: Vec<(u32, u32)>,
-    pattern: Option<(
-        SymbolicSparseColMat<usize>,
-        Argsort<usize>,
-        SymbolicLu<usize>,
-    )>,
+    pattern: Option<(SymbolicSparseColMat<usize>, Argsort<usize>, SymbolicLu<usize>)>,
     indices: Vec<Pair<usize, usize>>,
     values: Vec<f64>,
     symbolic_reuses: usize,
@@ -218,7 +214,7 @@ impl NewtonSolver {
                 s.velocity.y = alpha * self.q[i + 1] + form.b_v[i + 1];
                 s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
             }
-            world.evaluate(&self.trial, h, columns, &mut self.evaluation);
+            world.evaluate(&self.trial, t_new, h, columns, &mut self.evaluation);
             // G = M a - F, a = alpha v + b_a.
             residual_norm = 0.0;
             for (k, &b) in dofs.bodies.iter().enumerate() {
@@ -254,10 +250,7 @@ impl NewtonSolver {
             last_increment = 0.0;
             for i in 0..n {
                 self.q[i] += self.increment[i];
-                last_increment = f64::max(
-                    last_increment,
-                    self.increment[i].abs() * dofs.length_scale[i],
-                );
+                last_increment = f64::max(last_increment, self.increment[i].abs() * dofs.length_scale[i]);
             }
             // One more evaluation is needed to know the residual at the new iterate, unless the
             // increment already says it cannot have moved.
@@ -293,12 +286,7 @@ impl NewtonSolver {
                         [0.0, 0.0, a2 * m[2]],
                     ]
                 }));
-                for (e, jac) in world
-                    .elements()
-                    .as_slice()
-                    .iter()
-                    .zip(&self.evaluation.jacobians)
-                {
+                for (e, jac) in world.elements().as_slice().iter().zip(&self.evaluation.jacobians) {
                     for (body, offset) in [(e.key.vertex_body, 0), (e.key.edge_body, 3)] {
                         let slot = dofs.slot[body as usize];
                         if slot == u32::MAX {
@@ -307,8 +295,8 @@ impl NewtonSolver {
                         let block = &mut self.blocks[slot as usize];
                         for r in 0..3 {
                             for c in 0..3 {
-                                block[r][c] -= jac.dq[offset + r][offset + c]
-                                    + alpha * jac.dv[offset + r][offset + c];
+                                block[r][c] -=
+                                    jac.dq[offset + r][offset + c] + alpha * jac.dv[offset + r][offset + c];
                             }
                         }
                     }
@@ -344,8 +332,7 @@ impl NewtonSolver {
                 dofs.slot[e.key.edge_body as usize],
             )
         });
-        let same =
-            cache.pattern.is_some() && cache.coupling.iter().copied().eq(coupling_now.clone());
+        let same = cache.pattern.is_some() && cache.coupling.iter().copied().eq(coupling_now.clone());
         if !same {
             cache.coupling.clear();
             cache.coupling.extend(coupling_now);
@@ -373,8 +360,8 @@ impl NewtonSolver {
             }
             let (sym, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &cache.indices)
                 .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
-            let lu = SymbolicLu::try_new(sym.as_ref())
-                .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+            let lu =
+                SymbolicLu::try_new(sym.as_ref()).map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
             cache.pattern = Some((sym, argsort, lu));
             cache.symbolic_builds += 1;
         } else {
@@ -384,11 +371,9 @@ impl NewtonSolver {
         for k in 0..n / 3 {
             for r in 0..3 {
                 for c in 0..3 {
-                    cache.values.push(if r == c {
-                        a2 * dofs.mass[3 * k + r]
-                    } else {
-                        0.0
-                    });
+                    cache
+                        .values
+                        .push(if r == c { a2 * dofs.mass[3 * k + r] } else { 0.0 });
                 }
             }
         }

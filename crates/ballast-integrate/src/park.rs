@@ -68,12 +68,11 @@ impl Park {
             self.h = h;
             gather(world.states(), dofs, true, &mut self.q_hist[0]);
             gather(world.states(), dofs, false, &mut self.v_hist[0]);
-            world.evaluate(world.states(), h, None, &mut self.solver.evaluation);
+            world.evaluate(world.states(), world.time(), h, None, &mut self.solver.evaluation);
             self.a_now.clear();
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let f = self.solver.evaluation.body_forces[b as usize];
-                self.a_now
-                    .extend((0..3).map(|c| f[c] / dofs.mass[3 * k + c]));
+                self.a_now.extend((0..3).map(|c| f[c] / dofs.mass[3 * k + c]));
             }
         }
         let t_new = world.time() + h;
@@ -104,9 +103,7 @@ impl Park {
             b_v: &self.b_v,
             b_a: &self.b_a,
         };
-        let outcome = self
-            .solver
-            .solve(world, dofs, h, t_new, &form, &self.predictor)?;
+        let outcome = self.solver.solve(world, dofs, h, t_new, &form, &self.predictor)?;
         self.alpha = alpha;
         Ok(outcome.iterations)
     }

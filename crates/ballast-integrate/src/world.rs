@@ -11,11 +11,12 @@
 //!    through [`World::evaluate`], which calls the force law of every element.
 
 use crate::body::{Body, BodyKind};
+use crate::motion::Vibration;
 use ballast_contact::far_level::SweepAndPrune;
 use ballast_contact::{
-    BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian,
-    ContactMaterial, DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw,
-    VertexOwner, contact_force, contact_force_and_jacobian, detect_pair,
+    BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactMaterial,
+    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, VertexOwner, contact_force,
+    contact_force_and_jacobian, detect_pair,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -51,6 +52,10 @@ pub struct BodyDef {
     pub angular_velocity: f64,
     /// Constant applied force, N.
     pub applied_force: Vec2,
+    /// An unbalanced-mass vibrator on a dynamic body: adds the force `m a(t)`, `a(t)` the
+    /// acceleration of this vibration (the force that would shake the body alone in the air
+    /// with the vibration's amplitude).
+    pub exciter: Option<Vibration>,
 }
 
 /// Errors of building a world.
@@ -212,12 +217,12 @@ impl World {
             angular_velocity: def.angular_velocity,
         };
         if let BodyKind::Driven(motion) = &kind {
-            let (pose, velocity) = motion.at(self.time);
+            let (pose, velocity, angular_velocity) = motion.at(self.time);
             state = BodyState {
                 position: pose.position,
                 angle: pose.angle,
                 velocity,
-                angular_velocity: 0.0,
+                angular_velocity,
             };
         } else if matches!(kind, BodyKind::Fixed) {
             state.velocity = Vec2::ZERO;
@@ -233,6 +238,7 @@ impl World {
             inertia,
             kind,
             applied_force: def.applied_force,
+            exciter: def.exciter,
         });
         self.states.push(state);
         self.detected_once = false;
@@ -296,9 +302,7 @@ impl World {
 
     /// World vertices of body `id` now.
     pub fn world_vertices(&self, id: usize, out: &mut Vec<Vec2>) {
-        self.bodies[id]
-            .shape
-            .world_vertices_into(&self.pose(id), out);
+        self.bodies[id].shape.world_vertices_into(&self.pose(id), out);
     }
 
     /// Whether contacts were detected for the current states.
@@ -315,12 +319,12 @@ impl World {
     pub fn apply_prescribed(&self, states: &mut [BodyState], t: f64) {
         for (body, state) in self.bodies.iter().zip(states.iter_mut()) {
             if let BodyKind::Driven(motion) = &body.kind {
-                let (pose, velocity) = motion.at(t);
+                let (pose, velocity, angular_velocity) = motion.at(t);
                 *state = BodyState {
                     position: pose.position,
                     angle: pose.angle,
                     velocity,
-                    angular_velocity: 0.0,
+                    angular_velocity,
                 };
             }
         }
@@ -474,19 +478,19 @@ impl World {
         self.elements.synchronize(&self.detected)
     }
 
-    /// Evaluates all contact forces (and, if `columns` is given, their Jacobians) for `states`,
-    /// with `h` the step over which the friction springs accumulate, and sums the generalised
-    /// forces per body (adding gravity and applied loads to dynamic bodies).
+    /// Evaluates all contact forces (and, if `columns` is given, their Jacobians) for `states`
+    /// at time `t`, with `h` the step over which the friction springs accumulate, and sums the
+    /// generalised forces per body (adding gravity and applied loads to dynamic bodies).
     pub fn evaluate(
         &self,
         states: &[BodyState],
+        t: f64,
         h: f64,
         columns: Option<JacobianColumns>,
         out: &mut Evaluation,
     ) {
         let elements = self.elements.as_slice();
-        out.contact_forces
-            .resize(elements.len(), ContactForce::default());
+        out.contact_forces.resize(elements.len(), ContactForce::default());
         match columns {
             None => {
                 out.jacobians.clear();
@@ -506,8 +510,7 @@ impl World {
                     });
             }
             Some(columns) => {
-                out.jacobians
-                    .resize(elements.len(), ContactJacobian::default());
+                out.jacobians.resize(elements.len(), ContactJacobian::default());
                 out.contact_forces
                     .par_iter_mut()
                     .zip(out.jacobians.par_iter_mut())
@@ -529,7 +532,8 @@ impl World {
         out.body_forces.clear();
         out.body_forces.extend(self.bodies.iter().map(|b| {
             if b.is_dynamic() {
-                let w = b.mass * self.gravity + b.applied_force;
+                let excitation = b.exciter.map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
+                let w = b.mass * self.gravity + b.applied_force + excitation;
                 [w.x, w.y, 0.0]
             } else {
                 [0.0; 3]
@@ -570,8 +574,7 @@ impl World {
             .zip(&self.states)
             .filter(|(b, _)| b.is_dynamic())
             .map(|(b, s)| {
-                0.5 * b.mass * s.velocity.length_squared()
-                    + 0.5 * b.inertia * s.angular_velocity.powi(2)
+                0.5 * b.mass * s.velocity.length_squared() + 0.5 * b.inertia * s.angular_velocity.powi(2)
             })
             .sum()
     }
@@ -594,8 +597,7 @@ impl World {
             .zip(&evaluation.contact_forces)
             .map(|(e, f)| {
                 let d = f.depth.max(0.0);
-                0.5 * e.law.normal_stiffness * d * d
-                    + 0.5 * e.law.tangential_stiffness * f.spring * f.spring
+                0.5 * e.law.normal_stiffness * d * d + 0.5 * e.law.tangential_stiffness * f.spring * f.spring
             })
             .sum()
     }
@@ -608,9 +610,7 @@ impl World {
             .zip(states)
             .zip(&evaluation.body_forces)
             .filter(|((b, _), _)| matches!(b.kind, BodyKind::Driven(_)))
-            .map(|((_, s), f)| {
-                -(f[0] * s.velocity.x + f[1] * s.velocity.y + f[2] * s.angular_velocity)
-            })
+            .map(|((_, s), f)| -(f[0] * s.velocity.x + f[1] * s.velocity.y + f[2] * s.angular_velocity))
             .sum()
     }
 }

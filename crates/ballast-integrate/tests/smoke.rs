@@ -42,6 +42,7 @@ fn block_on_floor(method: Method, k: f64, gravity: f64) -> (World, Integrator, f
             velocity: Vec2::ZERO,
             angular_velocity: 0.0,
             applied_force: Vec2::ZERO,
+            exciter: None,
         })
         .unwrap();
     let (w, hgt) = (0.05, 0.1);
@@ -62,14 +63,11 @@ fn block_on_floor(method: Method, k: f64, gravity: f64) -> (World, Integrator, f
             velocity: Vec2::ZERO,
             angular_velocity: 0.0,
             applied_force: Vec2::ZERO,
+            exciter: None,
         })
         .unwrap();
     let omega = (2.0 * k / mass).sqrt();
-    (
-        world,
-        Integrator::new(method, NewtonSettings::default()),
-        omega,
-    )
+    (world, Integrator::new(method, NewtonSettings::default()), omega)
 }
 
 #[test]
@@ -97,17 +95,10 @@ fn block_oscillates_on_its_two_contacts_at_the_analytic_frequency() {
             max_err = max_err.max((world.states()[1].position.y - exact).abs());
         }
         assert_eq!(world.elements().len(), 2, "{method}");
-        println!(
-            "{method}: max error {:.3e} of amplitude",
-            max_err / amplitude
-        );
+        println!("{method}: max error {:.3e} of amplitude", max_err / amplitude);
         // Symplectic Euler's staggered start costs O(h omega) in amplitude; Park's period
         // elongation (h omega)^2 / 6 per radian gives about 1.3e-3 after three periods.
-        let tolerance = if method == Method::Explicit {
-            2e-2
-        } else {
-            3e-3
-        };
+        let tolerance = if method == Method::Explicit { 2e-2 } else { 3e-3 };
         assert!(
             max_err < tolerance * amplitude,
             "{method}: max error {max_err} m (mass {mass})"
