@@ -3,5 +3,6 @@
 
 pub mod bench_contact;
 pub mod oracle;
+pub mod scenes;
 pub mod stability;
 pub mod validate;

@@ -1,10 +1,1003 @@
-//! (being written)
+//! `cargo xtask validate`: the dynamics of ballast against closed-form results.
+//!
+//! Seven cases (docs/validation.md gives the closed forms and the figures):
+//!
+//! 1. [`oscillator`]: a tall block on two frictionless, undamped contacts oscillates vertically
+//!    at `omega = sqrt(2 k_n / m)`; Park's global error converges with order 2, and for
+//!    `h omega` up to 1000 the solution stays bounded and decays (Newton converging).
+//! 2. [`explicit_limit`]: the largest stable `h omega` of the explicit method on the same
+//!    oscillator is 2 (undamped) and `2 (sqrt(1 + zeta^2) - zeta)` with the dashpot.
+//! 3. [`restitution`]: a square dropped corner first (one contact, no lever arm) rebounds with
+//!    the no-tension restitution of Schwager & Poschel and stays in contact for their duration.
+//! 4. [`incline`]: a block slides down an incline at `g (sin beta - mu cos beta)` when
+//!    `tan beta > mu` and sticks, within the spring displacement `m g sin beta / sum k_t`,
+//!    otherwise.
+//! 5. [`resting`]: a block at rest on a floor sinks by `m g / (n k_n)` and does not drift.
+//! 6. [`energy_box`]: elastic, frictionless, undamped stones in a closed box conserve the total
+//!    energy over at least 1000 contacts.
+//! 7. [`stack_newton`]: the three Jacobian modes of Newton give the same motion of a stack of
+//!    10 blocks, with different iteration counts.
+//!
+//! Each case returns [`Check`]s, each a reference, a measured value and a [`Tolerance`]; the
+//! verdict is computed from the numbers. `--quick` shortens durations and sweeps but runs every
+//! case (CI and `xtask/tests/validate.rs`).
 
-/// Options.
-#[derive(clap::Args)]
-pub struct Args {}
+use std::f64::consts::TAU;
+use std::fmt::Write as _;
+use std::time::Instant;
 
-/// Runs the task.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("not written yet")
+use anyhow::bail;
+use ballast_contact::NormalDamping;
+use ballast_contact::material::{
+    contact_duration_no_tension, damping_ratio_for_restitution, restitution_no_tension,
+};
+use ballast_geom::Vec2;
+use ballast_integrate::{
+    Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, StepReport, World,
+};
+
+use crate::scenes::{self, ContactParams, G};
+
+/// Options of `cargo xtask validate`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// Shorter durations and sweeps (every case still runs); for CI, well under a minute.
+    #[arg(long)]
+    pub quick: bool,
+    /// Run only the cases whose name contains this text.
+    #[arg(long)]
+    pub only: Option<String>,
+}
+
+/// How long the cases run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Short durations and sweeps.
+    Quick,
+    /// The full suite.
+    Full,
+}
+
+impl Mode {
+    fn pick<T>(self, quick: T, full: T) -> T {
+        match self {
+            Mode::Quick => quick,
+            Mode::Full => full,
+        }
+    }
+}
+
+/// How a measured value is judged against its reference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// `|measured - reference| <= tol`.
+    Absolute(f64),
+    /// `|measured - reference| <= tol |reference|`.
+    Relative(f64),
+    /// `measured <= bound` (the reference is shown for context).
+    AtMost(f64),
+    /// `measured >= bound`.
+    AtLeast(f64),
+}
+
+impl std::fmt::Display for Tolerance {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Tolerance::Absolute(t) => write!(f, "± {}", short(*t)),
+            Tolerance::Relative(t) => write!(f, "± {} %", short(100.0 * t)),
+            Tolerance::AtMost(b) => write!(f, "≤ {}", short(*b)),
+            Tolerance::AtLeast(b) => write!(f, "≥ {}", short(*b)),
+        }
+    }
+}
+
+/// One judged figure of a case.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    /// What is measured, with the method and parameters.
+    pub case: String,
+    /// The closed-form (or required) value.
+    pub reference: f64,
+    /// The simulated value (NaN when the run failed).
+    pub measured: f64,
+    /// How they are compared.
+    pub tolerance: Tolerance,
+}
+
+impl Check {
+    fn new(case: impl Into<String>, reference: f64, measured: f64, tolerance: Tolerance) -> Self {
+        Self {
+            case: case.into(),
+            reference,
+            measured,
+            tolerance,
+        }
+    }
+
+    /// Whether the measured value is within the tolerance (never for a NaN).
+    pub fn passes(&self) -> bool {
+        let (m, r) = (self.measured, self.reference);
+        if !m.is_finite() {
+            return false;
+        }
+        match self.tolerance {
+            Tolerance::Absolute(t) => (m - r).abs() <= t,
+            Tolerance::Relative(t) => (m - r).abs() <= t * r.abs(),
+            Tolerance::AtMost(b) => m <= b,
+            Tolerance::AtLeast(b) => m >= b,
+        }
+    }
+}
+
+/// The checks of one case and lines of information (iteration counts, step sizes).
+#[derive(Debug, Clone, Default)]
+pub struct CaseReport {
+    /// Judged figures.
+    pub checks: Vec<Check>,
+    /// Unjudged information.
+    pub notes: Vec<String>,
+}
+
+impl CaseReport {
+    fn check(&mut self, case: impl Into<String>, reference: f64, measured: f64, tol: Tolerance) {
+        self.checks.push(Check::new(case, reference, measured, tol));
+    }
+
+    /// A run that ended in a step error: a failing check that names it.
+    fn failed(&mut self, case: impl Into<String>, error: &StepError) {
+        let case = case.into();
+        self.notes.push(format!("{case}: {error}"));
+        self.checks
+            .push(Check::new(case, 0.0, f64::NAN, Tolerance::Absolute(0.0)));
+    }
+
+    /// Whether every check passes (and there is at least one).
+    pub fn passes(&self) -> bool {
+        !self.checks.is_empty() && self.checks.iter().all(Check::passes)
+    }
+}
+
+/// A validation case.
+#[derive(Debug, Clone, Copy)]
+pub struct Case {
+    /// Short name (for `--only`).
+    pub name: &'static str,
+    /// Runs it.
+    pub run: fn(Mode) -> anyhow::Result<CaseReport>,
+}
+
+/// All cases, in the order of the table.
+pub const CASES: [Case; 7] = [
+    Case {
+        name: "oscillator",
+        run: oscillator,
+    },
+    Case {
+        name: "explicit-limit",
+        run: explicit_limit,
+    },
+    Case {
+        name: "restitution",
+        run: restitution,
+    },
+    Case {
+        name: "incline",
+        run: incline,
+    },
+    Case {
+        name: "resting",
+        run: resting,
+    },
+    Case {
+        name: "energy-box",
+        run: energy_box,
+    },
+    Case {
+        name: "stack-newton",
+        run: stack_newton,
+    },
+];
+
+/// Runs `cargo xtask validate`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mode = if args.quick { Mode::Quick } else { Mode::Full };
+    let started = Instant::now();
+    let mut all = Vec::new();
+    let mut notes = Vec::new();
+    for case in CASES {
+        if let Some(only) = &args.only
+            && !case.name.contains(only.as_str())
+        {
+            continue;
+        }
+        let t = Instant::now();
+        let report = (case.run)(mode)?;
+        eprintln!(
+            "{:<15} {} checks in {:.1} s",
+            case.name,
+            report.checks.len(),
+            t.elapsed().as_secs_f64()
+        );
+        notes.extend(report.notes.iter().map(|n| format!("{}: {n}", case.name)));
+        all.extend(report.checks);
+    }
+    print!("{}", table(&all));
+    if !notes.is_empty() {
+        println!();
+        for note in &notes {
+            println!("- {note}");
+        }
+    }
+    let failed = all.iter().filter(|c| !c.passes()).count();
+    println!(
+        "\n{} checks, {} failed ({} mode, {:.1} s)",
+        all.len(),
+        failed,
+        if args.quick { "quick" } else { "full" },
+        started.elapsed().as_secs_f64()
+    );
+    if failed > 0 || all.is_empty() {
+        bail!("{failed} validation check(s) failed");
+    }
+    Ok(())
+}
+
+/// The checks as a Markdown table.
+pub fn table(checks: &[Check]) -> String {
+    let mut out = String::from("| case | reference | measured | tolerance | pass |\n|---|---|---|---|---|\n");
+    for c in checks {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} |",
+            c.case,
+            short(c.reference),
+            short(c.measured),
+            c.tolerance,
+            if c.passes() { "yes" } else { "**NO**" }
+        );
+    }
+    out
+}
+
+/// A number in 5 significant digits, switching to exponent form when very small or large.
+fn short(x: f64) -> String {
+    if x == 0.0 {
+        "0".into()
+    } else if !x.is_finite() {
+        format!("{x}")
+    } else if x.abs() < 1e-3 || x.abs() >= 1e5 {
+        format!("{x:.3e}")
+    } else {
+        let digits = (4 - x.abs().log10().floor() as i32).max(0) as usize;
+        format!("{x:.digits$}")
+    }
+}
+
+const PARK_BLOCK: Method = Method::Park(JacobianMode::Block);
+const PARK_FULL: Method = Method::Park(JacobianMode::Full);
+const PARK_NONE: Method = Method::Park(JacobianMode::None);
+
+fn integrator(method: Method) -> Integrator {
+    Integrator::new(method, NewtonSettings::default())
+}
+
+/// Advances `steps` steps of `h`, calling `observe(world, step_number, report)` after each.
+fn advance(
+    world: &mut World,
+    integrator: &mut Integrator,
+    h: f64,
+    steps: usize,
+    mut observe: impl FnMut(&World, usize, &StepReport),
+) -> Result<(), StepError> {
+    for n in 1..=steps {
+        let report = integrator.step(world, h)?;
+        observe(world, n, &report);
+    }
+    Ok(())
+}
+
+/// Slope of the least-squares line through `(ln x, ln y)`.
+fn log_log_slope(points: &[(f64, f64)]) -> f64 {
+    let n = points.len() as f64;
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+    for &(x, y) in points {
+        let (lx, ly) = (x.ln(), y.ln());
+        sx += lx;
+        sy += ly;
+        sxx += lx * lx;
+        sxy += lx * ly;
+    }
+    (n * sxy - sx * sy) / (n * sxx - sx * sx)
+}
+
+/// Slope of the least-squares line through `points`.
+fn linear_slope(points: &[(f64, f64)]) -> f64 {
+    let n = points.len() as f64;
+    let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+    for &(x, y) in points {
+        sx += x;
+        sy += y;
+        sxx += x * x;
+        sxy += x * y;
+    }
+    (n * sxy - sx * sy) / (n * sxx - sx * sx)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1. Free linear oscillator
+// ---------------------------------------------------------------------------------------------
+
+/// Contacts of the oscillator: `k_n = 1e6 N/m`, undamped, frictionless, `d = 1 cm`.
+fn oscillator_contact() -> ContactParams {
+    ContactParams::elastic(1e6, 0.01)
+}
+
+/// The 5 cm x 10 cm block of the oscillator (height > sqrt(2) width, so the rocking mode,
+/// `omega_r^2 ~ 6 k_n w^2 / (m (w^2 + H^2))`, is softer than the vertical one), starting at rest
+/// `amplitude_factor` static penetrations deeper than equilibrium.
+fn oscillator_block(amplitude_factor: f64) -> anyhow::Result<scenes::BlockOnFloor> {
+    let contact = oscillator_contact();
+    let probe = scenes::block_on_floor(&contact, Vec2::new(0.0, -G), 0.05, 0.1, 0.0)?;
+    let depth = probe.static_depth * (1.0 + amplitude_factor);
+    scenes::block_on_floor(&contact, Vec2::new(0.0, -G), 0.05, 0.1, depth)
+}
+
+/// Case 1: Park's order of convergence and its behaviour at large `h omega`.
+///
+/// The block starts at rest half a static penetration below equilibrium, so
+/// `y(t) = y_eq - A cos(omega t)` exactly, `A = m g / (4 k_n)`, and it never lifts off. The
+/// global error is the largest `|y_n - y(t_n)|` over two periods; its log-log slope against `h`
+/// must be 2 ± 0.1. For `h omega` from 1 to 1000 (100 steps each) the step must converge, the
+/// deviation from equilibrium must never exceed `A` and must decay.
+pub fn oscillator(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let h_omegas: &[f64] = mode.pick(&[0.2, 0.1, 0.05], &[0.4, 0.2, 0.1, 0.05, 0.025]);
+    for method in [PARK_BLOCK, PARK_FULL] {
+        let mut errors = Vec::new();
+        for &h_omega in h_omegas {
+            let mut scene = oscillator_block(0.5)?;
+            let amplitude = 0.5 * scene.static_depth;
+            let omega = scene.omega;
+            let h = h_omega / omega;
+            let steps = (2.0 * TAU / h_omega).round() as usize;
+            let mut integrator = integrator(method);
+            let (block, y_eq) = (scene.block as usize, scene.equilibrium_y);
+            let mut max_error: f64 = 0.0;
+            let result = advance(&mut scene.world, &mut integrator, h, steps, |w, n, _| {
+                let exact = y_eq - amplitude * (omega * n as f64 * h).cos();
+                max_error = max_error.max((w.states()[block].position.y - exact).abs());
+            });
+            if let Err(e) = result {
+                report.failed(format!("oscillator {method} h omega = {h_omega}"), &e);
+                continue;
+            }
+            report.notes.push(format!(
+                "{method}: h omega = {h_omega}: global error {:.3e} of the amplitude",
+                max_error / amplitude
+            ));
+            errors.push((h, max_error));
+        }
+        if errors.len() == h_omegas.len() {
+            report.check(
+                format!(
+                    "oscillator {method}: order of the global error, h omega {}..{}",
+                    h_omegas[h_omegas.len() - 1],
+                    h_omegas[0]
+                ),
+                2.0,
+                log_log_slope(&errors),
+                Tolerance::Absolute(0.1),
+            );
+        }
+    }
+    let large: &[f64] = mode.pick(&[10.0, 1000.0], &[1.0, 10.0, 100.0, 1000.0]);
+    for method in [PARK_BLOCK, PARK_FULL] {
+        for &h_omega in large {
+            let mut scene = oscillator_block(0.5)?;
+            let amplitude = 0.5 * scene.static_depth;
+            let h = h_omega / scene.omega;
+            let steps = 100;
+            let mut integrator = integrator(method);
+            let (block, y_eq) = (scene.block as usize, scene.equilibrium_y);
+            let mut deviations = Vec::with_capacity(steps);
+            let mut iterations = 0;
+            let result = advance(&mut scene.world, &mut integrator, h, steps, |w, _, r| {
+                let s = w.states()[block];
+                deviations.push((s.position.y - y_eq).abs().max(s.position.x.abs()));
+                iterations = iterations.max(r.newton_iterations);
+            });
+            let name = format!("oscillator {method} h omega = {h_omega}");
+            if let Err(e) = result {
+                report.failed(name, &e);
+                continue;
+            }
+            let peak = deviations.iter().copied().fold(0.0, f64::max);
+            let tail = deviations[3 * steps / 4..]
+                .iter()
+                .copied()
+                .fold(0.0, f64::max);
+            report.check(
+                format!("{name}: peak deviation / A"),
+                1.0,
+                peak / amplitude,
+                Tolerance::AtMost(1.0 + 1e-9),
+            );
+            report.check(
+                format!("{name}: deviation / A over the last 25 steps"),
+                0.0,
+                tail / amplitude,
+                Tolerance::AtMost(0.5),
+            );
+            report.notes.push(format!(
+                "{name}: at most {iterations} Newton iterations per step, final deviation {:.2e} A",
+                deviations[steps - 1] / amplitude
+            ));
+        }
+    }
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 2. Explicit stability limit
+// ---------------------------------------------------------------------------------------------
+
+/// Whether the explicit method stays bounded on the oscillator at `h omega` with the vertical
+/// mode's damping ratio `zeta` (each of the two dashpots `c = zeta sqrt(2 k_n m)`): the block
+/// starts 1e-3 static penetrations off equilibrium and must stay within 100 times that (far from
+/// lifting off) over 3000 steps.
+fn explicit_bounded(h_omega: f64, zeta: f64) -> anyhow::Result<bool> {
+    let amplitude_factor = 1e-3;
+    let probe = oscillator_block(amplitude_factor)?;
+    let mut contact = oscillator_contact();
+    contact.normal_damping = NormalDamping::Coefficient(
+        zeta * (2.0 * contact.normal_stiffness * probe.mass).sqrt(),
+    );
+    let depth = probe.static_depth * (1.0 + amplitude_factor);
+    let mut scene = scenes::block_on_floor(&contact, Vec2::new(0.0, -G), 0.05, 0.1, depth)?;
+    let bound = 100.0 * amplitude_factor * scene.static_depth;
+    let h = h_omega / scene.omega;
+    let mut integrator = integrator(Method::Explicit);
+    let (block, y_eq) = (scene.block as usize, scene.equilibrium_y);
+    for _ in 0..3000 {
+        if integrator.step(&mut scene.world, h).is_err() {
+            return Ok(false);
+        }
+        if (scene.world.states()[block].position.y - y_eq).abs() > bound {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// Case 2: bisection on `h omega` for the explicit method's stability limit, undamped (2) and
+/// with the dashpot on the lagged velocity (`2 (sqrt(1 + zeta^2) - zeta)`).
+pub fn explicit_limit(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let zetas: &[f64] = mode.pick(&[0.0, 0.2], &[0.0, 0.1, 0.2, 0.5]);
+    for &zeta in zetas {
+        let (mut lo, mut hi) = (0.5, 3.0);
+        if !explicit_bounded(lo, zeta)? || explicit_bounded(hi, zeta)? {
+            bail!("explicit limit: the bracket [{lo}, {hi}] does not bracket the limit");
+        }
+        while hi - lo > 1e-4 {
+            let mid = 0.5 * (lo + hi);
+            if explicit_bounded(mid, zeta)? {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let closed_form = 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta);
+        report.check(
+            format!("explicit stability limit h omega, zeta = {zeta}"),
+            closed_form,
+            0.5 * (lo + hi),
+            Tolerance::Relative(0.02),
+        );
+    }
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 3. Restitution and contact duration
+// ---------------------------------------------------------------------------------------------
+
+/// What one corner-first impact gave.
+#[derive(Debug, Clone, Copy)]
+struct Impact {
+    restitution: f64,
+    /// Contact duration times `omega0`.
+    duration: f64,
+    /// Most contact elements seen at once.
+    elements: usize,
+}
+
+/// Drops the 5 cm square corner first at 0.5 m/s with `damping`, `steps_per_contact` steps over
+/// the expected contact duration `tau(zeta) / omega0`, and measures the rebound.
+///
+/// Start and end of the contact are interpolated linearly between steps: the start where the
+/// corner's depth crosses zero, the end where the unclipped force `k_n delta + c_n delta'`
+/// does (the no-tension criterion), both computed from the states.
+fn impact(
+    method: Method,
+    damping: NormalDamping,
+    zeta: f64,
+    steps_per_contact: f64,
+) -> anyhow::Result<Result<Impact, StepError>> {
+    let speed = 0.5;
+    let mut contact = oscillator_contact();
+    contact.normal_damping = damping;
+    let probe = scenes::corner_drop(&contact, 0.05, 0.0, speed)?;
+    let h = contact_duration_no_tension(zeta) / probe.omega0 / steps_per_contact;
+    // The gap puts the first touch 2.3 steps in, mid-step.
+    let mut scene = scenes::corner_drop(&contact, 0.05, 2.3 * speed * h, speed)?;
+    let (k, c) = match damping {
+        NormalDamping::Coefficient(c) => (contact.normal_stiffness, c),
+        NormalDamping::Restitution(_) => (
+            contact.normal_stiffness,
+            2.0 * zeta * (contact.normal_stiffness * scene.mass).sqrt(),
+        ),
+    };
+    let (stone, r) = (scene.stone as usize, scene.half_diagonal);
+    let mut integrator = integrator(method);
+    let mut previous = (0.0, -(scene.world.states()[stone].position.y - r), 0.0);
+    let (mut start, mut end) = (None, None);
+    let (mut elements, mut separated) = (0, 0);
+    let max_steps = (4.0 * steps_per_contact) as usize + 100;
+    for n in 1..=max_steps {
+        if let Err(e) = integrator.step(&mut scene.world, h) {
+            return Ok(Err(e));
+        }
+        elements = elements.max(scene.world.elements().len());
+        let s = scene.world.states()[stone];
+        let t = n as f64 * h;
+        let depth = r - s.position.y;
+        let force = k * depth + c * (-s.velocity.y);
+        if start.is_none() && previous.1 <= 0.0 && depth > 0.0 {
+            start = Some(previous.0 + h * (-previous.1) / (depth - previous.1));
+        }
+        if start.is_some() && end.is_none() && previous.2 > 0.0 && force <= 0.0 {
+            end = Some(previous.0 + h * previous.2 / (previous.2 - force));
+        }
+        previous = (t, depth, if depth > 0.0 { force } else { 0.0 });
+        if end.is_some() && depth < 0.0 && scene.world.elements().is_empty() {
+            separated += 1;
+            // Park's velocity is a difference formula over the last steps: let it settle to
+            // the free-flight value (its transient decays like 0.32^n) before reading it.
+            if separated == 40 {
+                break;
+            }
+        }
+    }
+    let (Some(start), Some(end)) = (start, end) else {
+        bail!("impact {method}: the contact did not start and end");
+    };
+    let v = scene.world.states()[stone].velocity.y;
+    Ok(Ok(Impact {
+        restitution: v / speed,
+        duration: (end - start) * scene.omega0,
+        elements,
+    }))
+}
+
+/// Case 3: coefficient of restitution and contact duration of a single-vertex impact against
+/// the no-tension closed form (Schwager & Poschel 2007), dashpots given by damping ratio and by
+/// target restitution.
+pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let zetas: &[f64] = mode.pick(&[0.05, 0.3], &[0.05, 0.1, 0.2, 0.3, 0.5]);
+    let targets: &[f64] = mode.pick(&[0.5], &[0.9, 0.7, 0.5, 0.3]);
+    let steps_per_contact = std::env::var("SPC").ok().and_then(|v| v.parse().ok()).unwrap_or(50.0);
+    let mass = scenes::mass_of(&scenes::corner_drop(&oscillator_contact(), 0.05, 0.0, 0.0)?
+        .world
+        .bodies()[1]
+        .shape);
+    let k = oscillator_contact().normal_stiffness;
+    let mut runs: Vec<(String, NormalDamping, f64, Option<f64>)> = Vec::new();
+    for &zeta in zetas {
+        runs.push((
+            format!("zeta = {zeta}"),
+            NormalDamping::Coefficient(2.0 * zeta * (k * mass).sqrt()),
+            zeta,
+            None,
+        ));
+    }
+    for &e in targets {
+        let zeta = damping_ratio_for_restitution(e)?;
+        runs.push((
+            format!("Restitution({e})"),
+            NormalDamping::Restitution(e),
+            zeta,
+            Some(e),
+        ));
+    }
+    for method in [Method::Explicit, PARK_BLOCK] {
+        for (label, damping, zeta, target) in &runs {
+            let name = format!("impact {method} {label}");
+            let outcome = match impact(method, *damping, *zeta, steps_per_contact)? {
+                Ok(o) => o,
+                Err(e) => {
+                    report.failed(name, &e);
+                    continue;
+                }
+            };
+            let e_ref = target.unwrap_or_else(|| restitution_no_tension(*zeta));
+            report.check(
+                format!("{name}: restitution"),
+                e_ref,
+                outcome.restitution,
+                Tolerance::Absolute(0.01),
+            );
+            report.check(
+                format!("{name}: contact duration omega0 t_c"),
+                contact_duration_no_tension(*zeta),
+                outcome.duration,
+                Tolerance::Relative(0.02),
+            );
+            report.check(
+                format!("{name}: contact elements at once"),
+                1.0,
+                outcome.elements as f64,
+                Tolerance::AtMost(1.0),
+            );
+        }
+    }
+    report.notes.push(format!(
+        "{steps_per_contact} steps per contact duration, 5 cm square ({mass:.2} kg), k_n = {k:.0e} N/m, 0.5 m/s"
+    ));
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 4. Incline
+// ---------------------------------------------------------------------------------------------
+
+/// Contacts of the incline and resting cases: `k_n = 1e6`, `k_t = 5e5 N/m`, restitution 0.5,
+/// friction `mu`, tangential dashpot critical for the pair (`c_t = sqrt(2 k_t m)` per contact).
+fn frictional_contact(mu: f64, mass: f64) -> ContactParams {
+    let k_t = 5e5;
+    ContactParams {
+        normal_stiffness: 1e6,
+        normal_damping: NormalDamping::Restitution(0.5),
+        friction: mu,
+        tangential_stiffness: k_t,
+        tangential_damping: (2.0 * k_t * mass).sqrt(),
+        sensitivity_depth: 0.01,
+        margin_fraction: 0.0,
+    }
+}
+
+/// A 10 cm x 5 cm block (wide, so it does not tip) on a floor under gravity tilted by `beta`:
+/// `g = G (sin beta, -cos beta)`, so "down the slope" is +x. Starts at rest at the static
+/// normal penetration.
+fn block_on_incline(beta: f64, mu: f64) -> anyhow::Result<(scenes::BlockOnFloor, ContactParams)> {
+    let (w, hgt) = (0.1, 0.05);
+    let mass = scenes::DENSITY * scenes::THICKNESS * w * hgt;
+    let contact = frictional_contact(mu, mass);
+    let gravity = G * Vec2::new(beta.sin(), -beta.cos());
+    let depth = mass * G * beta.cos() / (2.0 * contact.normal_stiffness);
+    Ok((
+        scenes::block_on_floor(&contact, gravity, w, hgt, depth)?,
+        contact,
+    ))
+}
+
+/// Case 4: sliding acceleration and sticking displacement on an incline.
+///
+/// Sliding (`tan beta > mu`): the acceleration is the slope of the least-squares line through
+/// `v_x(t)` over the last three quarters of the run. Sticking: the displacement is the mean
+/// along-slope displacement of the two bottom corners (the vertices whose springs hold the
+/// block; the centroid also moves by the small rocking `theta H / 2`), which must stay below
+/// `m g sin beta / (2 k_t)`, settle to it, and not creep.
+pub fn incline(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let h: f64 = 2e-4;
+    let slide_time = mode.pick(1.0, 2.0);
+    let stick_time = mode.pick(2.0, 10.0);
+    let methods = [PARK_BLOCK, Method::Explicit];
+    for method in methods {
+        for (beta_deg, mu) in [(30.0_f64, 0.5), (20.0, 0.3)] {
+            let beta = beta_deg.to_radians();
+            let (mut scene, _) = block_on_incline(beta, mu)?;
+            let block = scene.block as usize;
+            let steps = (slide_time / h).round() as usize;
+            let mut samples = Vec::new();
+            let mut integrator = integrator(method);
+            let result = advance(&mut scene.world, &mut integrator, h, steps, |w, n, _| {
+                if n > steps / 4 {
+                    samples.push((n as f64 * h, w.states()[block].velocity.x));
+                }
+            });
+            let name = format!("incline {method} beta {beta_deg} deg, mu {mu}");
+            if let Err(e) = result {
+                report.failed(name, &e);
+                continue;
+            }
+            report.check(
+                format!("{name}: sliding acceleration (m/s^2)"),
+                G * (beta.sin() - mu * beta.cos()),
+                linear_slope(&samples),
+                Tolerance::Relative(0.01),
+            );
+        }
+        let (beta_deg, mu) = (20.0_f64, 0.5);
+        let beta = beta_deg.to_radians();
+        let (mut scene, contact) = block_on_incline(beta, mu)?;
+        let block = scene.block as usize;
+        let limit = scene.mass * G * beta.sin() / (2.0 * contact.tangential_stiffness);
+        let mut corners = Vec::new();
+        scene.world.world_vertices(block, &mut corners);
+        let start: f64 = bottom_corner_mean_x(&corners);
+        let steps = (stick_time / h).round() as usize;
+        let (mut peak, mut at_half, mut last) = (f64::NEG_INFINITY, 0.0, 0.0);
+        let mut integrator = integrator(method);
+        let result = advance(&mut scene.world, &mut integrator, h, steps, |w, n, _| {
+            w.world_vertices(block, &mut corners);
+            let d = bottom_corner_mean_x(&corners) - start;
+            peak = peak.max(d);
+            if n == steps / 2 {
+                at_half = d;
+            }
+            last = d;
+        });
+        let name = format!("incline {method} beta {beta_deg} deg, mu {mu}, {stick_time} s");
+        if let Err(e) = result {
+            report.failed(name, &e);
+            continue;
+        }
+        report.check(
+            format!("{name}: peak displacement / (m g sin beta / sum k_t)"),
+            1.0,
+            peak / limit,
+            Tolerance::AtMost(1.0),
+        );
+        report.check(
+            format!("{name}: final displacement / (m g sin beta / sum k_t)"),
+            1.0,
+            last / limit,
+            Tolerance::Relative(0.01),
+        );
+        report.check(
+            format!("{name}: creep over the second half / limit"),
+            0.0,
+            (last - at_half).abs() / limit,
+            Tolerance::AtMost(1e-3),
+        );
+    }
+    Ok(report)
+}
+
+/// Mean x of the two lowest corners.
+fn bottom_corner_mean_x(corners: &[Vec2]) -> f64 {
+    let mut sorted: Vec<Vec2> = corners.to_vec();
+    sorted.sort_by(|a, b| a.y.total_cmp(&b.y));
+    0.5 * (sorted[0].x + sorted[1].x)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 5. Resting block
+// ---------------------------------------------------------------------------------------------
+
+/// Case 5: a 10 cm x 5 cm block dropped onto a floor from half its static penetration settles at
+/// `m g / (2 k_n)` per corner and stays there.
+pub fn resting(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let duration = mode.pick(2.0, 10.0);
+    let h: f64 = 2e-4;
+    for method in [PARK_BLOCK, Method::Explicit] {
+        let (w, hgt) = (0.1, 0.05);
+        let mass = scenes::DENSITY * scenes::THICKNESS * w * hgt;
+        let contact = frictional_contact(0.5, mass);
+        let probe = scenes::block_on_floor(&contact, Vec2::new(0.0, -G), w, hgt, 0.0)?;
+        let mut scene = scenes::block_on_floor(
+            &contact,
+            Vec2::new(0.0, -G),
+            w,
+            hgt,
+            0.5 * probe.static_depth,
+        )?;
+        let static_depth = scene.static_depth;
+        let block = scene.block;
+        let steps = (duration / h).round() as usize;
+        let window = (0.5 / h).round() as usize;
+        let mut buffer = Vec::new();
+        let (mut mid_sum, mut end_sum, mut worst) = (0.0, 0.0, 0.0_f64);
+        let mut x_drift = 0.0_f64;
+        let mut integrator = integrator(method);
+        let result = advance(&mut scene.world, &mut integrator, h, steps, |w, n, _| {
+            let depths = scenes::corner_depths(w, block, &mut buffer);
+            let mean = if depths.is_empty() {
+                0.0
+            } else {
+                depths.iter().sum::<f64>() / depths.len() as f64
+            };
+            if n > steps / 2 {
+                worst = worst.max((mean - static_depth).abs());
+            }
+            if n > steps / 2 - window && n <= steps / 2 {
+                mid_sum += mean;
+            }
+            if n > steps - window {
+                end_sum += mean;
+            }
+            x_drift = x_drift.max(w.states()[block as usize].position.x.abs());
+        });
+        let name = format!("resting {method}, {duration} s");
+        if let Err(e) = result {
+            report.failed(name, &e);
+            continue;
+        }
+        let (mid, end) = (mid_sum / window as f64, end_sum / window as f64);
+        report.check(
+            format!("{name}: penetration (m), mean of the last 0.5 s"),
+            static_depth,
+            end,
+            Tolerance::Relative(0.01),
+        );
+        report.check(
+            format!("{name}: drift of the mean penetration over the second half / static"),
+            0.0,
+            (end - mid).abs() / static_depth,
+            Tolerance::AtMost(1e-3),
+        );
+        report.check(
+            format!("{name}: largest deviation over the second half / static"),
+            0.0,
+            worst / static_depth,
+            Tolerance::AtMost(0.01),
+        );
+        report.check(
+            format!("{name}: largest horizontal drift / static"),
+            0.0,
+            x_drift / static_depth,
+            Tolerance::AtMost(1e-3),
+        );
+    }
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 6. Energy in a closed box
+// ---------------------------------------------------------------------------------------------
+
+/// Case 6: elastic, frictionless, undamped stones in a closed box under gravity: the total
+/// energy (kinetic + potential above the floor + elastic in the contact springs) stays within
+/// 0.5 % of its initial value while at least 1000 contact elements are created.
+pub fn energy_box(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let contacts_wanted = mode.pick(1000, 3000);
+    let contact = ContactParams::elastic(1e6, 0.005);
+    for method in [Method::Explicit, PARK_BLOCK] {
+        let mut scene =
+            scenes::stones_in_box(&contact, Vec2::new(0.0, -G), 40, 0.4, 0.1, 2.0, 7)?;
+        let omega = (contact.normal_stiffness / scene.smallest_effective_mass).sqrt();
+        let h = 0.02 / omega;
+        let mut buffer = Evaluation::default();
+        let e0 = scenes::mechanical_energy(&scene.world, h, &mut buffer);
+        let mut integrator = integrator(method);
+        let (mut created, mut worst, mut steps) = (0usize, 0.0_f64, 0usize);
+        let max_steps = 2_000_000;
+        let mut failure = None;
+        while created < contacts_wanted && steps < max_steps {
+            match integrator.step(&mut scene.world, h) {
+                Ok(r) => created += r.changes.created,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+            steps += 1;
+            if steps % 10 == 0 {
+                let e = scenes::mechanical_energy(&scene.world, h, &mut buffer);
+                worst = worst.max((e - e0).abs() / e0);
+            }
+        }
+        let name = format!("energy box {method}, h omega = 0.02");
+        if let Some(e) = failure {
+            report.failed(name, &e);
+            continue;
+        }
+        report.check(
+            format!("{name}: contacts created"),
+            contacts_wanted as f64,
+            created as f64,
+            Tolerance::AtLeast(contacts_wanted as f64),
+        );
+        report.check(
+            format!("{name}: largest |E - E0| / E0"),
+            0.0,
+            worst,
+            Tolerance::AtMost(0.005),
+        );
+        report.notes.push(format!(
+            "{name}: 40 stones, {steps} steps of {h:.3e} s ({:.3} s), E0 = {e0:.3} J",
+            steps as f64 * h
+        ));
+    }
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 7. Newton modes on a stack
+// ---------------------------------------------------------------------------------------------
+
+/// Case 7: a stack of 10 blocks (friction 0.5, restitution 0.5) released half a static
+/// penetration high with the top block sliding sideways at 5 cm/s, integrated with the three
+/// Jacobian modes: the positions must agree (Newton converges to the same answer whatever the
+/// matrix), the iteration counts differ.
+pub fn stack_newton(mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let duration = mode.pick(0.1, 0.5);
+    let contact = ContactParams {
+        normal_stiffness: 1e6,
+        normal_damping: NormalDamping::Restitution(0.5),
+        friction: 0.5,
+        tangential_stiffness: 5e5,
+        tangential_damping: 0.0,
+        sensitivity_depth: 0.01,
+        margin_fraction: 0.0,
+    };
+    let probe = scenes::stack(&contact, 10, 0.1, 0.05, 0.5, 0.05)?;
+    let omega = (2.0 * contact.normal_stiffness / probe.lightest).sqrt();
+    let h = 0.2 / omega;
+    let steps = (duration / h).round() as usize;
+    let mut finals = Vec::new();
+    for method in [PARK_FULL, PARK_BLOCK, PARK_NONE] {
+        let mut scene = scenes::stack(&contact, 10, 0.1, 0.05, 0.5, 0.05)?;
+        let mut integrator = integrator(method);
+        let (mut iterations, mut worst) = (0usize, 0usize);
+        let started = Instant::now();
+        let result = advance(&mut scene.world, &mut integrator, h, steps, |_, _, r| {
+            iterations += r.newton_iterations;
+            worst = worst.max(r.newton_iterations);
+        });
+        if let Err(e) = result {
+            report.failed(format!("stack {method}"), &e);
+            continue;
+        }
+        report.notes.push(format!(
+            "{method}: {:.2} Newton iterations per step (at most {worst}), {steps} steps of {h:.3e} s (h omega = 0.2), {:.2} s",
+            iterations as f64 / steps as f64,
+            started.elapsed().as_secs_f64()
+        ));
+        finals.push((method, scene.world.clone()));
+    }
+    if let Some((_, reference)) = finals.first() {
+        let top = reference.states().len() - 1;
+        let fall = reference.states()[top].position.y;
+        report.notes.push(format!(
+            "top block at x = {:.6} m, y = {fall:.6} m after {duration} s",
+            reference.states()[top].position.x
+        ));
+        for (method, world) in &finals[1..] {
+            let difference = world
+                .states()
+                .iter()
+                .zip(reference.states())
+                .zip(world.bodies())
+                .map(|((a, b), body)| {
+                    let r = body.shape.bounding_radius();
+                    (a.position - b.position)
+                        .abs()
+                        .max_element()
+                        .max((a.angle - b.angle).abs() * r)
+                })
+                .fold(0.0, f64::max);
+            report.check(
+                format!("stack of 10, {duration} s: largest position difference {method} vs park-full (m)"),
+                0.0,
+                difference,
+                Tolerance::AtMost(1e-7),
+            );
+        }
+    }
+    // Iteration counts are a property, not a pass criterion; at least show Newton converged
+    // in all three modes.
+    report.check(
+        "stack of 10: Newton modes that completed the run",
+        3.0,
+        finals.len() as f64,
+        Tolerance::AtLeast(3.0),
+    );
+    Ok(report)
 }

@@ -1,3 +1,184 @@
-//! The `ballast` program (being written).
+//! The `ballast` program: `run` a scene, `check` it without running, `render` saved output.
+//!
+//! Errors are reported in one line (`file:line:column: key ...: what is wrong` for scenes) with
+//! exit code 2 for bad input and 1 for a run that stopped on a numerical fault (its outputs up
+//! to the last good state are written).
 
-fn main() {}
+use ballast_cli::run::{self, RunOptions};
+use ballast_cli::scene::{self, Scene};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "ballast", version, about = "2D DEM simulator of railway track ballast")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene and write its outputs.
+    Run {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Output directory (default: out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Override the scene's main-phase duration, s.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Validate a scene and print what it would build, without running it.
+    Check {
+        /// The scene file (TOML).
+        scene: PathBuf,
+    },
+    /// Make the pictures (frames, force chains, GIF) from a run's saved output.
+    Render {
+        /// The output directory of a run.
+        dir: PathBuf,
+        /// Colour by contact force instead of speed.
+        #[arg(long)]
+        force: bool,
+        /// Also write an animated GIF.
+        #[arg(long)]
+        gif: bool,
+    },
+}
+
+fn load(path: &Path) -> Result<Scene, ExitCode> {
+    scene::load_scene(path).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(2)
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { scene: path, out, quiet, duration } => {
+            let scene = match load(&path) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            if let Some(d) = duration
+                && !(d.is_finite() && d > 0.0)
+            {
+                eprintln!("error: --duration: must be a positive number of seconds, got {d}");
+                return ExitCode::from(2);
+            }
+            for w in &scene.warnings {
+                eprintln!("warning: {w}");
+            }
+            let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
+            let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
+            let threads = scene.simulation.threads;
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {}: key `simulation.threads`: {e}", path.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration };
+            match pool.install(|| run::run(&scene, &path, &options)) {
+                Ok(summary) => {
+                    if !quiet {
+                        println!(
+                            "{}: {} bodies, {} steps, {:.3} s simulated in {:.1} s; porosity {:.4} -> {:.4}; outputs in {}",
+                            path.display(),
+                            summary.bodies,
+                            summary.steps,
+                            summary.sim_time,
+                            summary.wall_time_s,
+                            summary.fill_porosity,
+                            summary.final_porosity,
+                            out_dir.display()
+                        );
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {}: {e}", path.display());
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Command::Check { scene: path } => {
+            let scene = match load(&path) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            print_check(&path, &scene);
+            ExitCode::SUCCESS
+        }
+        Command::Render { dir, force, gif } => match run::render_directory(&dir, force, gif) {
+            Ok(n) => {
+                println!("{n} frames in {}", dir.join("frames").display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        },
+    }
+}
+
+fn print_check(path: &Path, scene: &Scene) {
+    println!("{}: valid", path.display());
+    if let Some(d) = &scene.description {
+        println!("  {d}");
+    }
+    println!("  materials: {}", scene.materials.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "));
+    if let Some(c) = &scene.container {
+        println!(
+            "  box: {} x {} m, walls {} m{}",
+            c.width,
+            c.height,
+            c.wall_thickness,
+            c.vibration.map_or(String::new(), |v| format!(
+                ", vibration {:?} {} mm at {} Hz (peak {:.0} m/s^2)",
+                v.mode,
+                v.amplitude * 1e3,
+                v.frequency,
+                v.peak_acceleration()
+            ))
+        );
+    }
+    println!("  explicit bodies: {}, sleepers: {}", scene.bodies.len(), scene.sleepers.len());
+    if let Some(f) = &scene.fill {
+        println!("  fill: {:?}, about {} stones of mean size {:.1} mm", f.method, f.estimated_count, f.grading.mean_size() * 1e3);
+    }
+    match scene::stiffest_contact(scene) {
+        Some(c) => {
+            println!(
+                "  stiffest contact: omega = {:.1} rad/s ({:.1} Hz), zeta = {:.3}",
+                c.omega,
+                c.omega / std::f64::consts::TAU,
+                c.damping_ratio
+            );
+            println!("  stiffest pair: {}", c.description);
+            println!("  explicit stability limit: {:.3e} s", c.critical_step);
+            println!(
+                "  chosen step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian",
+                scene.simulation.dt,
+                if scene.simulation.dt_is_auto { "auto" } else { "given" },
+                scene.simulation.dt * c.omega,
+                scene.simulation.integrator,
+                scene.simulation.jacobian
+            );
+        }
+        None => println!("  no contact can occur; step {:.3e} s", scene.simulation.dt),
+    }
+    println!(
+        "  steps: {} for {} s",
+        (scene.simulation.duration / scene.simulation.dt).round(),
+        scene.simulation.duration
+    );
+}

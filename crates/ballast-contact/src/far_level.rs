@@ -16,7 +16,7 @@
 //!
 //! ## Incremental update by insertion sort
 //!
-//! The lists persist from step to step (the sweep-and-prune of Cohen, Lin, Manocha & Ponamgi,
+//! The lists persist from step to step (the sweep and prune of Cohen, Lin, Manocha & Ponamgi,
 //! "I-COLLIDE", 1995; Yade's `InsertionSortCollider` is the reference implementation for granular
 //! media). Each step writes the new bounds into the lists in their old order and restores the
 //! order by insertion sort. Bodies move little per step, so the lists are nearly sorted and the
@@ -24,19 +24,26 @@
 //! relative order changed, each once, so every change of an `a.min`-versus-`b.max` relation is
 //! seen as one swap event of two bounds of different bodies:
 //!
-//! - a lower bound moving before an upper bound: the pair may start to overlap. It enters the
-//!   heap if its boxes overlap on both axes, checked directly on this step's bounds;
-//! - an upper bound moving before a lower bound: the pair stops overlapping on this axis and
-//!   leaves the heap;
+//! - a lower bound moving before an upper bound: the pair may start to overlap. It *enters* the
+//!   heap if its boxes now overlap on both axes;
+//! - an upper bound moving before a lower bound: the pair stops overlapping on this axis. It
+//!   *leaves* the heap if its boxes overlapped on both axes at the last update (it was in it);
 //! - two lower or two upper bounds: no relation changes.
 //!
 //! This keeps the heap exact: a pair that overlaps now has all four relations in the
 //! "lower before upper" state, so it saw no leaving event, and it either was in the heap already
-//! (no event at all) or saw an entering event whose direct check succeeds. A pair that does not
-//! overlap now has a relation in the "upper before lower" state, which either changed this step
-//! (a leaving event) or already held last step (the pair was absent); an entering event's check
-//! fails for it. The heap is never rebuilt: the events of a step are collected, sorted and merged
-//! into the sorted heap in one linear pass, and a step without events leaves it untouched.
+//! (no event at all) or saw an entering event. A pair that does not overlap now has a relation
+//! in the "upper before lower" state, which either changed this step (a leaving event, which
+//! removes it if it was in) or already held last step (it was not in). The heap is never
+//! rebuilt: the events of a step are sorted and merged into the sorted heap in one linear pass,
+//! and a step without events leaves it untouched.
+//!
+//! Each bound carries its body's interval on the other axis, both this step's and the last
+//! update's, coarsened to 32-bit keys (a conservative test: it never rejects an overlap). The
+//! many swaps between bodies that are far apart on the other axis (a dense bed projects whole
+//! rows of bodies onto nearly the same coordinates) are so dismissed without looking up the
+//! bodies; only the few remaining candidates are checked on the exact boxes, this step's for
+//! entering and the last update's for leaving.
 //!
 //! A step with large motion can cost `O(N^2)` swaps; once the swaps of a step exceed
 //! [`SWAP_BUDGET_PER_BOUND`] per bound the update falls back to [`SweepAndPrune::rebuild`].
@@ -78,10 +85,18 @@ pub const SWAP_BUDGET_PER_BOUND: usize = 16;
 /// Boxes beyond this count are ignored.
 const MAX_BODIES: usize = u32::MAX as usize;
 
-/// Key of the lower bound of an improper box: after every proper bound.
-const IMPROPER_MIN: u64 = u64::MAX;
-/// Key of the upper bound of an improper box: before every proper bound.
-const IMPROPER_MAX: u64 = 0;
+/// Keys `[min, max]` of one box on one axis.
+type Interval = [u64; 2];
+
+/// Keys of one box: `[x, y]` intervals.
+type BoxKeys = [Interval; 2];
+
+/// An interval with coarsened keys ([`coarse`]), for a quick conservative overlap test.
+type CoarseInterval = [u32; 2];
+
+/// Keys of an improper box: the lower bound after and the upper bound before every proper
+/// bound, on both axes, so that it overlaps nothing.
+const IMPROPER: BoxKeys = [[u64::MAX, 0], [u64::MAX, 0]];
 
 /// What one [`SweepAndPrune::update`] or [`SweepAndPrune::rebuild`] did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -97,7 +112,7 @@ pub struct UpdateStats {
     pub left: usize,
 }
 
-/// One bound of one box in a sorted list.
+/// One bound of one box in the sorted list of an axis.
 #[derive(Debug, Clone, Copy)]
 struct Bound {
     /// Order-preserving key of the coordinate ([`ordered_key`]).
@@ -106,23 +121,26 @@ struct Bound {
     body: u32,
     /// Upper bound (`true`) or lower bound.
     is_max: bool,
+    /// The body's interval on the other axis at this update, coarsened ([`coarse`]).
+    other: CoarseInterval,
+    /// The body's interval on the other axis at the last update, coarsened.
+    other_before: CoarseInterval,
 }
 
 impl Bound {
     /// Whether `self` sorts strictly before `other`: by coordinate, a lower bound before an
     /// upper bound at equal coordinate (closed intervals: touching boxes overlap).
     #[inline(always)]
-    fn precedes(self, other: Bound) -> bool {
+    fn precedes(&self, other: &Bound) -> bool {
         self.key < other.key || (self.key == other.key && !self.is_max && other.is_max)
     }
 }
 
 /// An entry of the active set of the rebuild sweep: a box open on the sweep axis, with its
-/// bounds on the other axis.
+/// interval on the other axis.
 #[derive(Debug, Clone, Copy)]
 struct Active {
-    min: u64,
-    max: u64,
+    other: Interval,
     body: u32,
 }
 
@@ -142,15 +160,17 @@ struct Active {
 /// ```
 #[derive(Debug, Clone, Default)]
 pub struct SweepAndPrune {
-    /// Per axis, per body: keys of `[min, max]`.
-    keys: [Vec<[u64; 2]>; 2],
+    /// Per body: keys of this update's box.
+    keys: Vec<BoxKeys>,
+    /// Per body: keys of the last update's box (the one the heap was made for).
+    keys_before: Vec<BoxKeys>,
     /// Per axis: all bounds, sorted by [`Bound::precedes`].
     bounds: [Vec<Bound>; 2],
     /// The collision heap, sorted, `i < j`.
     pairs: Vec<BodyPair>,
-    /// Pairs that entered during the current update.
+    /// Pairs that entered during the current update (possibly repeated).
     entered: Vec<BodyPair>,
-    /// Pairs that left during the current update (possibly absent or repeated).
+    /// Pairs that left during the current update (possibly repeated).
     left: Vec<BodyPair>,
     /// Merge output, and the previous heap during a rebuild.
     scratch: Vec<BodyPair>,
@@ -172,7 +192,7 @@ impl SweepAndPrune {
 
     /// Number of bodies of the last update.
     pub fn body_count(&self) -> usize {
-        self.keys[0].len()
+        self.keys.len()
     }
 
     /// Updates the lists and the heap to this step's boxes, one per body.
@@ -185,24 +205,24 @@ impl SweepAndPrune {
         if n != self.body_count() || self.bounds[0].len() != 2 * n {
             return self.rebuild(boxes);
         }
+        std::mem::swap(&mut self.keys, &mut self.keys_before);
         load_keys(&mut self.keys, &boxes[..n]);
         self.entered.clear();
         self.left.clear();
         let budget = SWAP_BUDGET_PER_BOUND * 4 * n + 64;
         let mut swaps = 0;
         for axis in 0..2 {
-            match insertion_sort(
-                &mut self.bounds[axis],
-                axis,
-                &self.keys,
-                &mut self.entered,
-                &mut self.left,
-                budget - swaps,
-            ) {
+            let events = Events {
+                keys: &self.keys,
+                keys_before: &self.keys_before,
+                entered: &mut self.entered,
+                left: &mut self.left,
+            };
+            match insertion_sort(&mut self.bounds[axis], axis, events, budget - swaps) {
                 Some(axis_swaps) => swaps += axis_swaps,
                 None => {
                     // Too much motion for insertion sort to pay off: the partly sorted lists
-                    // are discarded and rebuilt from the (already loaded) keys.
+                    // are discarded and rebuilt from this update's keys.
                     return self.rebuild_from_keys();
                 }
             }
@@ -243,31 +263,31 @@ impl SweepAndPrune {
         }));
     }
 
-    /// Sorts both lists from the loaded keys, sweeps, and replaces the heap.
+    /// Sorts both lists from this update's keys, sweeps, and replaces the heap.
     fn rebuild_from_keys(&mut self) -> UpdateStats {
         let n = self.body_count();
         for axis in 0..2 {
             let list = &mut self.bounds[axis];
             list.clear();
             list.reserve(2 * n);
-            for (body, &[min, max]) in self.keys[axis].iter().enumerate() {
+            for (body, keys) in self.keys.iter().enumerate() {
                 let body = body as u32;
-                list.push(Bound {
-                    key: min,
-                    body,
-                    is_max: false,
-                });
-                list.push(Bound {
-                    key: max,
-                    body,
-                    is_max: true,
-                });
+                let other = coarse(keys[1 - axis]);
+                for is_max in [false, true] {
+                    list.push(Bound {
+                        key: keys[axis][is_max as usize],
+                        body,
+                        is_max,
+                        other,
+                        other_before: other,
+                    });
+                }
             }
             // A total order (body as the last key) so the lists do not depend on the sort.
             list.sort_unstable_by_key(|b| (b.key, b.is_max, b.body));
         }
-        let sweep_axis = if count_axis_overlaps(&self.bounds[1], &self.keys[1])
-            < count_axis_overlaps(&self.bounds[0], &self.keys[0])
+        let sweep_axis = if count_axis_overlaps(&self.bounds[1], &self.keys, 1)
+            < count_axis_overlaps(&self.bounds[0], &self.keys, 0)
         {
             1
         } else {
@@ -287,14 +307,13 @@ impl SweepAndPrune {
 
     /// One sweep along `axis` over its sorted list into `raw` (unsorted pairs, `i < j`).
     fn sweep(&mut self, axis: usize) {
-        let other = 1 - axis;
         self.raw.clear();
         self.active.clear();
         self.active_slot.clear();
         self.active_slot.resize(self.body_count(), u32::MAX);
         for bound in &self.bounds[axis] {
             let body = bound.body as usize;
-            let [axis_min, axis_max] = self.keys[axis][body];
+            let [axis_min, axis_max] = self.keys[body][axis];
             if axis_min > axis_max {
                 // Improper boxes have lower key > upper key on both axes and take part in nothing.
                 continue;
@@ -307,16 +326,15 @@ impl SweepAndPrune {
                 }
                 self.active_slot[body] = u32::MAX;
             } else {
-                let [min, max] = self.keys[other][body];
+                let other = self.keys[body][1 - axis];
                 for open in &self.active {
-                    if open.min <= max && min <= open.max {
+                    if intervals_overlap(open.other, other) {
                         self.raw.push(ordered_pair(open.body, bound.body));
                     }
                 }
                 self.active_slot[body] = self.active.len() as u32;
                 self.active.push(Active {
-                    min,
-                    max,
+                    other,
                     body: bound.body,
                 });
             }
@@ -338,7 +356,6 @@ impl SweepAndPrune {
         out.clear();
         out.reserve(self.pairs.len() + entered.len());
         let (mut e, mut l) = (0, 0);
-        let mut removed = 0;
         for &pair in &self.pairs {
             while e < entered.len() && entered[e] < pair {
                 out.push(entered[e]);
@@ -353,15 +370,13 @@ impl SweepAndPrune {
             }
             if l < left.len() && left[l] == pair {
                 l += 1;
-                removed += 1;
                 continue;
             }
             out.push(pair);
         }
         out.extend_from_slice(&entered[e..]);
-        let added = out.len() + removed - self.pairs.len();
         std::mem::swap(&mut self.pairs, &mut self.scratch);
-        (added, removed)
+        (self.entered.len(), self.left.len())
     }
 }
 
@@ -403,39 +418,44 @@ fn circles_disjoint(a: &BoundingCircle, b: &BoundingCircle) -> bool {
 #[inline]
 fn ordered_key(value: f64) -> u64 {
     let bits = (value + 0.0).to_bits();
-    if bits >> 63 == 1 {
-        !bits
-    } else {
-        bits | (1 << 63)
-    }
+    if bits >> 63 == 1 { !bits } else { bits | (1 << 63) }
 }
 
 /// Writes the keys of `boxes` (resizing to their count); improper boxes get keys that overlap
 /// nothing.
-fn load_keys(keys: &mut [Vec<[u64; 2]>; 2], boxes: &[Aabb]) {
-    let [x, y] = keys;
-    x.clear();
-    y.clear();
-    x.reserve(boxes.len());
-    y.reserve(boxes.len());
-    for b in boxes {
+fn load_keys(keys: &mut Vec<BoxKeys>, boxes: &[Aabb]) {
+    keys.clear();
+    keys.extend(boxes.iter().map(|b| {
         if is_proper(b) {
-            x.push([ordered_key(b.min.x), ordered_key(b.max.x)]);
-            y.push([ordered_key(b.min.y), ordered_key(b.max.y)]);
+            [
+                [ordered_key(b.min.x), ordered_key(b.max.x)],
+                [ordered_key(b.min.y), ordered_key(b.max.y)],
+            ]
         } else {
-            x.push([IMPROPER_MIN, IMPROPER_MAX]);
-            y.push([IMPROPER_MIN, IMPROPER_MAX]);
+            IMPROPER
         }
-    }
+    }));
 }
 
-/// Whether the boxes of bodies `a` and `b` overlap on both axes.
+/// Whether two closed intervals (keys, exact or coarse) overlap.
 #[inline(always)]
-fn keys_overlap(keys: &[Vec<[u64; 2]>; 2], a: u32, b: u32) -> bool {
-    let (a, b) = (a as usize, b as usize);
-    let ([ax0, ax1], [bx0, bx1]) = (keys[0][a], keys[0][b]);
-    let ([ay0, ay1], [by0, by1]) = (keys[1][a], keys[1][b]);
-    ax0 <= bx1 && bx0 <= ax1 && ay0 <= by1 && by0 <= ay1
+fn intervals_overlap<K: PartialOrd>(a: [K; 2], b: [K; 2]) -> bool {
+    a[0] <= b[1] && b[0] <= a[1]
+}
+
+/// The upper 32 bits of the keys (sign, exponent and 20 mantissa bits: a relative resolution of
+/// about `1e-6`). The map is monotone, so `a <= b` implies `coarse(a) <= coarse(b)`: coarse
+/// intervals overlap whenever the exact ones do, and the coarse test only ever lets through
+/// extra candidates, which the exact test then rejects. Bounds stay at 32 bytes.
+#[inline(always)]
+fn coarse(interval: Interval) -> CoarseInterval {
+    [(interval[0] >> 32) as u32, (interval[1] >> 32) as u32]
+}
+
+/// Whether two boxes (keys) overlap on both axes.
+#[inline(always)]
+fn boxes_overlap(a: &BoxKeys, b: &BoxKeys) -> bool {
+    intervals_overlap(a[0], b[0]) && intervals_overlap(a[1], b[1])
 }
 
 #[inline(always)]
@@ -443,57 +463,79 @@ fn ordered_pair(a: u32, b: u32) -> BodyPair {
     if a < b { (a, b) } else { (b, a) }
 }
 
-/// Writes this step's keys into the list of `axis` in its old order and restores the order by
-/// insertion sort, recording the swap events (see the module documentation). Returns the number
-/// of swaps, or `None` (list left partly sorted) once they exceed `budget`.
-fn insertion_sort(
-    list: &mut [Bound],
-    axis: usize,
-    keys: &[Vec<[u64; 2]>; 2],
-    entered: &mut Vec<BodyPair>,
-    left: &mut Vec<BodyPair>,
-    budget: usize,
-) -> Option<usize> {
-    let axis_keys = &keys[axis];
+/// What the insertion sort of one axis reads (box keys) and writes (heap events).
+struct Events<'a> {
+    keys: &'a [BoxKeys],
+    keys_before: &'a [BoxKeys],
+    entered: &'a mut Vec<BodyPair>,
+    left: &'a mut Vec<BodyPair>,
+}
+
+/// Writes this update's keys into the list of `axis` in its old order and restores the order
+/// by insertion sort, recording the swap events (see the module documentation). Returns the
+/// number of swaps, or `None` (list left partly sorted) once they exceed `budget`.
+fn insertion_sort(list: &mut [Bound], axis: usize, events: Events<'_>, budget: usize) -> Option<usize> {
+    let Events {
+        keys,
+        keys_before,
+        entered,
+        left,
+    } = events;
+    let other_axis = 1 - axis;
+    // The new keys are written in a pass of their own: its lookups by body index are
+    // independent of each other, so their cache misses overlap.
+    for bound in list.iter_mut() {
+        let body_keys = &keys[bound.body as usize];
+        bound.key = body_keys[axis][bound.is_max as usize];
+        bound.other_before = bound.other;
+        bound.other = coarse(body_keys[other_axis]);
+    }
     let mut swaps = 0;
-    for i in 0..list.len() {
-        let mut moving = list[i];
-        moving.key = axis_keys[moving.body as usize][moving.is_max as usize];
+    for i in 1..list.len() {
+        let moving = list[i];
+        // Scan down to the insertion point, reading only; the passed entries are then shifted
+        // up by one in a single move.
         let mut hole = i;
-        while hole > 0 {
-            let passed = list[hole - 1];
-            if !moving.precedes(passed) {
-                break;
-            }
-            if moving.body != passed.body {
-                match (moving.is_max, passed.is_max) {
-                    (false, true) => {
-                        if keys_overlap(keys, moving.body, passed.body) {
-                            entered.push(ordered_pair(moving.body, passed.body));
-                        }
+        while hole > 0 && moving.precedes(&list[hole - 1]) {
+            let passed = &list[hole - 1];
+            if moving.is_max != passed.is_max {
+                // The cached other-axis intervals dismiss most swaps; the full boxes are looked
+                // up only for pairs that overlap there.
+                let (a, b) = (moving.body as usize, passed.body as usize);
+                if !moving.is_max {
+                    if intervals_overlap(moving.other, passed.other)
+                        && a != b
+                        && boxes_overlap(&keys[a], &keys[b])
+                    {
+                        entered.push(ordered_pair(moving.body, passed.body));
                     }
-                    (true, false) => left.push(ordered_pair(moving.body, passed.body)),
-                    _ => {}
+                } else if intervals_overlap(moving.other_before, passed.other_before)
+                    && a != b
+                    && boxes_overlap(&keys_before[a], &keys_before[b])
+                {
+                    left.push(ordered_pair(moving.body, passed.body));
                 }
             }
-            list[hole] = passed;
             hole -= 1;
         }
-        list[hole] = moving;
-        swaps += i - hole;
-        if swaps > budget {
-            return None;
+        if hole < i {
+            list.copy_within(hole..i, hole + 1);
+            list[hole] = moving;
+            swaps += i - hole;
+            if swaps > budget {
+                return None;
+            }
         }
     }
     Some(swaps)
 }
 
-/// Number of pairs of proper boxes whose intervals overlap on this axis (the work of a sweep
-/// along it), from its sorted list in one pass.
-fn count_axis_overlaps(list: &[Bound], axis_keys: &[[u64; 2]]) -> u64 {
+/// Number of pairs of proper boxes whose intervals overlap on `axis` (the work of a sweep along
+/// it), from its sorted list in one pass.
+fn count_axis_overlaps(list: &[Bound], keys: &[BoxKeys], axis: usize) -> u64 {
     let (mut open, mut overlaps) = (0u64, 0u64);
     for bound in list {
-        let [min, max] = axis_keys[bound.body as usize];
+        let [min, max] = keys[bound.body as usize][axis];
         if min > max {
             continue;
         }
@@ -509,12 +551,7 @@ fn count_axis_overlaps(list: &[Bound], axis_keys: &[[u64; 2]]) -> u64 {
 
 /// Sorts `raw` pairs (`i < j`, first index below `n`, no duplicates) into `out`: counting sort
 /// by `i`, then a sort of each (short) bucket by `j`.
-fn bucket_sort_pairs(
-    raw: &[BodyPair],
-    n: usize,
-    buckets: &mut Vec<usize>,
-    out: &mut Vec<BodyPair>,
-) {
+fn bucket_sort_pairs(raw: &[BodyPair], n: usize, buckets: &mut Vec<usize>, out: &mut Vec<BodyPair>) {
     buckets.clear();
     buckets.resize(n + 1, 0);
     for &(i, _) in raw {
@@ -598,8 +635,43 @@ mod tests {
                 );
             }
         }
-        assert!(ordered_key(f64::INFINITY) < IMPROPER_MIN);
-        assert!(ordered_key(f64::NEG_INFINITY) > IMPROPER_MAX);
+        assert!(ordered_key(f64::INFINITY) < IMPROPER[0][0]);
+        assert!(ordered_key(f64::NEG_INFINITY) > IMPROPER[0][1]);
+    }
+
+    #[test]
+    fn coarse_keys_are_monotone() {
+        let mut rng = Pcg64Mcg::seed_from_u64(5);
+        for _ in 0..10_000 {
+            let a = rng.random_range(-100.0..100.0);
+            let b = a + rng.random_range(0.0..1e-5);
+            let (ka, kb) = (ordered_key(a), ordered_key(b));
+            assert!(ka <= kb);
+            let [ca, cb] = coarse([ka, kb]);
+            assert!(ca <= cb, "{a} {b}");
+        }
+    }
+
+    #[test]
+    fn gaps_below_the_coarse_resolution_are_resolved_exactly() {
+        // On x the boxes are apart by one ulp (same coarse key), touching, or overlapping by
+        // one ulp; on y they slide through each other, so every pair gets swap events whose
+        // coarse x test passes and the exact test decides.
+        let gap = 1.0 + f64::EPSILON;
+        let columns = [(0.0, 1.0), (gap, 2.0), (1.0, 2.0), (1.0 - f64::EPSILON, 2.0)];
+        let mut far = SweepAndPrune::new();
+        for step in 0..60 {
+            let boxes: Vec<Aabb> = columns
+                .iter()
+                .enumerate()
+                .map(|(k, &(x0, x1))| {
+                    let y = if k % 2 == 0 { 0.1 } else { -0.1 } * (step as f64 - 30.0);
+                    aabb(x0, y, x1, y + 0.5)
+                })
+                .collect();
+            far.update(&boxes);
+            assert_eq!(far.pairs(), brute_force_pairs(&boxes).as_slice(), "{step}");
+        }
     }
 
     #[test]
@@ -623,12 +695,7 @@ mod tests {
             aabb(f64::NAN, 1.0, 2.0, 2.0),
             Aabb::from_points(&[]),
             aabb(1.0, 1.0, 2.0, 2.0),
-            aabb(
-                f64::NEG_INFINITY,
-                f64::NEG_INFINITY,
-                f64::INFINITY,
-                f64::INFINITY,
-            ),
+            aabb(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY),
         ];
         let mut far = SweepAndPrune::new();
         far.update(&boxes);
@@ -669,14 +736,7 @@ mod tests {
         // A shift by a power of two is exact for these magnitudes: the order cannot change.
         let shifted: Vec<Aabb> = boxes
             .iter()
-            .map(|b| {
-                aabb(
-                    b.min.x + 16.0,
-                    b.min.y - 32.0,
-                    b.max.x + 16.0,
-                    b.max.y - 32.0,
-                )
-            })
+            .map(|b| aabb(b.min.x + 16.0, b.min.y - 32.0, b.max.x + 16.0, b.max.y - 32.0))
             .collect();
         assert_eq!(far.update(&shifted).swaps, 0);
         assert_eq!(far.pairs(), before.as_slice());

@@ -174,8 +174,7 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
     let normal_force = (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0);
     let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
         let trial_spring = spring + h * sliding_velocity;
-        let trial =
-            -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
+        let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
         let cap = law.friction * normal_force;
         if trial.abs() <= cap {
             (trial, trial_spring, FrictionMode::Sticking)
@@ -320,9 +319,7 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_force = d_fn * k.n + f.normal_force * dn + d_ft * k.t + f.tangential_force * dt;
     let d_tau_v = cross(s.dr_v, f.force) + cross(k.r_v, d_force);
     let d_tau_e = -(cross(s.dr_e, f.force) + cross(k.r_e, d_force));
-    [
-        d_force.x, d_force.y, d_tau_v, -d_force.x, -d_force.y, d_tau_e,
-    ]
+    [d_force.x, d_force.y, d_tau_v, -d_force.x, -d_force.y, d_tau_e]
 }
 
 #[cfg(test)]
@@ -407,8 +404,7 @@ mod tests {
     fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
         let (law, g, h) = (law(friction), geometry(), 1e-4);
-        let (f, jac) =
-            contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
         assert_eq!(f.mode, expect);
         assert!(f.normal_force > 0.0);
         for velocity in [false, true] {
@@ -425,10 +421,7 @@ mod tests {
                     } else {
                         jac.dq[row][col]
                     };
-                    let scale = fd
-                        .abs()
-                        .max(an.abs())
-                        .max(1e-3 * law.normal_stiffness * 1e-2);
+                    let scale = fd.abs().max(an.abs()).max(1e-3 * law.normal_stiffness * 1e-2);
                     assert!(
                         (fd - an).abs() / scale < 1e-6,
                         "row {row} col {col} velocity {velocity}: fd {fd} analytic {an}"
@@ -476,11 +469,7 @@ mod tests {
         );
         for row in 0..6 {
             for col in 0..6 {
-                let expected = if row / 3 == col / 3 {
-                    all.dq[row][col]
-                } else {
-                    0.0
-                };
+                let expected = if row / 3 == col / 3 { all.dq[row][col] } else { 0.0 };
                 assert_eq!(own.dq[row][col], expected);
             }
         }
@@ -511,11 +500,7 @@ mod tests {
         let law = law(0.3);
         let f = contact_force(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge);
         assert_eq!(f.mode, FrictionMode::Sliding);
-        assert_relative_eq!(
-            f.tangential_force.abs(),
-            0.3 * f.normal_force,
-            epsilon = 1e-12
-        );
+        assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
         assert_relative_eq!(
             law.tangential_stiffness * f.spring.abs(),
             0.3 * f.normal_force,

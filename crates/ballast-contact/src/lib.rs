@@ -22,10 +22,8 @@ pub mod near_level;
 
 pub use elements::{ContactElement, ContactElements, DetectedContact, ElementChanges, ElementKey};
 pub use force_law::{
-    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns,
-    contact_force, contact_force_and_jacobian,
+    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns, contact_force,
+    contact_force_and_jacobian,
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};
-pub use near_level::{
-    CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_pair,
-};
+pub use near_level::{CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_pair};

@@ -76,16 +76,9 @@ impl PairLaw {
     /// scaled so that equal materials give their own value (`2 k1 k2 / (k1 + k2)`); friction the
     /// smaller of the two (the weaker surface governs); restitution the smaller of the two; if one
     /// material gives a dashpot and the other a restitution, the restitution governs.
-    pub fn between(
-        a: &ContactMaterial,
-        b: &ContactMaterial,
-    ) -> Result<Self, RestitutionOutOfRange> {
+    pub fn between(a: &ContactMaterial, b: &ContactMaterial) -> Result<Self, RestitutionOutOfRange> {
         let series = |x: f64, y: f64| {
-            if x + y > 0.0 {
-                2.0 * x * y / (x + y)
-            } else {
-                0.0
-            }
+            if x + y > 0.0 { 2.0 * x * y / (x + y) } else { 0.0 }
         };
         let (normal_damping, damping_ratio) = match (a.normal_damping, b.normal_damping) {
             (NormalDamping::Coefficient(x), NormalDamping::Coefficient(y)) => (series(x, y), None),
@@ -207,11 +200,7 @@ mod tests {
             assert_relative_eq!(restitution_with_tension(zeta), e_pull, epsilon = 1e-5);
             let omega_d = (1.0 - zeta * zeta).sqrt();
             assert_relative_eq!(std::f64::consts::PI / omega_d, tc_pull, epsilon = 1e-5);
-            assert_relative_eq!(
-                damping_ratio_for_restitution(e).unwrap(),
-                zeta,
-                epsilon = 1e-4
-            );
+            assert_relative_eq!(damping_ratio_for_restitution(e).unwrap(), zeta, epsilon = 1e-4);
         }
     }
 
@@ -243,9 +232,6 @@ mod tests {
             friction: 0.3,
             ..stone
         };
-        assert_eq!(
-            PairLaw::between(&stone, &wall).unwrap().law(2.0).friction,
-            0.3
-        );
+        assert_eq!(PairLaw::between(&stone, &wall).unwrap().law(2.0).friction, 0.3);
     }
 }

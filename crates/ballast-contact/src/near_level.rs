@@ -85,9 +85,7 @@ pub enum CellHit {
 
 /// Classifies `point`, given in the polygon's own frame, against the polygon's cells.
 pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit {
-    if point.distance_squared(polygon.centroid())
-        > (polygon.bounding_radius() + cell.margin).powi(2)
-    {
+    if point.distance_squared(polygon.centroid()) > (polygon.bounding_radius() + cell.margin).powi(2) {
         return CellHit::Outside;
     }
     let n = polygon.len();
@@ -286,8 +284,7 @@ mod tests {
     fn short_edge_cell_is_a_triangle() {
         // A thin wedge: edge 1 from (1, 0) to (1, 0.1) is short; its bisectors cross at depth
         // 0.05 < d = 0.2, so its cell is the triangle with apex near (0.95, 0.05).
-        let p =
-            Polygon::try_new(vec![v(-1.0, 0.0), v(1.0, 0.0), v(1.0, 0.1), v(-1.0, 0.1)]).unwrap();
+        let p = Polygon::try_new(vec![v(-1.0, 0.0), v(1.0, 0.0), v(1.0, 0.1), v(-1.0, 0.1)]).unwrap();
         let cell = CellParams::with_depth(0.2);
         assert!(matches!(
             classify_point(&p, v(0.99, 0.05), cell),

@@ -10,11 +10,7 @@ use crate::polygon::signed_area;
 
 /// Area, m^2, of the polygon given by `vertices` (any simple polygon, either orientation) that
 /// lies inside `window`. `scratch` buffers are reused between calls to avoid allocation.
-pub fn area_in_window(
-    vertices: &[Vec2],
-    window: &Aabb,
-    scratch: &mut (Vec<Vec2>, Vec<Vec2>),
-) -> f64 {
+pub fn area_in_window(vertices: &[Vec2], window: &Aabb, scratch: &mut (Vec<Vec2>, Vec<Vec2>)) -> f64 {
     let (a, b) = scratch;
     a.clear();
     a.extend_from_slice(vertices);

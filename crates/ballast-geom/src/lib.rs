@@ -18,6 +18,13 @@ pub mod polygon;
 pub mod stone;
 
 pub use error::PolygonError;
+pub use grading::{
+    AREMA_NO4_MM, GradingBand, GradingCurve, GradingError, SieveAnalysisError, sieve_analysis,
+};
 pub use hull::{Aabb, BoundingCircle, convex_hull};
 pub use math::{Pose, Vec2, cross, perp};
 pub use polygon::Polygon;
+pub use stone::{
+    AreaTensor, ShapeError, ShapeParams, Stone, StoneGenerator, elongation, min_feret_width,
+    sieve_analysis_of,
+};

@@ -62,10 +62,7 @@ impl Pose {
     #[inline]
     pub fn inverse_transform_vector(&self, world: Vec2) -> Vec2 {
         let r = self.rotation();
-        Vec2::new(
-            r.x * world.x + r.y * world.y,
-            -r.y * world.x + r.x * world.y,
-        )
+        Vec2::new(r.x * world.x + r.y * world.y, -r.y * world.x + r.x * world.y)
     }
 }
 

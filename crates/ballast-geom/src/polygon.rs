@@ -51,10 +51,7 @@ impl Polygon {
                 y: v.y,
             });
         }
-        let scale = vertices
-            .iter()
-            .map(|v| v.abs().max_element())
-            .fold(0.0, f64::max);
+        let scale = vertices.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
         let size = {
             let aabb = Aabb::from_points(&vertices);
             (aabb.max - aabb.min).max_element()
@@ -63,10 +60,7 @@ impl Polygon {
         for i in 0..n {
             for j in i + 1..n {
                 if vertices[i].distance(vertices[j]) <= point_tolerance {
-                    return Err(PolygonError::RepeatedVertex {
-                        first: i,
-                        second: j,
-                    });
+                    return Err(PolygonError::RepeatedVertex { first: i, second: j });
                 }
             }
         }
@@ -111,10 +105,7 @@ impl Polygon {
             reflex.push(cross(incoming, outgoing) < 0.0);
         }
         let (area, centroid, second_moment) = mass_properties(&vertices);
-        let bounding_radius = vertices
-            .iter()
-            .map(|v| v.distance(centroid))
-            .fold(0.0, f64::max);
+        let bounding_radius = vertices.iter().map(|v| v.distance(centroid)).fold(0.0, f64::max);
         Self {
             vertices,
             edge_directions,
@@ -373,16 +364,10 @@ fn first_self_intersection(vertices: &[Vec2]) -> Option<(usize, usize)> {
             let adjacent = j == i + 1 || (i == 0 && j == n - 1);
             if adjacent {
                 // Shared vertex: only a fold-back (collinear, opposite directions) is invalid.
-                let (shared, a_other, b_other) = if j == i + 1 {
-                    (a1, a0, b1)
-                } else {
-                    (a0, a1, b0)
-                };
+                let (shared, a_other, b_other) = if j == i + 1 { (a1, a0, b1) } else { (a0, a1, b0) };
                 let u = a_other - shared;
                 let v = b_other - shared;
-                if cross(u, v).abs() <= RELATIVE_TOLERANCE * u.length() * v.length()
-                    && u.dot(v) > 0.0
-                {
+                if cross(u, v).abs() <= RELATIVE_TOLERANCE * u.length() * v.length() && u.dot(v) > 0.0 {
                     return Some((i, j));
                 }
             } else if segments_intersect(a0, a1, b0, b1) {
@@ -405,11 +390,7 @@ fn segments_intersect(p0: Vec2, p1: Vec2, q0: Vec2, q1: Vec2) -> bool {
         return true;
     }
     let on = |a: Vec2, b: Vec2, p: Vec2, d: f64| {
-        d == 0.0
-            && p.x >= a.x.min(b.x)
-            && p.x <= a.x.max(b.x)
-            && p.y >= a.y.min(b.y)
-            && p.y <= a.y.max(b.y)
+        d == 0.0 && p.x >= a.x.min(b.x) && p.x <= a.x.max(b.x) && p.y >= a.y.min(b.y) && p.y <= a.y.max(b.y)
     };
     on(p0, p1, q0, d1) || on(p0, p1, q1, d2) || on(q0, q1, p0, d3) || on(q0, q1, p1, d4)
 }
@@ -461,10 +442,7 @@ mod tests {
         ));
         assert_eq!(
             Polygon::try_new(vec![v(0.0, 0.0), v(1.0, 0.0), v(1.0, 1.0), v(1.0, 0.0)]),
-            Err(PolygonError::RepeatedVertex {
-                first: 1,
-                second: 3
-            })
+            Err(PolygonError::RepeatedVertex { first: 1, second: 3 })
         );
         assert_eq!(
             Polygon::try_new(vec![v(0.0, 0.0), v(1.0, 0.0), v(2.0, 0.0)]),
@@ -473,10 +451,7 @@ mod tests {
         // Bow tie: edge 0 (0,0)-(1,1) crosses edge 2 (1,0)-(0,1).
         assert_eq!(
             Polygon::try_new(vec![v(0.0, 0.0), v(1.0, 1.0), v(1.0, 0.0), v(0.0, 1.0)]),
-            Err(PolygonError::SelfIntersection {
-                first: 0,
-                second: 2
-            })
+            Err(PolygonError::SelfIntersection { first: 0, second: 2 })
         );
     }
 

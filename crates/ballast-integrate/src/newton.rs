@@ -269,6 +269,8 @@ impl NewtonSolver {
     }
 
     /// `increment = -J^{-1} G` for the chosen Jacobian mode.
+    // Row and column indices mirror the block notation of the derivation.
+    #[allow(clippy::needless_range_loop)]
     fn linear_solve(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
         let a2 = alpha * alpha;
         match self.mode {
@@ -412,6 +414,7 @@ impl NewtonSolver {
 
 /// Solves a 3x3 system by Gaussian elimination with partial pivoting (the blocks are not
 /// symmetric once friction couples the directions).
+#[allow(clippy::needless_range_loop)]
 fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let mut a = [
         [m[0][0], m[0][1], m[0][2], b[0]],

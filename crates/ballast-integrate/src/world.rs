@@ -22,6 +22,9 @@ use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
 use rayon::prelude::*;
 use thiserror::Error;
 
+/// Contacts found in one chunk of the heap, deep vertices, and one pair with a deep vertex.
+type NearLevelChunk = (Vec<DetectedContact>, usize, Option<(u32, u32)>);
+
 /// A material of the world: bulk properties and its contact parameters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Material {
@@ -403,7 +406,7 @@ impl World {
         // 3. Near level, in parallel over chunks of the heap; chunk results are concatenated in
         // heap order so the outcome does not depend on the thread count.
         let this = &*self;
-        let chunks: Vec<(Vec<DetectedContact>, usize, Option<(u32, u32)>)> = this
+        let chunks: Vec<NearLevelChunk> = this
             .heap
             .par_chunks(64)
             .map(|chunk| {

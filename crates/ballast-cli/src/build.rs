@@ -1,0 +1,357 @@
+//! From a validated [`Scene`] to a [`World`]: materials, the box, explicit bodies, generated
+//! stones placed by one of the two filling methods, and sleepers placed on the settled bed.
+//!
+//! Body numbering. The world holds the box walls first (they have no scene id), then explicit
+//! bodies, then stones, then sleepers (added after the bed has settled). Scene ids (the ids in
+//! every output file) are: explicit bodies `0..`, sleepers next, generated stones last;
+//! [`BodyIds`] maps between the two.
+
+use crate::scene::{self, Drive, FillMethod, Scene, SleeperDrive, VibrationMode};
+use ballast_geom::{GradingCurve, Polygon, Pose, ShapeParams, StoneGenerator, Vec2};
+use ballast_integrate::{BodyDef, BodyKind, DetectionSettings, Material, PrescribedMotion, Vibration, World};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+use thiserror::Error;
+
+/// Failures of building a world from a valid scene (inconsistent combinations the validator
+/// cannot see without generating the stones).
+#[derive(Debug, Error)]
+pub enum BuildError {
+    /// The simulator refused a material or body.
+    #[error("{0}")]
+    World(#[from] ballast_integrate::WorldError),
+    /// The grading or shape cannot drive the stone generator.
+    #[error("key `fill`: {0}")]
+    Fill(String),
+}
+
+/// What each world body is in the scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// A wall of the box (no scene id).
+    Wall,
+    /// An explicit `[[body]]`.
+    Explicit,
+    /// A generated stone.
+    Stone,
+    /// A `[[sleeper]]`.
+    Sleeper,
+}
+
+/// Mapping between world indices and scene ids.
+#[derive(Debug, Clone, Default)]
+pub struct BodyIds {
+    /// Scene id of each world body (`None` for walls).
+    pub scene_of_world: Vec<Option<u32>>,
+    /// Role of each world body.
+    pub role: Vec<Role>,
+}
+
+impl BodyIds {
+    fn push(&mut self, scene_id: Option<u32>, role: Role) {
+        self.scene_of_world.push(scene_id);
+        self.role.push(role);
+    }
+
+    /// World index of scene id `id`.
+    pub fn world_of_scene(&self, id: u32) -> Option<usize> {
+        self.scene_of_world.iter().position(|s| *s == Some(id))
+    }
+
+    /// World indices of the stones.
+    pub fn stones(&self) -> impl Iterator<Item = usize> + '_ {
+        self.role.iter().enumerate().filter(|(_, r)| **r == Role::Stone).map(|(i, _)| i)
+    }
+}
+
+/// The world of a scene and how its bodies are numbered.
+#[derive(Debug, Clone)]
+pub struct Built {
+    /// The world.
+    pub world: World,
+    /// Numbering.
+    pub ids: BodyIds,
+    /// Rest position of the box floor's top-left inner corner (the box origin), m.
+    pub box_origin: Vec2,
+    /// World index of the floor, if there is a box.
+    pub floor: Option<usize>,
+}
+
+/// Converts a scene vibration into the simulator's.
+pub fn vibration_of(v: &scene::Vibration) -> Vibration {
+    let amplitude = match v.mode {
+        VibrationMode::Vertical => Vec2::new(0.0, v.amplitude),
+        VibrationMode::Horizontal => Vec2::new(v.amplitude, 0.0),
+        VibrationMode::Combined => Vec2::new(v.amplitude, v.amplitude),
+    };
+    // The horizontal-only vibration has no lag: it is the vertical formula turned sideways.
+    let lag = if v.mode == VibrationMode::Combined { v.phase } else { 0.0 };
+    Vibration { amplitude, frequency: v.frequency, lag, start: v.start, ramp: v.ramp, stop: v.stop }
+}
+
+fn motion_of(m: &scene::Motion) -> PrescribedMotion {
+    match m {
+        scene::Motion::Constant { velocity, angular_velocity } => PrescribedMotion {
+            base: Pose::default(),
+            velocity: *velocity,
+            angular_velocity: *angular_velocity,
+            vibration: None,
+        },
+        scene::Motion::Vibration(v) => PrescribedMotion::vibrating(vibration_of(v)),
+    }
+}
+
+/// The simulator's material table of the scene.
+pub fn materials_of(scene: &Scene) -> Vec<Material> {
+    scene
+        .materials
+        .iter()
+        .map(|m| Material {
+            name: m.name.clone(),
+            density: m.density,
+            thickness: m.thickness,
+            contact: m.contact_material(),
+            sensitivity_depth: m.sensitivity_depth,
+        })
+        .collect()
+}
+
+fn def(shape: Polygon, material: usize, kind: BodyKind) -> BodyDef {
+    BodyDef {
+        shape,
+        material,
+        kind,
+        velocity: Vec2::ZERO,
+        angular_velocity: 0.0,
+        applied_force: Vec2::ZERO,
+        exciter: None,
+    }
+}
+
+/// Builds the world up to (not including) the settling of the fill: walls, explicit bodies and
+/// the initial placement of the stones. Sleepers are added by [`place_sleepers`] once the bed
+/// has settled.
+pub fn build(scene: &Scene) -> Result<Built, BuildError> {
+    let detection = DetectionSettings::default();
+    let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
+    let mut ids = BodyIds::default();
+    let mut floor = None;
+    let mut box_origin = Vec2::ZERO;
+    if let Some(container) = &scene.container {
+        box_origin = Vec2::ZERO;
+        let stack_height = scene.fill.as_ref().map_or(0.0, |f| initial_stack_height(scene, f));
+        for wall in &container.walls {
+            // Side walls are extended upwards when the initial stone column is taller than the
+            // box, so stones released above it fall in rather than over.
+            let mut shape = wall.shape.transformed(&Pose::new(wall.position, 0.0));
+            if wall.name != "floor" && stack_height > container.height {
+                let extra = stack_height - container.height + container.wall_thickness;
+                let vs: Vec<Vec2> = shape
+                    .vertices()
+                    .iter()
+                    .map(|v| if v.y > 0.5 * container.height { Vec2::new(v.x, v.y + extra) } else { *v })
+                    .collect();
+                shape = Polygon::try_new(vs).expect("stretching a rectangle keeps it valid");
+            }
+            let kind = match &container.vibration {
+                Some(v) => BodyKind::Driven(PrescribedMotion::vibrating(vibration_of(v))),
+                None => BodyKind::Fixed,
+            };
+            let id = world.add_body(def(shape, container.material, kind))?;
+            if wall.name == "floor" {
+                floor = Some(id as usize);
+            }
+            ids.push(None, Role::Wall);
+        }
+    }
+    for body in &scene.bodies {
+        let kind = match &body.drive {
+            Drive::Free { .. } => BodyKind::Dynamic,
+            Drive::Fixed => BodyKind::Fixed,
+            Drive::Prescribed(m) => BodyKind::Driven(motion_of(m)),
+        };
+        let mut d = def(body.shape.transformed(&Pose::new(body.position, 0.0)), body.material, kind);
+        d.velocity = body.velocity;
+        d.angular_velocity = body.angular_velocity;
+        if let Drive::Free { force } = body.drive {
+            d.applied_force = force;
+        }
+        world.add_body(d)?;
+        ids.push(Some(body.id as u32), Role::Explicit);
+    }
+    let mut built = Built { world, ids, box_origin, floor };
+    if let Some(fill) = &scene.fill {
+        let count = match fill.target {
+            scene::FillTarget::Count(n) => n,
+            scene::FillTarget::Height(_) => fill.estimated_count.max(1),
+        };
+        add_stones(scene, &mut built, count, 0.0)?;
+    }
+    Ok(built)
+}
+
+/// The stone generator of the fill.
+fn generator(fill: &scene::Fill) -> Result<StoneGenerator, BuildError> {
+    let curve = GradingCurve::try_new(
+        fill.grading.sieves.clone(),
+        fill.grading.passing.iter().map(|p| 100.0 * p).collect(),
+    )
+    .map_err(|e| BuildError::Fill(e.to_string()))?;
+    let shape = ShapeParams::try_new(
+        fill.shape.min_vertices..=fill.shape.max_vertices,
+        fill.shape.min_elongation..=fill.shape.max_elongation,
+        fill.shape.irregularity,
+        fill.shape.convex,
+    )
+    .map_err(|e| BuildError::Fill(e.to_string()))?;
+    Ok(StoneGenerator::new(curve, shape))
+}
+
+/// Stones of a fill, generated in order from the scene's seed and the number already placed.
+fn generate(scene: &Scene, fill: &scene::Fill, count: usize, placed: u64) -> Result<Vec<ballast_geom::Stone>, BuildError> {
+    let generator = generator(fill)?;
+    let mut rng = Pcg64Mcg::seed_from_u64(scene.simulation.seed ^ placed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    Ok((0..count).map(|_| generator.generate(&mut rng)).collect())
+}
+
+/// Shelf packing of circles of the given radii into rows of `width`: centre (x, y) of each,
+/// rows stacked upwards from 0, with a small gap. Returns the centres and the stack height.
+fn shelf_pack(radii: &[f64], width: f64, gap: f64) -> (Vec<Vec2>, f64) {
+    let mut centres = Vec::with_capacity(radii.len());
+    let (mut x, mut row_bottom, mut row_height) = (0.0, 0.0, 0.0f64);
+    for &r in radii {
+        let d = 2.0 * r + gap;
+        if x + d > width && x > 0.0 {
+            row_bottom += row_height;
+            x = 0.0;
+            row_height = 0.0;
+        }
+        centres.push(Vec2::new(x + 0.5 * d, row_bottom + 0.5 * d));
+        x += d;
+        row_height = row_height.max(d);
+    }
+    (centres, row_bottom + row_height)
+}
+
+fn initial_stack_height(scene: &Scene, fill: &scene::Fill) -> f64 {
+    let width = scene.container.as_ref().map_or(1.0, |c| c.width);
+    let count = match fill.target {
+        scene::FillTarget::Count(n) => n,
+        scene::FillTarget::Height(_) => fill.estimated_count.max(1),
+    };
+    match generate(scene, fill, count, 0) {
+        Ok(stones) => {
+            let radii: Vec<f64> = stones.iter().map(|s| s.polygon().bounding_radius()).collect();
+            let spread = if fill.method == FillMethod::Rain { 1.6 } else { 1.0 };
+            spread * shelf_pack(&radii, width, 0.1 * fill.grading.smallest()).1 + fill.grading.largest()
+        }
+        Err(_) => 0.0,
+    }
+}
+
+/// Adds `count` stones above height `above` (m, box frame), shelf-packed in rows by their
+/// circle hulls with random orientations: evenly spaced ("lattice"), or with the spare room of
+/// each row spread at random between the stones, random vertical offsets and random downward
+/// speeds, so that they arrive as a rain of layers ("rain"). Deterministic for the scene's seed
+/// and the number of stones already placed.
+pub fn add_stones(scene: &Scene, built: &mut Built, count: usize, above: f64) -> Result<(), BuildError> {
+    let Some(fill) = &scene.fill else { return Ok(()) };
+    let placed = built.ids.stones().count() as u64;
+    let stones = generate(scene, fill, count, placed)?;
+    let mut rng = Pcg64Mcg::seed_from_u64(scene.simulation.seed.wrapping_add(1) ^ placed.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    let width = scene.container.as_ref().map_or(1.0, |c| c.width);
+    let gap = 0.1 * fill.grading.smallest();
+    let radii: Vec<f64> = stones.iter().map(|s| s.polygon().bounding_radius()).collect();
+    let (centres, _) = shelf_pack(&radii, width, gap);
+    let first_scene_id = scene.first_stone_id() as u32 + placed as u32;
+    for (k, (stone, mut centre)) in stones.iter().zip(centres).enumerate() {
+        let r = radii[k];
+        let angle = rng.random_range(0.0..std::f64::consts::TAU);
+        let mut velocity = Vec2::ZERO;
+        if fill.method == FillMethod::Rain {
+            // Rows are spread 1.6 times further apart and each stone is lifted by up to 0.6 of
+            // its radius in the room that makes: layers that do not touch, arriving one by one.
+            let slack = 0.5 * gap;
+            centre.x += rng.random_range(-slack..=slack);
+            centre.y = 1.6 * centre.y + rng.random_range(0.0..=0.6 * r);
+            velocity = Vec2::new(rng.random_range(-0.05..0.05), -rng.random_range(0.2..0.6));
+        }
+        centre.x = centre.x.clamp(r + 0.5 * gap, width - r - 0.5 * gap);
+        let position = built.box_origin + Vec2::new(centre.x, above + gap + centre.y);
+        let shape = stone.polygon().transformed(&Pose::new(position, angle));
+        let mut d = def(shape, fill.material, BodyKind::Dynamic);
+        d.velocity = velocity;
+        built.world.add_body(d)?;
+        built.ids.push(Some(first_scene_id + k as u32), Role::Stone);
+    }
+    Ok(())
+}
+
+/// Height of the bed surface above the box floor, m: the mean, over columns one mean stone wide,
+/// of the highest stone top in the column (columns without stones count as 0).
+pub fn bed_height(built: &Built, mean_size: f64, width: f64) -> f64 {
+    let floor_y = floor_level(built);
+    let columns = ((width / mean_size.max(1e-9)).floor() as usize).max(1);
+    let mut top = vec![0.0f64; columns];
+    let x0 = box_x(built);
+    for i in built.ids.stones() {
+        let aabb = built.world.bodies()[i].shape.aabb(&built.world.pose(i));
+        let c = (((aabb.min.x + aabb.max.x) * 0.5 - x0) / width * columns as f64).floor();
+        if c >= 0.0 && (c as usize) < columns {
+            let t = &mut top[c as usize];
+            *t = t.max(aabb.max.y - floor_y);
+        }
+    }
+    top.iter().sum::<f64>() / columns as f64
+}
+
+/// Current y of the top of the box floor (it moves with a vibrating box), m.
+pub fn floor_level(built: &Built) -> f64 {
+    built.floor.map_or(built.box_origin.y, |f| built.box_origin.y + built.world.states()[f].position.y - rest_floor_y(built))
+}
+
+fn rest_floor_y(built: &Built) -> f64 {
+    built.floor.map_or(0.0, |f| match &built.world.bodies()[f].kind {
+        BodyKind::Driven(m) => m.base.position.y,
+        _ => built.world.states()[f].position.y,
+    })
+}
+
+/// Current x of the inner face of the left wall (it moves with a vibrating box), m.
+pub fn box_x(built: &Built) -> f64 {
+    built.floor.map_or(built.box_origin.x, |f| {
+        let rest = match &built.world.bodies()[f].kind {
+            BodyKind::Driven(m) => m.base.position.x,
+            _ => built.world.states()[f].position.x,
+        };
+        built.box_origin.x + built.world.states()[f].position.x - rest
+    })
+}
+
+/// Places the sleepers on top of the bed (1 mm above the highest stone under each footprint)
+/// and adds them to the world.
+pub fn place_sleepers(scene: &Scene, built: &mut Built) -> Result<(), BuildError> {
+    for sleeper in &scene.sleepers {
+        let (x0, x1) = (sleeper.x - 0.5 * sleeper.width, sleeper.x + 0.5 * sleeper.width);
+        let mut top = floor_level(built);
+        for i in built.ids.stones() {
+            let aabb = built.world.bodies()[i].shape.aabb(&built.world.pose(i));
+            if aabb.max.x > x0 && aabb.min.x < x1 {
+                top = top.max(aabb.max.y);
+            }
+        }
+        let centre = Vec2::new(box_x(built) + sleeper.x, top + 1e-3 + 0.5 * sleeper.height);
+        let shape = sleeper.shape.transformed(&Pose::new(centre, 0.0));
+        let mut d = def(shape, sleeper.material, BodyKind::Dynamic);
+        match &sleeper.drive {
+            SleeperDrive::Free { load, exciter } => {
+                d.applied_force = Vec2::new(0.0, -load);
+                d.exciter = exciter.as_ref().map(vibration_of);
+            }
+            SleeperDrive::Prescribed(m) => d.kind = BodyKind::Driven(motion_of(m)),
+        }
+        built.world.add_body(d)?;
+        built.ids.push(Some(sleeper.id as u32), Role::Sleeper);
+    }
+    Ok(())
+}

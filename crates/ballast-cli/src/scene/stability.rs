@@ -1,0 +1,310 @@
+//! The stiffest contact of a scene, the explicit stability limit, and the automatic time step.
+//!
+//! A contact between a vertex and an edge is a spring-dashpot `k_n`, `c_n` between the two
+//! bodies. Its frequency uses the effective mass of the pair at the contact point,
+//! `1 / m_eff = 1/m_1 + r_1^2/I_1 + 1/m_2 + r_2^2/I_2` (the terms of a fixed or prescribed body
+//! vanish), with the lever arm `r` bounded by the body's bounding radius, so rotation raises the
+//! frequency. `omega = sqrt(k / m_eff)`, `zeta = c / (2 sqrt(k m_eff))`, and central differences
+//! with the dashpot on the lagged velocity are stable for
+//! `h <= h_crit = 2 (sqrt(1 + zeta^2) - zeta) / omega` (see
+//! /work/shared/notes/reference-data.md, "Explicit stability of a spring-dashpot contact").
+//!
+//! Bodies considered: each free explicit body and free sleeper with its real mass, inertia and
+//! bounding radius; for a fill, the lightest stone the grading allows: area
+//! `0.6 s_min^2` (`s_min` the smallest sieve), modelled as a rectangle, for which
+//! `r^2 / I = 3 / m` whatever its elongation. Every pair of those (two stones of a fill
+//! included) and each of them against every fixed or prescribed material (walls, fixed bodies,
+//! driven sleepers) is a candidate. The pair's law is the contact crate's [`PairLaw::between`],
+//! which turns a restitution into a damping ratio by the exact no-tension relation of Schwager &
+//! Poschel rather than the textbook `zeta = -ln e / sqrt(pi^2 + ln^2 e)`, so the limit matches what
+//! the simulator integrates; the stiffness used is the larger of `k_n` and `k_t`. The smallest
+//! `h_crit` over the candidates is the limit. It is the limit of one contact: a stone held by
+//! several contacts at once has a higher frequency, hence the safety factor of the automatic step.
+
+use ballast_contact::ContactLaw;
+use ballast_contact::material::PairLaw;
+
+use super::model::{Drive, FillTarget, Integrator, Scene, SleeperDrive};
+
+/// Area of the smallest stone the grading allows, as a multiple of the smallest sieve size
+/// squared.
+pub const SMALLEST_STONE_AREA_FACTOR: f64 = 0.6;
+
+/// `m r^2 / I` of the model stone: 3 for any rectangle (`I = m (a^2 + b^2) / 12`,
+/// `r^2 = (a^2 + b^2) / 4`).
+pub const MODEL_STONE_LEVER_FACTOR: f64 = 3.0;
+
+/// `dt = "auto"` with the explicit integrator: this fraction of the stability limit (about
+/// `0.2 sqrt(m / k)` for a stone against a wall, the usual DEM choice).
+pub const AUTO_EXPLICIT_FRACTION: f64 = 0.2;
+
+/// `dt = "auto"` with Park's method: `h omega` of the stiffest contact. At 1 a contact lasts
+/// about pi steps and Park's numerical damping stays moderate (it grows with `h omega`).
+pub const AUTO_PARK_STEP_TIMES_OMEGA: f64 = 1.0;
+
+/// `dt = "auto"` never exceeds a vibration period divided by this.
+pub const AUTO_STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
+
+/// `dt = "auto"` in a scene without any possible contact: the duration divided by this.
+pub const AUTO_STEPS_WITHOUT_CONTACT: f64 = 1000.0;
+
+/// The contact that limits the explicit time step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactFrequency {
+    /// Undamped angular frequency `omega = sqrt(k / m_eff)`, rad/s.
+    pub omega: f64,
+    /// Damping ratio `zeta`.
+    pub damping_ratio: f64,
+    /// Effective mass at the contact point, kg.
+    pub effective_mass: f64,
+    /// Stiffness used, N/m.
+    pub stiffness: f64,
+    /// Explicit stability limit `h_crit`, s.
+    pub critical_step: f64,
+    /// Which bodies, in words (for `ballast check`).
+    pub description: String,
+}
+
+/// A body that moves under forces, reduced to what its contact frequency needs.
+struct Moving {
+    material: usize,
+    /// `1/m + r^2/I`, 1/kg.
+    inverse_mass: f64,
+    /// `1/m`, 1/kg.
+    inverse_translational_mass: f64,
+    /// Whether there are several bodies like it (a fill): it can then meet its own kind.
+    many: bool,
+    description: String,
+}
+
+/// A material that some non-moving (fixed or prescribed) body is made of.
+struct Immovable {
+    material: usize,
+    description: String,
+}
+
+fn moving_bodies(scene: &Scene) -> Vec<Moving> {
+    let mut out = Vec::new();
+    for body in &scene.bodies {
+        if let Drive::Free { .. } = body.drive {
+            let r = body.shape.bounding_radius();
+            out.push(Moving {
+                material: body.material,
+                inverse_mass: 1.0 / body.mass + r * r / body.inertia,
+                inverse_translational_mass: 1.0 / body.mass,
+                many: false,
+                description: format!("body {}", body.id),
+            });
+        }
+    }
+    for sleeper in &scene.sleepers {
+        if let SleeperDrive::Free { .. } = sleeper.drive {
+            let r = sleeper.shape.bounding_radius();
+            out.push(Moving {
+                material: sleeper.material,
+                inverse_mass: 1.0 / sleeper.mass + r * r / sleeper.inertia,
+                inverse_translational_mass: 1.0 / sleeper.mass,
+                many: false,
+                description: format!("sleeper {}", sleeper.id),
+            });
+        }
+    }
+    if let Some(fill) = &scene.fill {
+        let s = fill.grading.smallest();
+        let mass = scene.materials[fill.material].mass_of_area(SMALLEST_STONE_AREA_FACTOR * s * s);
+        out.push(Moving {
+            material: fill.material,
+            inverse_mass: (1.0 + MODEL_STONE_LEVER_FACTOR) / mass,
+            inverse_translational_mass: 1.0 / mass,
+            many: !matches!(fill.target, FillTarget::Count(1)),
+            description: format!("the smallest fill stone ({:.1} mm)", s * 1e3),
+        });
+    }
+    // Per material, only the two lightest matter: the worst pair of two materials is made of
+    // their lightest bodies. This keeps the pair loop small for scenes with many bodies.
+    out.sort_by(|a, b| {
+        a.material
+            .cmp(&b.material)
+            .then(b.inverse_mass.total_cmp(&a.inverse_mass))
+    });
+    let mut kept: Vec<Moving> = Vec::new();
+    for m in out {
+        let same = kept.iter().filter(|k| k.material == m.material).count();
+        if same < 2 {
+            kept.push(m);
+        }
+    }
+    kept
+}
+
+fn immovable_bodies(scene: &Scene) -> Vec<Immovable> {
+    let mut out = Vec::new();
+    if let Some(container) = &scene.container {
+        out.push(Immovable {
+            material: container.material,
+            description: "the box walls".to_owned(),
+        });
+    }
+    for body in &scene.bodies {
+        if !matches!(body.drive, Drive::Free { .. }) {
+            out.push(Immovable {
+                material: body.material,
+                description: format!("body {}", body.id),
+            });
+        }
+    }
+    for sleeper in &scene.sleepers {
+        if let SleeperDrive::Prescribed(_) = sleeper.drive {
+            out.push(Immovable {
+                material: sleeper.material,
+                description: format!("sleeper {}", sleeper.id),
+            });
+        }
+    }
+    out.sort_by_key(|i| i.material);
+    out.dedup_by_key(|i| i.material);
+    out
+}
+
+/// The contact of the scene with the smallest explicit stability limit, or `None` when no
+/// contact can occur (no moving body, or one moving body and nothing to hit).
+pub fn stiffest_contact(scene: &Scene) -> Option<ContactFrequency> {
+    let moving = moving_bodies(scene);
+    let immovable = immovable_bodies(scene);
+    let mut best: Option<ContactFrequency> = None;
+    let mut consider = |a: usize, b: usize, inverse: (f64, f64), description: String| {
+        let (inverse_mass, inverse_translational_mass) = inverse;
+        let pair = PairLaw::between(
+            &scene.materials[a].contact_material(),
+            &scene.materials[b].contact_material(),
+        );
+        // Restitutions are range-checked during validation, so the law exists; a scene built by
+        // hand with an impossible one simply contributes no candidate.
+        let Ok(pair) = pair else { return };
+        // The builder sizes a restitution's dashpot with the translational effective mass
+        // (m1 m2 / (m1 + m2)); the mode that limits the step also rotates the bodies, so its
+        // damping ratio is that dashpot measured against the smaller rotational effective mass.
+        let law = pair.law(1.0 / inverse_translational_mass);
+        let frequency = contact_frequency(&law, 1.0 / inverse_mass, description);
+        if best
+            .as_ref()
+            .is_none_or(|b| frequency.critical_step < b.critical_step)
+        {
+            best = Some(frequency);
+        }
+    };
+    for (i, first) in moving.iter().enumerate() {
+        let own = (first.inverse_mass, first.inverse_translational_mass);
+        if first.many {
+            consider(
+                first.material,
+                first.material,
+                (2.0 * own.0, 2.0 * own.1),
+                format!("{} against another", first.description),
+            );
+        }
+        for second in &moving[i + 1..] {
+            consider(
+                first.material,
+                second.material,
+                (
+                    own.0 + second.inverse_mass,
+                    own.1 + second.inverse_translational_mass,
+                ),
+                format!("{} against {}", first.description, second.description),
+            );
+        }
+        for wall in &immovable {
+            consider(
+                first.material,
+                wall.material,
+                own,
+                format!("{} against {}", first.description, wall.description),
+            );
+        }
+    }
+    best
+}
+
+/// Frequency, damping ratio and explicit limit of one contact law at an effective mass.
+pub fn contact_frequency(law: &ContactLaw, effective_mass: f64, description: String) -> ContactFrequency {
+    let stiffness = law.normal_stiffness.max(law.tangential_stiffness);
+    let omega = (stiffness / effective_mass).sqrt();
+    let zeta = law.damping_ratio(effective_mass);
+    ContactFrequency {
+        omega,
+        damping_ratio: zeta,
+        effective_mass,
+        stiffness,
+        critical_step: critical_step(omega, zeta),
+        description,
+    }
+}
+
+/// `h_crit = 2 (sqrt(1 + zeta^2) - zeta) / omega`, s (infinite for `omega = 0`).
+pub fn critical_step(omega: f64, zeta: f64) -> f64 {
+    // sqrt(1 + z^2) - z = 1 / (sqrt(1 + z^2) + z): the second form does not cancel for large z.
+    2.0 / ((1.0 + zeta * zeta).sqrt() + zeta) / omega
+}
+
+/// The explicit stability limit of the scene, s: the smallest `h_crit` over its possible
+/// contacts; infinite when no contact can occur.
+pub fn explicit_stability_limit(scene: &Scene) -> f64 {
+    stiffest_contact(scene).map_or(f64::INFINITY, |c| c.critical_step)
+}
+
+/// The time step `dt = "auto"` stands for, s: from the stiffest contact and the method
+/// ([`AUTO_EXPLICIT_FRACTION`] of the limit for explicit, `h omega =`
+/// [`AUTO_PARK_STEP_TIMES_OMEGA`] for Park), at most 1/[`AUTO_STEPS_PER_VIBRATION_PERIOD`] of
+/// the shortest vibration period, and `duration / `[`AUTO_STEPS_WITHOUT_CONTACT`] without
+/// contacts.
+pub fn auto_time_step(scene: &Scene) -> f64 {
+    let mut dt = match stiffest_contact(scene) {
+        None => scene.simulation.duration / AUTO_STEPS_WITHOUT_CONTACT,
+        Some(c) => match scene.simulation.integrator {
+            Integrator::Explicit => AUTO_EXPLICIT_FRACTION * c.critical_step,
+            Integrator::Park => AUTO_PARK_STEP_TIMES_OMEGA / c.omega,
+        },
+    };
+    if let Some(f) = highest_frequency(scene) {
+        dt = dt.min(1.0 / (f * AUTO_STEPS_PER_VIBRATION_PERIOD));
+    }
+    dt.min(scene.simulation.duration)
+}
+
+/// The highest vibration frequency in the scene, Hz.
+pub fn highest_frequency(scene: &Scene) -> Option<f64> {
+    use super::model::Motion;
+    let mut frequencies = Vec::new();
+    if let Some(v) = scene.container.as_ref().and_then(|c| c.vibration) {
+        frequencies.push(v.frequency);
+    }
+    for body in &scene.bodies {
+        if let Drive::Prescribed(Motion::Vibration(v)) = body.drive {
+            frequencies.push(v.frequency);
+        }
+    }
+    for sleeper in &scene.sleepers {
+        match sleeper.drive {
+            SleeperDrive::Free { exciter: Some(v), .. } | SleeperDrive::Prescribed(Motion::Vibration(v)) => {
+                frequencies.push(v.frequency)
+            }
+            _ => {}
+        }
+    }
+    frequencies.into_iter().reduce(f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn undamped_limit_is_two_over_omega_and_damping_lowers_it() {
+        assert!((critical_step(100.0, 0.0) - 0.02).abs() < 1e-15);
+        assert!(critical_step(100.0, 0.3) < critical_step(100.0, 0.1));
+        // Large zeta: h omega -> 1 / zeta.
+        let h = critical_step(1.0, 1e6);
+        assert!((h * 1e6 - 1.0).abs() < 1e-6);
+    }
+}
