@@ -1,8 +1,12 @@
 //! The tasks of `cargo xtask`, as a library so that the validation cases also run as tests
 //! (`xtask/tests/`). Each task is one module with an `Args` and a `run`.
 
+pub mod bench;
 pub mod bench_contact;
+pub mod chart;
+pub mod fuzz;
 pub mod oracle;
+pub mod soak;
 pub mod scenes;
 pub mod stability;
 pub mod validate;

@@ -2,7 +2,7 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench_contact, oracle, stability, validate};
+use xtask::{bench, bench_contact, chart, fuzz, oracle, soak, stability, validate};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -21,6 +21,14 @@ enum Task {
     Validate(validate::Args),
     /// Largest stable step of each method on three scenes; CSV, chart and table in docs/.
     Stability(stability::Args),
+    /// Scaling, threads, Rapier peer and the Park-block cost claim; tables in docs/performance.md.
+    Bench(bench::Args),
+    /// Work-precision charts: error against CPU time for each method.
+    Chart(chart::Args),
+    /// Runs the cargo-fuzz targets for a while (not in CI).
+    Fuzz(fuzz::Args),
+    /// Endurance: 1000 stones, 10 s of combined vibration.
+    Soak(soak::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -29,5 +37,9 @@ fn main() -> anyhow::Result<()> {
         Task::BenchContact(args) => bench_contact::run(args),
         Task::Validate(args) => validate::run(args),
         Task::Stability(args) => stability::run(args),
+        Task::Bench(args) => bench::run(args),
+        Task::Chart(args) => chart::run(args),
+        Task::Fuzz(args) => fuzz::run(args),
+        Task::Soak(args) => soak::run(args),
     }
 }

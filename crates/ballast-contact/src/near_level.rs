@@ -108,9 +108,24 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
     }
     match best {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
-        None if polygon.contains_point(point) => CellHit::Deep,
+        // Inside but in no cell: deeper than d, unless the point lies on the boundary itself
+        // (d_e = 0 exactly, where the crossing rule may call it inside).
+        None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => CellHit::Deep,
         None => CellHit::Outside,
     }
+}
+
+/// Distance from `point` to the nearest edge segment of `polygon`, m.
+fn distance_to_boundary(polygon: &Polygon, point: Vec2) -> f64 {
+    let n = polygon.len();
+    (0..n)
+        .map(|j| {
+            let a = polygon.vertex(j);
+            let e = polygon.edge_direction(j);
+            let s = (point - a).dot(e).clamp(0.0, polygon.edge_length(j));
+            point.distance(a + s * e)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Counts of a near-level pass.
@@ -385,6 +400,14 @@ mod tests {
         );
         assert_eq!(counts.contacts, 1);
         assert_eq!(out[1].owner, VertexOwner::First);
+    }
+
+    #[test]
+    fn vertex_exactly_on_the_boundary_is_not_deep() {
+        let sq = unit_square();
+        for p in [v(1.0, 1.0), v(0.3, 1.0), v(-1.0, -0.2)] {
+            assert_eq!(classify_point(&sq, p, CellParams::with_depth(0.1)), CellHit::Outside, "{p}");
+        }
     }
 
     #[test]
