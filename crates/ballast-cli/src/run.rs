@@ -221,6 +221,10 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         let mut next_sample = built.world.time();
         let mut next_check = built.world.time();
         let mut rounds = 0;
+        let highest = built.ids.stones().map(|i| built.world.states()[i].position.y).fold(0.0, f64::max);
+        let mut min_fall_time = (2.0 * (highest - build::floor_level(&built)).max(0.0)
+            / scene.simulation.gravity.length().max(1e-9))
+        .sqrt();
         loop {
             if let Err(e) = advance(&mut built, &mut integrator, h, &mut tracker) {
                 fault = Some(e);
@@ -233,7 +237,10 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
             }
             if t >= next_check {
                 next_check += 0.01;
-                let settled = built.world.kinetic_energy() < fill.settle_kinetic_energy;
+                // A bed at rest before the stones have had time to fall is not settled: wait at
+                // least the free-fall time from the highest stone.
+                let elapsed = t + fill.settle_max_time;
+                let settled = built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
                 if settled || t >= -h {
                     if let scene::FillTarget::Height(target) = fill.target {
                         let width = scene.container.as_ref().map_or(1.0, |c| c.width);
@@ -242,6 +249,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
                             rounds += 1;
                             let missing = ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
                             build::add_stones(scene, &mut built, missing.max(1), height + fill.grading.largest())?;
+                            min_fall_time = elapsed + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
                             built.world.invalidate_contacts();
                             continue;
                         }

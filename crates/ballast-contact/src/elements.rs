@@ -14,7 +14,11 @@ use crate::force_law::{ContactForce, ContactGeometry, FrictionMode};
 use crate::material::ContactLaw;
 
 /// Identity of a contact element.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+///
+/// Keys are ordered pair first, `(lower body, higher body, which of the two owns the vertex,
+/// vertex, edge)`, which is exactly the order in which the near level reports contacts when it
+/// walks the sorted collision heap: the detected list needs no sorting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ElementKey {
     /// Body owning the vertex.
     pub vertex_body: u32,
@@ -27,8 +31,23 @@ pub struct ElementKey {
 }
 
 impl ElementKey {
-    fn prefix(&self) -> (u32, u32, u32) {
-        (self.vertex_body, self.vertex, self.edge_body)
+    /// `(lower body, higher body, vertex owned by the higher body, vertex)`: the part shared by
+    /// the elements of one vertex against one body.
+    fn prefix(&self) -> (u32, u32, bool, u32) {
+        let (lo, hi) = (self.vertex_body.min(self.edge_body), self.vertex_body.max(self.edge_body));
+        (lo, hi, self.vertex_body > self.edge_body, self.vertex)
+    }
+}
+
+impl Ord for ElementKey {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.prefix().cmp(&other.prefix()).then(self.edge.cmp(&other.edge))
+    }
+}
+
+impl PartialOrd for ElementKey {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
     }
 }
 

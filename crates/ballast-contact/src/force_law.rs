@@ -116,6 +116,16 @@ pub enum JacobianColumns {
     All,
 }
 
+/// Unit rotations `(cos theta, sin theta)` of the vertex and edge bodies, precomputed once per
+/// body per evaluation (a sine and cosine per contact would cost more than the force law).
+pub type Rotations = (Vec2, Vec2);
+
+/// The rotations of two states.
+#[inline]
+pub fn rotations_of(vertex: &BodyState, edge: &BodyState) -> Rotations {
+    (Vec2::from_angle(vertex.angle), Vec2::from_angle(edge.angle))
+}
+
 /// World-frame quantities shared by the force and its derivatives.
 struct Kinematics {
     p: Vec2,
@@ -128,9 +138,8 @@ struct Kinematics {
     v_rel: Vec2,
 }
 
-fn kinematics(geometry: &ContactGeometry, vertex: &BodyState, edge: &BodyState) -> Kinematics {
-    let rot_v = Vec2::from_angle(vertex.angle);
-    let rot_e = Vec2::from_angle(edge.angle);
+fn kinematics(geometry: &ContactGeometry, vertex: &BodyState, edge: &BodyState, rotations: Rotations) -> Kinematics {
+    let (rot_v, rot_e) = rotations;
     let r_v = rot_v.rotate(geometry.vertex_local);
     let p = vertex.position + r_v;
     let r_a = rot_e.rotate(geometry.edge_start_local);
@@ -163,7 +172,21 @@ pub fn contact_force(
     vertex: &BodyState,
     edge: &BodyState,
 ) -> ContactForce {
-    let k = kinematics(geometry, vertex, edge);
+    contact_force_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge))
+}
+
+/// [`contact_force`] with the bodies' rotations given.
+#[inline]
+pub fn contact_force_rotated(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+    rotations: Rotations,
+) -> ContactForce {
+    let k = kinematics(geometry, vertex, edge, rotations);
     force_from_kinematics(law, &k, spring, h)
 }
 
@@ -227,7 +250,22 @@ pub fn contact_force_and_jacobian(
     edge: &BodyState,
     columns: JacobianColumns,
 ) -> (ContactForce, ContactJacobian) {
-    let k = kinematics(geometry, vertex, edge);
+    contact_force_and_jacobian_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge), columns)
+}
+
+/// [`contact_force_and_jacobian`] with the bodies' rotations given.
+#[allow(clippy::too_many_arguments)]
+pub fn contact_force_and_jacobian_rotated(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+    rotations: Rotations,
+    columns: JacobianColumns,
+) -> (ContactForce, ContactJacobian) {
+    let k = kinematics(geometry, vertex, edge, rotations);
     let f = force_from_kinematics(law, &k, spring, h);
     let mut jac = ContactJacobian::default();
     if f.normal_force <= 0.0 {

@@ -22,8 +22,11 @@ pub mod near_level;
 
 pub use elements::{ContactElement, ContactElements, DetectedContact, ElementChanges, ElementKey};
 pub use force_law::{
-    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns, contact_force,
-    contact_force_and_jacobian,
+    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns, Rotations,
+    contact_force, contact_force_and_jacobian, contact_force_and_jacobian_rotated, contact_force_rotated,
+    rotations_of,
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};
-pub use near_level::{CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_pair};
+pub use near_level::{
+    CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner, detect_pair, detect_pair_placed,
+};

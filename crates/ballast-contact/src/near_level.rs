@@ -93,11 +93,23 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
     let directions = polygon.edge_directions();
     let bisectors = polygon.bisectors();
     let mut best: Option<(usize, f64)> = None;
+    let mut inside_every_edge = true;
+    let convex = polygon.is_convex();
     for j in 0..n {
         let k = if j + 1 == n { 0 } else { j + 1 };
         let rel = point - vertices[j];
         let d_e = cross(directions[j], rel);
-        if d_e <= -cell.margin || d_e > cell.depth {
+        inside_every_edge &= d_e > 0.0;
+        if d_e <= -cell.margin {
+            // Outside one edge line of a convex polygon by the margin: on a cell's side of its
+            // bisectors a point is never further outside a neighbouring line than outside its
+            // own, so no cell can hold it.
+            if convex {
+                return CellHit::Outside;
+            }
+            continue;
+        }
+        if d_e > cell.depth {
             continue;
         }
         let d_b = cross(bisectors[j], rel);
@@ -108,9 +120,13 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
     }
     match best {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
+        // A convex polygon contains exactly the points inside every edge line: no crossing test.
+        None if polygon.is_convex() && !inside_every_edge => CellHit::Outside,
         // Inside but in no cell: deeper than d, unless the point lies on the boundary itself
         // (d_e = 0 exactly, where the crossing rule may call it inside).
-        None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => CellHit::Deep,
+        None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => {
+            CellHit::Deep
+        }
         None => CellHit::Outside,
     }
 }
@@ -144,6 +160,22 @@ impl std::ops::AddAssign for NearLevelCounts {
     }
 }
 
+/// A pose with its unit rotation `(cos angle, sin angle)` computed once, so a body tested
+/// against several neighbours pays one sine and cosine per step, not one per pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Position of the body frame's origin, m.
+    pub position: Vec2,
+    /// `(cos angle, sin angle)`.
+    pub rotation: Vec2,
+}
+
+impl From<&Pose> for Placement {
+    fn from(pose: &Pose) -> Self {
+        Self { position: pose.position, rotation: pose.rotation() }
+    }
+}
+
 /// The near-level test of one pair, both directions: vertices of `first` against the cells of
 /// `second`, then vertices of `second` against the cells of `first`. Polygons are in their body
 /// frames, placed by their poses. Contacts are appended to `out` in a fixed order (owner, then
@@ -156,44 +188,48 @@ pub fn detect_pair(
     cell: CellParams,
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
-    let mut counts = one_direction(
-        first,
-        first_pose,
-        second,
-        second_pose,
-        VertexOwner::First,
-        cell,
-        out,
-    );
-    counts += one_direction(
-        second,
-        second_pose,
-        first,
-        first_pose,
-        VertexOwner::Second,
-        cell,
-        out,
-    );
+    detect_pair_placed(first, &first_pose.into(), second, &second_pose.into(), cell, out)
+}
+
+/// [`detect_pair`] with placements whose rotations are already known.
+pub fn detect_pair_placed(
+    first: &Polygon,
+    first_place: &Placement,
+    second: &Polygon,
+    second_place: &Placement,
+    cell: CellParams,
+    out: &mut Vec<VertexEdgeContact>,
+) -> NearLevelCounts {
+    let mut counts = one_direction(first, first_place, second, second_place, VertexOwner::First, cell, out);
+    counts += one_direction(second, second_place, first, first_place, VertexOwner::Second, cell, out);
     counts
 }
 
 /// Vertices of `vertex_polygon` against the cells of `edge_polygon`. The vertices are mapped
-/// into the edge polygon's frame (one rigid transform per vertex) so that its precomputed edge
-/// directions and bisectors are used as they are.
+/// into the edge polygon's frame by one relative rigid transform (computed once per pair), so
+/// that its precomputed edge directions and bisectors are used as they are.
 fn one_direction(
     vertex_polygon: &Polygon,
-    vertex_pose: &Pose,
+    vertex_place: &Placement,
     edge_polygon: &Polygon,
-    edge_pose: &Pose,
+    edge_place: &Placement,
     owner: VertexOwner,
     cell: CellParams,
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
-    let vertex_rotation = vertex_pose.rotation();
+    let (rv, re) = (vertex_place.rotation, edge_place.rotation);
+    // local = R_E^T (R_V v + x_V - x_E) = R_rel v + t_rel; R_E^T is the conjugate rotation.
+    let edge_inverse = Vec2::new(re.x, -re.y);
+    let relative_rotation = edge_inverse.rotate(rv);
+    let relative_translation = edge_inverse.rotate(vertex_place.position - edge_place.position);
+    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
+    let bounds = edge_polygon.local_bounds().expanded(cell.margin);
     for (i, v) in vertex_polygon.vertices().iter().enumerate() {
-        let world = vertex_pose.position + vertex_rotation.rotate(*v);
-        let local = edge_pose.inverse_transform_point(world);
+        let local = relative_translation + relative_rotation.rotate(*v);
+        if local.x < bounds.min.x || local.x > bounds.max.x || local.y < bounds.min.y || local.y > bounds.max.y {
+            continue;
+        }
         match classify_point(edge_polygon, local, cell) {
             CellHit::Cell { edge, depth } => {
                 counts.contacts += 1;
@@ -202,8 +238,8 @@ fn one_direction(
                     vertex: i as u32,
                     edge: edge as u32,
                     depth,
-                    normal: edge_pose.transform_vector(edge_polygon.edge_normal(edge)),
-                    position: world,
+                    normal: re.rotate(edge_polygon.edge_normal(edge)),
+                    position: vertex_place.position + rv.rotate(*v),
                 });
             }
             CellHit::Deep => counts.deep_vertices += 1,

@@ -29,6 +29,8 @@ pub struct Polygon {
     centroid: Vec2,
     second_moment: f64,
     bounding_radius: f64,
+    convex: bool,
+    bounds: Aabb,
 }
 
 impl Polygon {
@@ -106,6 +108,8 @@ impl Polygon {
         }
         let (area, centroid, second_moment) = mass_properties(&vertices);
         let bounding_radius = vertices.iter().map(|v| v.distance(centroid)).fold(0.0, f64::max);
+        let convex = !reflex.iter().any(|r| *r);
+        let bounds = Aabb::from_points(&vertices);
         Self {
             vertices,
             edge_directions,
@@ -116,6 +120,8 @@ impl Polygon {
             centroid,
             second_moment,
             bounding_radius,
+            convex,
+            bounds,
         }
     }
 
@@ -150,6 +156,7 @@ impl Polygon {
             *v -= c;
         }
         moved.centroid = Vec2::ZERO;
+        moved.bounds = Aabb { min: moved.bounds.min - c, max: moved.bounds.max - c };
         (moved, c)
     }
 
@@ -230,8 +237,15 @@ impl Polygon {
     }
 
     /// Whether the polygon is convex (no reflex vertex).
+    #[inline]
     pub fn is_convex(&self) -> bool {
-        !self.reflex.iter().any(|r| *r)
+        self.convex
+    }
+
+    /// Axis-aligned box of the vertices in the polygon's own frame.
+    #[inline]
+    pub fn local_bounds(&self) -> Aabb {
+        self.bounds
     }
 
     /// Area, m^2.

@@ -15,8 +15,8 @@ use crate::motion::Vibration;
 use ballast_contact::far_level::SweepAndPrune;
 use ballast_contact::{
     BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactMaterial,
-    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, VertexOwner, contact_force,
-    contact_force_and_jacobian, detect_pair,
+    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, VertexOwner,
+    Placement, contact_force_and_jacobian_rotated, contact_force_rotated, detect_pair_placed,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -125,6 +125,8 @@ pub struct Evaluation {
     /// Generalised force `(F_x, F_y, torque)` on every body: contacts, plus gravity and applied
     /// loads on dynamic bodies.
     pub body_forces: Vec<[f64; 3]>,
+    /// Unit rotation of every body at the evaluated states (scratch).
+    rotations: Vec<Vec2>,
 }
 
 /// The simulated world.
@@ -142,6 +144,7 @@ pub struct World {
     far_level: SweepAndPrune,
     boxes: Vec<Aabb>,
     circles: Vec<BoundingCircle>,
+    placements: Vec<Placement>,
     heap: Vec<(u32, u32)>,
     detected: Vec<DetectedContact>,
     elements: ContactElements,
@@ -185,6 +188,7 @@ impl World {
             far_level: SweepAndPrune::new(),
             boxes: Vec::new(),
             circles: Vec::new(),
+            placements: Vec::new(),
             heap: Vec::new(),
             detected: Vec::new(),
             elements: ContactElements::new(),
@@ -372,22 +376,29 @@ impl World {
     /// faulty (a vertex deeper than `d`) can be rejected with the world unchanged.
     pub fn find_contacts(&mut self, states: &[BodyState]) -> DetectionReport {
         // 1. Square hulls (and circle hulls), enlarged by the cell margin so that a vertex
-        // within the margin is still seen by the far level.
+        // within the margin is still seen by the far level. One sine and cosine per body.
         let n = self.bodies.len();
         self.boxes.clear();
         self.circles.clear();
-        let max_margin = self
-            .materials
-            .iter()
-            .map(|m| m.sensitivity_depth)
-            .fold(0.0, f64::max)
+        self.placements.clear();
+        let max_margin = self.materials.iter().map(|m| m.sensitivity_depth).fold(0.0, f64::max)
             * self.detection.margin_fraction;
         for (body, state) in self.bodies.iter().zip(states) {
-            let pose = Pose::new(state.position, state.angle);
-            self.boxes.push(body.shape.aabb(&pose).expanded(max_margin));
-            let mut circle = body.shape.bounding_circle(&pose);
-            circle.radius += max_margin;
-            self.circles.push(circle);
+            let place = Placement { position: state.position, rotation: Vec2::from_angle(state.angle) };
+            let mut min = Vec2::splat(f64::INFINITY);
+            let mut max = Vec2::splat(f64::NEG_INFINITY);
+            for v in body.shape.vertices() {
+                let w = place.position + place.rotation.rotate(*v);
+                min = min.min(w);
+                max = max.max(w);
+            }
+            self.boxes.push(Aabb { min, max }.expanded(max_margin));
+            // Body frames have the centroid at the origin.
+            self.circles.push(BoundingCircle {
+                center: state.position,
+                radius: body.shape.bounding_radius() + max_margin,
+            });
+            self.placements.push(place);
         }
         // 2. Far level: incremental sort and sweep; the collision heap.
         self.far_level.update(&self.boxes);
@@ -408,7 +419,7 @@ impl World {
         let this = &*self;
         let chunks: Vec<NearLevelChunk> = this
             .heap
-            .par_chunks(64)
+            .par_chunks(256)
             .map(|chunk| {
                 let mut found = Vec::new();
                 let mut raw = Vec::new();
@@ -417,12 +428,11 @@ impl World {
                 for &(a, b) in chunk {
                     let (a, b) = (a as usize, b as usize);
                     raw.clear();
-                    let pose = |i: usize| Pose::new(states[i].position, states[i].angle);
-                    let counts = detect_pair(
+                    let counts = detect_pair_placed(
                         &this.bodies[a].shape,
-                        &pose(a),
+                        &this.placements[a],
                         &this.bodies[b].shape,
-                        &pose(b),
+                        &this.placements[b],
                         this.cell_params(a, b),
                         &mut raw,
                     );
@@ -470,7 +480,9 @@ impl World {
                 report.deep_pair = deep_pair;
             }
         }
-        self.detected.sort_unstable_by_key(|d| d.key);
+        // The heap is sorted and each pair reports its contacts owner by owner, vertex by
+        // vertex: already in element-key order (see `ElementKey`).
+        debug_assert!(self.detected.windows(2).all(|w| w[0].key < w[1].key));
         report
     }
 
@@ -494,6 +506,13 @@ impl World {
     ) {
         let elements = self.elements.as_slice();
         out.contact_forces.resize(elements.len(), ContactForce::default());
+        // One sine and cosine per body, not per contact.
+        out.rotations.clear();
+        out.rotations.extend(states.iter().map(|s| Vec2::from_angle(s.angle)));
+        let rotations = &out.rotations;
+        let rot = |e: &ballast_contact::ContactElement| {
+            (rotations[e.key.vertex_body as usize], rotations[e.key.edge_body as usize])
+        };
         match columns {
             None => {
                 out.jacobians.clear();
@@ -502,13 +521,14 @@ impl World {
                     .zip(elements.par_iter())
                     .with_min_len(256)
                     .for_each(|(f, e)| {
-                        *f = contact_force(
+                        *f = contact_force_rotated(
                             &e.law,
                             &e.geometry,
                             e.spring,
                             h,
                             &states[e.key.vertex_body as usize],
                             &states[e.key.edge_body as usize],
+                            rot(e),
                         );
                     });
             }
@@ -520,13 +540,14 @@ impl World {
                     .zip(elements.par_iter())
                     .with_min_len(128)
                     .for_each(|((f, j), e)| {
-                        (*f, *j) = contact_force_and_jacobian(
+                        (*f, *j) = contact_force_and_jacobian_rotated(
                             &e.law,
                             &e.geometry,
                             e.spring,
                             h,
                             &states[e.key.vertex_body as usize],
                             &states[e.key.edge_body as usize],
+                            rot(e),
                             columns,
                         );
                     });

@@ -1,0 +1,878 @@
+//! Reliability of the `ballast` program, run as a user runs it (the real binary, through
+//! `CARGO_BIN_EXE_ballast`): bad input, determinism, numerical faults, lost bodies, `check`
+//! and `render`. What each test guarantees is written up in `docs/reliability.md`.
+//!
+//! The scenes are in `tests/scenes/` (one purpose each, explained in their header comments)
+//! and `tests/bad-scenes/` (one defect each, with the expected message in `expected.txt`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use ballast_cli::build;
+use ballast_cli::run::{method_of, newton_of};
+use ballast_cli::scene::{self, parse_scene};
+use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_geom::{Polygon, Vec2};
+use ballast_integrate::{
+    BodyDef, BodyKind, DetectionSettings, Integrator, Material, Method, NewtonSettings, StepError, World,
+};
+use serde_json::Value;
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+
+/// The repository root (two levels above this crate).
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A scene of `tests/scenes/`.
+fn scene_path(name: &str) -> PathBuf {
+    repo_root().join("tests/scenes").join(name)
+}
+
+/// The text of a scene of `tests/scenes/`.
+fn scene_text(name: &str) -> String {
+    let path = scene_path(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// `ballast ARGS...` run in `cwd`, waited for.
+fn ballast(cwd: &Path, args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ballast"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the ballast binary runs")
+}
+
+/// `ballast run SCENE --out OUT --quiet`.
+fn run_scene(scene: &Path, out: &Path) -> Output {
+    let cwd = out.parent().expect("out has a parent");
+    ballast(
+        cwd,
+        &[
+            "run".as_ref(),
+            scene.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+        ],
+    )
+}
+
+fn stderr_of(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn stdout_of(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// Writes `text` as `name` in `dir` and returns its path.
+fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write scene");
+    path
+}
+
+/// `text` with `from` replaced by `to`, which must occur (a silent no-op would make a variant
+/// identical to its original and the comparison vacuous).
+fn replaced(text: &str, from: &str, to: &str) -> String {
+    assert!(text.contains(from), "scene text lacks `{from}`");
+    text.replacen(from, to, 1)
+}
+
+fn read_summary(dir: &Path) -> Value {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// One CSV file as a header and rows of fields (the files are plain: no quoting).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines.map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    (header, rows)
+}
+
+/// The named columns of a CSV file as numbers (empty fields are skipped).
+fn csv_columns(path: &Path, names: &[&str]) -> BTreeMap<String, Vec<f64>> {
+    let (header, rows) = read_csv(path);
+    let mut out = BTreeMap::new();
+    for name in names {
+        let c = header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("{}: no column `{name}` in {header:?}", path.display()));
+        let values = rows
+            .iter()
+            .filter(|r| !r[c].is_empty())
+            .map(|r| {
+                r[c].parse::<f64>()
+                    .unwrap_or_else(|e| panic!("{}: `{}`: {e}", path.display(), r[c]))
+            })
+            .collect();
+        out.insert((*name).to_owned(), values);
+    }
+    out
+}
+
+/// `bodies.csv` as `id -> (x, y, vx, vy)`.
+fn final_bodies(dir: &Path) -> BTreeMap<u64, [f64; 4]> {
+    let (header, rows) = read_csv(&dir.join("bodies.csv"));
+    assert_eq!(header, ["id", "x", "y", "angle", "vx", "vy", "omega", "area"]);
+    rows.iter()
+        .map(|r| {
+            let f = |i: usize| r[i].parse::<f64>().expect("number");
+            (r[0].parse().expect("id"), [f(1), f(2), f(4), f(5)])
+        })
+        .collect()
+}
+
+/// The `error:` lines of a run's stderr; every other line must be a `warning:`.
+fn error_lines(stderr: &str) -> Vec<&str> {
+    for line in stderr.lines() {
+        assert!(
+            line.starts_with("error: ") || line.starts_with("warning: "),
+            "unexpected stderr line: {line:?}\n{stderr}"
+        );
+    }
+    stderr.lines().filter(|l| l.starts_with("error: ")).collect()
+}
+
+/// The time `t = ... s` a fault diagnostic names.
+fn fault_time(line: &str) -> f64 {
+    let rest = line
+        .split_once("t = ")
+        .unwrap_or_else(|| panic!("no `t = ` in {line:?}"))
+        .1;
+    let number = rest
+        .split_once(" s")
+        .unwrap_or_else(|| panic!("no ` s` after the time in {line:?}"))
+        .0;
+    number
+        .parse()
+        .unwrap_or_else(|e| panic!("time `{number}` in {line:?}: {e}"))
+}
+
+/// `(file name, fragment)` pairs of `tests/bad-scenes/expected.txt`.
+fn bad_scene_expectations() -> Vec<(String, String)> {
+    let path = repo_root().join("tests/bad-scenes/expected.txt");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let (file, fragment) = l
+                .split_once('\t')
+                .unwrap_or_else(|| panic!("expected.txt line without a TAB: {l:?}"));
+            (file.to_owned(), fragment.to_owned())
+        })
+        .collect()
+}
+
+/// Entries of a directory (none if it does not exist).
+fn entries(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad input
+
+/// Every bad scene: `run` and `check` exit with 2, print exactly one line on stderr that names
+/// the file and contains the expected fragment, do not panic and write nothing.
+#[test]
+fn every_bad_scene_is_refused_by_run_and_check_in_one_line_without_output() {
+    let expected = bad_scene_expectations();
+    assert!(
+        expected.len() >= 70,
+        "bad-scene corpus too small: {}",
+        expected.len()
+    );
+    let mut failures = Vec::new();
+    for (file, fragment) in &expected {
+        let scene = repo_root().join("tests/bad-scenes").join(file);
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let out = tmp.path().join("out");
+        let run = ballast(
+            tmp.path(),
+            &[
+                "run".as_ref(),
+                scene.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--quiet".as_ref(),
+            ],
+        );
+        let check = ballast(tmp.path(), &["check".as_ref(), scene.as_os_str()]);
+        for (command, output) in [("run", &run), ("check", &check)] {
+            let stderr = stderr_of(output);
+            let lines: Vec<&str> = stderr.lines().collect();
+            if output.status.code() != Some(2) {
+                failures.push(format!(
+                    "{command} {file}: exit code {:?}, not 2",
+                    output.status.code()
+                ));
+            }
+            if stderr.contains("panicked") {
+                failures.push(format!("{command} {file}: panicked: {stderr}"));
+            }
+            if lines.len() != 1 {
+                failures.push(format!(
+                    "{command} {file}: {} lines on stderr: {stderr:?}",
+                    lines.len()
+                ));
+                continue;
+            }
+            if !lines[0].contains(fragment.as_str()) {
+                failures.push(format!("{command} {file}: `{}` lacks `{fragment}`", lines[0]));
+            }
+            if !lines[0].contains(file.as_str()) {
+                failures.push(format!("{command} {file}: `{}` does not name the file", lines[0]));
+            }
+        }
+        if stderr_of(&run) != stderr_of(&check) {
+            failures.push(format!(
+                "{file}: run and check differ: {:?} / {:?}",
+                stderr_of(&run),
+                stderr_of(&check)
+            ));
+        }
+        if !stdout_of(&check).is_empty() {
+            failures.push(format!(
+                "check {file}: printed on stdout: {:?}",
+                stdout_of(&check)
+            ));
+        }
+        if out.exists() {
+            failures.push(format!("run {file}: the output directory was created"));
+        }
+        let left = entries(tmp.path());
+        if !left.is_empty() {
+            failures.push(format!("{file}: files left in the working directory: {left:?}"));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
+
+/// Input that is not a scene file at all: a missing file, a directory, binary bytes, an empty
+/// file, a bad `--duration`, and `render` of a directory that is not a run's output.
+#[test]
+fn unreadable_or_absurd_input_is_refused_in_one_line_with_code_2() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let binary = dir.join("binary.toml");
+    std::fs::write(&binary, [0xff, 0xfe, 0x00, 0x9f, 0x92, 0x96, b'\n', 0x00]).expect("write");
+    let empty = write_scene(dir, "empty.toml", "");
+    let good = scene_path("retry-cured.toml");
+    let out = dir.join("out");
+    let cases: Vec<(&str, Vec<&std::ffi::OsStr>, &str)> = vec![
+        (
+            "missing file",
+            vec!["check".as_ref(), "no-such-scene.toml".as_ref()],
+            "no-such-scene.toml",
+        ),
+        (
+            "a directory",
+            vec!["run".as_ref(), dir.as_os_str(), "--out".as_ref(), out.as_os_str()],
+            "cannot read",
+        ),
+        (
+            "binary bytes",
+            vec!["check".as_ref(), binary.as_os_str()],
+            "binary.toml",
+        ),
+        (
+            "empty file",
+            vec!["check".as_ref(), empty.as_os_str()],
+            "simulation",
+        ),
+        (
+            "negative duration",
+            vec![
+                "run".as_ref(),
+                good.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--duration=-1".as_ref(),
+            ],
+            "--duration",
+        ),
+        (
+            "NaN duration",
+            vec![
+                "run".as_ref(),
+                good.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--duration=NaN".as_ref(),
+            ],
+            "--duration",
+        ),
+        (
+            "render of a non-output",
+            vec!["render".as_ref(), dir.as_os_str()],
+            "shapes.csv",
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (what, args, fragment) in &cases {
+        let output = ballast(dir, args);
+        let stderr = stderr_of(&output);
+        let errors: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning: ")).collect();
+        if output.status.code() != Some(2) {
+            failures.push(format!("{what}: exit code {:?}: {stderr}", output.status.code()));
+        }
+        if stderr.contains("panicked") {
+            failures.push(format!("{what}: panicked: {stderr}"));
+        }
+        if errors.len() != 1 || !errors[0].contains(fragment) {
+            failures.push(format!(
+                "{what}: expected one line with `{fragment}`, got {stderr:?}"
+            ));
+        }
+        if out.exists() {
+            failures.push(format!("{what}: the output directory was created"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Determinism
+
+/// Runs `text` with `threads = 1` twice and `threads = 2` once; the final states and the time
+/// series must be byte-identical and the summaries equal apart from the wall time, the thread
+/// count and the scene path. Returns the summary.
+fn assert_deterministic(dir: &Path, label: &str, text: &str) -> Value {
+    assert!(
+        text.contains("threads = 1\n"),
+        "{label}: the scene must say threads = 1"
+    );
+    let one = write_scene(dir, &format!("{label}-1.toml"), text);
+    let two = write_scene(
+        dir,
+        &format!("{label}-2.toml"),
+        &replaced(text, "threads = 1\n", "threads = 2\n"),
+    );
+    let runs = [(&one, "a"), (&one, "b"), (&two, "c")];
+    let mut outs = Vec::new();
+    for (scene, tag) in runs {
+        let out = dir.join(format!("{label}-out-{tag}"));
+        let output = run_scene(scene, &out);
+        assert!(output.status.success(), "{label} {tag}: {}", stderr_of(&output));
+        outs.push(out);
+    }
+    let summaries: Vec<Value> = outs.iter().map(|o| read_summary(o)).collect();
+    assert_eq!(summaries[0]["threads"], 1, "{label}");
+    assert_eq!(summaries[2]["threads"], 2, "{label}");
+    for file in ["bodies.csv", "timeseries.csv", "final_state.csv"] {
+        let bytes: Vec<Vec<u8>> = outs
+            .iter()
+            .map(|o| std::fs::read(o.join(file)).expect(file))
+            .collect();
+        assert!(
+            bytes[0] == bytes[1],
+            "{label}: {file} differs between two runs with 1 thread"
+        );
+        assert!(
+            bytes[0] == bytes[2],
+            "{label}: {file} differs between 1 and 2 threads"
+        );
+    }
+    let strip = |v: &Value| {
+        let mut v = v.clone();
+        let map = v.as_object_mut().expect("summary is an object");
+        for key in ["wall_time_s", "threads", "scene"] {
+            assert!(map.remove(key).is_some(), "summary lacks `{key}`");
+        }
+        v
+    };
+    assert_eq!(
+        strip(&summaries[0]),
+        strip(&summaries[1]),
+        "{label}: summaries of two runs differ"
+    );
+    assert_eq!(
+        strip(&summaries[0]),
+        strip(&summaries[2]),
+        "{label}: summaries with 1 and 2 threads differ"
+    );
+    summaries[0].clone()
+}
+
+/// The same scene gives the same outputs whatever the thread count and however often it is run,
+/// with Park (block Jacobian) and with the explicit method.
+#[test]
+fn runs_are_identical_across_thread_counts_and_repeats() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let park = scene_text("determinism.toml");
+    let summary = assert_deterministic(tmp.path(), "park", &park);
+    // The comparison only means something if the run did what the scene says: a fill, many
+    // steps, contacts, Newton work, and a completed main phase.
+    assert_eq!(summary["status"], "completed", "{summary}");
+    assert_eq!(summary["integrator"], "park");
+    assert!(summary["stones"].as_u64() == Some(40), "{summary}");
+    assert!(summary["steps"].as_u64().unwrap_or(0) > 300, "{summary}");
+    assert!(summary["max_contacts"].as_u64().unwrap_or(0) > 20, "{summary}");
+    assert!(
+        summary["newton_iterations_total"].as_u64().unwrap_or(0) > 0,
+        "{summary}"
+    );
+
+    let explicit = replaced(&park, "integrator = \"park\"", "integrator = \"explicit\"");
+    let explicit = replaced(&explicit, "jacobian = \"block\"\n", "");
+    // 5e-5 s is below the explicit stability limit of this scene (8.8e-5 s, `ballast check`).
+    let explicit = replaced(&explicit, "dt = 2.5e-4", "dt = 5e-5");
+    let summary = assert_deterministic(tmp.path(), "explicit", &explicit);
+    assert_eq!(summary["status"], "completed", "{summary}");
+    assert_eq!(summary["integrator"], "explicit");
+    assert!(summary["max_contacts"].as_u64().unwrap_or(0) > 20, "{summary}");
+    let park_bodies = std::fs::read(tmp.path().join("park-out-a/bodies.csv")).expect("park bodies");
+    let explicit_bodies =
+        std::fs::read(tmp.path().join("explicit-out-a/bodies.csv")).expect("explicit bodies");
+    assert!(
+        park_bodies != explicit_bodies,
+        "Park and explicit gave the same bytes: the variant did not change"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Numerical faults
+
+/// What a run stopped by a fault must leave: exit code 1, one `error:` line naming the time and
+/// `cause`, and summary, bodies and time series written with the last good state. Returns the
+/// fault time and the output directory's summary.
+fn assert_stopped_by_fault(scene: &str, cause: &str, out: &Path) -> (f64, Value) {
+    let output = run_scene(&scene_path(scene), out);
+    let stderr = stderr_of(&output);
+    assert_eq!(output.status.code(), Some(1), "{scene}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{scene}: {stderr}");
+    let errors = error_lines(&stderr);
+    assert_eq!(errors.len(), 1, "{scene}: {stderr}");
+    let line = errors[0];
+    assert!(
+        line.contains(scene),
+        "{scene}: the diagnostic does not name the scene: {line}"
+    );
+    assert!(line.contains("simulation stopped"), "{line}");
+    assert!(
+        line.contains(cause),
+        "{scene}: the diagnostic lacks `{cause}`: {line}"
+    );
+    assert!(
+        line.contains(&out.display().to_string()),
+        "the diagnostic does not say where the outputs are: {line}"
+    );
+    let time = fault_time(line);
+    for file in ["summary.json", "bodies.csv", "timeseries.csv", "final_state.csv"] {
+        assert!(out.join(file).is_file(), "{scene}: {file} was not written");
+    }
+    let summary = read_summary(out);
+    let status = summary["status"].as_str().expect("status");
+    assert!(
+        status.starts_with("stopped: ") && status.contains(cause),
+        "{scene}: status {status:?}"
+    );
+    // The last good state: every number of bodies.csv and of the time series is finite (the
+    // porosity column is NaN by definition in a scene without a fill).
+    for (id, b) in final_bodies(out) {
+        assert!(
+            b.iter().all(|v| v.is_finite()),
+            "{scene}: body {id} has a non-finite final state {b:?}"
+        );
+    }
+    let series = csv_columns(
+        &out.join("timeseries.csv"),
+        &["t", "kinetic_energy", "max_penetration"],
+    );
+    for (name, values) in &series {
+        assert!(!values.is_empty(), "{scene}: empty time series");
+        assert!(
+            values.iter().all(|v| v.is_finite()),
+            "{scene}: non-finite {name} in the time series"
+        );
+    }
+    let last_sample = *series["t"].last().expect("a sample");
+    assert!(
+        last_sample <= time,
+        "{scene}: a sample at t = {last_sample} after the fault at {time}"
+    );
+    (time, summary)
+}
+
+/// (a) A stone fired at 20 m/s into a wall goes deeper than the depth of sensitivity (0.1 mm)
+/// even with halved steps.
+#[test]
+fn penetration_beyond_the_sensitivity_depth_stops_the_run_with_the_last_good_state() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let (time, _) = assert_stopped_by_fault(
+        "fault-deep-penetration.toml",
+        "deeper than the sensitivity depth",
+        &out,
+    );
+    // The stone's face (x = 0.11 m at t = 0) reaches the wall (x = 0.2 m) at 0.09 / 20 s; the
+    // fault is within the step that crosses it.
+    let arrival = 0.09 / 20.0;
+    assert!(
+        time > arrival && time <= arrival + 1e-3,
+        "fault at {time} s, arrival at {arrival} s"
+    );
+    let bodies = final_bodies(&out);
+    let [x, _, vx, _] = bodies[&1];
+    let depth = 1e-4;
+    assert!(
+        x + 0.01 <= 0.2 + depth,
+        "the saved stone is already deep in the wall: x = {x}"
+    );
+    assert!(
+        x + 0.01 > 0.2 - 20.0 * 1e-3,
+        "the saved state is not the last one before the wall: x = {x}"
+    );
+    assert!(
+        (vx - 20.0).abs() < 1e-9,
+        "a free flight keeps its speed: vx = {vx}"
+    );
+}
+
+/// (b) One Newton iteration with the mass matrix alone cannot resolve a stiff landing.
+#[test]
+fn newton_failure_stops_the_run_with_the_last_good_state() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let (time, summary) = assert_stopped_by_fault(
+        "fault-newton.toml",
+        "Newton did not converge in 1 iterations",
+        &out,
+    );
+    // Free fall of 1 mm takes sqrt(2 * 0.001 / 9.81) = 14.3 ms: the fault is at the landing.
+    let landing = (2.0 * 1e-3 / 9.81_f64).sqrt();
+    assert!(
+        time > landing && time <= landing + 3e-3,
+        "fault at {time} s, landing at {landing} s"
+    );
+    assert!(summary["steps"].as_u64().unwrap_or(0) >= 14, "{summary}");
+    let [_, y, _, vy] = final_bodies(&out)[&1];
+    // Saved at touch-down: the square's bottom (centroid - 0.01 m) is at most one step of
+    // its fall below the floor surface, far from the depth of sensitivity (2 mm).
+    assert!(
+        y - 0.01 > -vy.abs() * 1e-3 - 1e-12,
+        "the saved square has sunk into the floor: y = {y}"
+    );
+    assert!(
+        vy < 0.0 && vy > -0.2,
+        "the saved square should be falling at about 0.14 m/s: vy = {vy}"
+    );
+}
+
+/// (c) A legal scene whose weight overflows a double: the first step's velocity is infinite.
+#[test]
+fn non_finite_state_stops_the_run_with_the_initial_state() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let (time, summary) =
+        assert_stopped_by_fault("fault-non-finite.toml", "non-finite state at body 0", &out);
+    assert!(
+        time > 0.0 && time <= 1e-3,
+        "the very first step overflows: t = {time}"
+    );
+    assert_eq!(summary["steps"], 0, "{summary}");
+    let [x, y, vx, vy] = final_bodies(&out)[&0];
+    assert_eq!(
+        [x, y, vx, vy],
+        [0.0, 0.0, 0.0, 0.0],
+        "the last good state is the initial one"
+    );
+}
+
+/// (c) at the library level, in mid-run: a body at 1e307 m/s overflows its position after
+/// about 18 steps of 1 s. The integrator must report the non-finite state with the time and the
+/// body (after trying halved steps), and leave the world at its last accepted, finite state.
+#[test]
+fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_state() {
+    let material = Material {
+        name: "m".into(),
+        density: 2700.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: 1e7,
+            normal_damping: NormalDamping::Restitution(0.5),
+            friction: 0.5,
+            tangential_stiffness: 5e6,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: 1e-3,
+    };
+    let mut world = World::new(vec![material], Vec2::ZERO, DetectionSettings::default()).expect("world");
+    let square = Polygon::rectangle(0.02, 0.02).expect("square");
+    let speed = 1e307;
+    let id = world
+        .add_body(BodyDef {
+            shape: square,
+            material: 0,
+            kind: BodyKind::Dynamic,
+            velocity: Vec2::new(speed, 0.0),
+            angular_velocity: 0.0,
+            applied_force: Vec2::ZERO,
+            exciter: None,
+        })
+        .expect("body");
+    let mut integrator = Integrator::new(Method::Explicit, NewtonSettings::default());
+    integrator.max_halvings = 3;
+    let h = 1.0;
+    let mut accepted = 0;
+    let error = loop {
+        match integrator.step(&mut world, h) {
+            Ok(_) => accepted += 1,
+            Err(e) => break e,
+        }
+        assert!(accepted < 100, "no overflow after 100 steps");
+    };
+    // x = n h v overflows f64::MAX = 1.797e308 at n = 18.
+    assert_eq!(accepted, (f64::MAX / (speed * h)).floor() as usize, "{error}");
+    match &error {
+        StepError::NonFinite { time, body } => {
+            assert_eq!(*body, Some(id));
+            assert!(
+                *time > world.time() && *time <= world.time() + h,
+                "fault at {time}, world at {}",
+                world.time()
+            );
+        }
+        other => panic!("expected a non-finite state, got {other}"),
+    }
+    let message = error.to_string();
+    assert!(
+        message.starts_with("t = ") && message.contains("non-finite state at body 0"),
+        "{message}"
+    );
+    let state = world.states()[id as usize];
+    assert!(
+        state.position.is_finite() && state.velocity.is_finite(),
+        "{state:?}"
+    );
+    assert!(
+        state.position.x >= accepted as f64 * h * speed * (1.0 - 1e-12),
+        "{state:?}"
+    );
+}
+
+/// A fault that a retry cures does not stop the run: Newton with the mass matrix alone diverges
+/// on a stiff landing at the full step and converges at half of it. The run completes, counts
+/// the retries, and the square ends resting on the floor.
+#[test]
+fn a_fault_cured_by_halving_the_step_is_counted_and_does_not_stop_the_run() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let output = run_scene(&scene_path("retry-cured.toml"), &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let summary = read_summary(&out);
+    assert_eq!(summary["status"], "completed", "{summary}");
+    let retries = summary["retries"].as_u64().expect("retries");
+    assert!(
+        retries > 0,
+        "no retry: the scene no longer provokes the fault it is about ({summary})"
+    );
+    assert_eq!(summary["steps"], 200, "{summary}");
+    let [_, y, _, vy] = final_bodies(&out)[&1];
+    assert!(
+        (y - 0.01).abs() < 1e-4 && vy.abs() < 1e-3,
+        "the square should rest on the floor: y = {y}, vy = {vy}"
+    );
+
+    // The retries are what cured it: the same world without retries stops at the landing.
+    let scene = parse_scene(&scene_text("retry-cured.toml"), "retry-cured.toml").expect("scene");
+    let step_until_fault = |halvings: u32| -> (usize, usize, Option<StepError>) {
+        let mut built = build::build(&scene).expect("build");
+        let mut integrator = Integrator::new(method_of(&scene), newton_of(&scene));
+        integrator.max_halvings = halvings;
+        let (mut steps, mut retries) = (0, 0);
+        for _ in 0..200 {
+            match integrator.step(&mut built.world, scene.simulation.dt) {
+                Ok(report) => {
+                    steps += 1;
+                    retries += report.retries;
+                }
+                Err(e) => return (steps, retries, Some(e)),
+            }
+        }
+        (steps, retries, None)
+    };
+    let (steps, _, error) = step_until_fault(0);
+    assert!(
+        matches!(error, Some(StepError::NewtonFailed { .. })),
+        "without retries the landing should fail Newton, got {error:?} after {steps} steps"
+    );
+    let (steps, library_retries, error) = step_until_fault(3);
+    assert!(error.is_none(), "with retries: {error:?} after {steps} steps");
+    assert_eq!(
+        library_retries as u64, retries,
+        "summary.json counts the retries of the integrator"
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Lost bodies
+
+/// Stones outside the box by the rule of `summary.json`: left of the left wall, right of the
+/// right wall or below the floor (walls `thickness` thick), for a box at rest at the origin.
+fn count_outside(bodies: &BTreeMap<u64, [f64; 4]>, width: f64, thickness: f64) -> usize {
+    bodies
+        .values()
+        .filter(|[x, y, _, _]| *x < -thickness || *x > width + thickness || *y < -thickness)
+        .count()
+}
+
+/// Stones thrown out of a shaken open-top box are counted in `lost_bodies`; those that stay
+/// are not.
+#[test]
+fn stones_thrown_out_of_the_box_are_counted_as_lost() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let output = run_scene(&scene_path("lost-stone.toml"), &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let summary = read_summary(&out);
+    assert_eq!(summary["status"], "completed", "{summary}");
+    let lost = summary["lost_bodies"].as_u64().expect("lost_bodies") as usize;
+    let bodies = final_bodies(&out);
+    assert_eq!(bodies.len(), 10);
+    // The vibration stopped at 0.5 s, so the box is back at rest at the origin.
+    let outside = count_outside(&bodies, 0.25, 0.02);
+    assert!(
+        outside >= 1 && outside < bodies.len(),
+        "the scene should throw some stones out, not all: {outside}"
+    );
+    assert_eq!(
+        lost, outside,
+        "lost_bodies disagrees with the final positions in bodies.csv"
+    );
+}
+
+/// PRODUCT BUG (reported to the lead; issue "Reliability: determinism, checkpoint and resume,
+/// numerical faults, bad input, fuzzing"): when every stone has left the box, the bed height is
+/// 0 and writing `porosity_local.png` fails ("invalid grid: world box ... must be finite with
+/// positive extent"), so the run exits 1 without `summary.json`. A run that lost all its stones
+/// has still completed and must say how many it lost.
+#[test]
+fn a_box_that_loses_every_stone_still_completes_and_counts_them() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let output = run_scene(&scene_path("lost-all.toml"), &out);
+    assert!(
+        output.status.success(),
+        "exit {:?}: {}",
+        output.status.code(),
+        stderr_of(&output)
+    );
+    let summary = read_summary(&out);
+    assert_eq!(summary["status"], "completed", "{summary}");
+    let bodies = final_bodies(&out);
+    assert_eq!(
+        count_outside(&bodies, 0.25, 0.02),
+        4,
+        "the scene should throw all four stones out"
+    );
+    assert_eq!(summary["lost_bodies"], 4, "{summary}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// check and render
+
+/// The number printed after `label` on a line of `text`, up to the next space.
+fn printed_number(text: &str, label: &str) -> f64 {
+    let rest = text
+        .split_once(label)
+        .unwrap_or_else(|| panic!("no `{label}` in:\n{text}"))
+        .1;
+    let token = rest.split_whitespace().next().expect("a number");
+    token
+        .parse()
+        .unwrap_or_else(|e| panic!("`{token}` after `{label}`: {e}"))
+}
+
+/// `ballast check` on a good scene prints the explicit stability limit and the chosen step,
+/// the same numbers as the library computes, and writes nothing.
+#[test]
+fn check_prints_the_stability_limit_and_the_chosen_step() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    for name in ["determinism.toml", "lost-stone.toml"] {
+        let path = scene_path(name);
+        let output = ballast(tmp.path(), &["check".as_ref(), path.as_os_str()]);
+        assert!(output.status.success(), "{name}: {}", stderr_of(&output));
+        let stdout = stdout_of(&output);
+        assert!(stdout.contains(": valid"), "{stdout}");
+        let scene = scene::load_scene(&path).expect("scene");
+        let limit = printed_number(&stdout, "explicit stability limit: ");
+        let step = printed_number(&stdout, "chosen step: ");
+        let expected_limit = scene::explicit_stability_limit(&scene);
+        // Printed with 4 significant digits.
+        assert!(
+            (limit - expected_limit).abs() <= 1e-3 * expected_limit,
+            "{name}: {limit} vs {expected_limit}"
+        );
+        assert!(
+            (step - scene.simulation.dt).abs() <= 1e-3 * scene.simulation.dt,
+            "{name}: {step}"
+        );
+        assert!(entries(tmp.path()).is_empty(), "check wrote files");
+    }
+    // Given and automatic steps are told apart.
+    let output = ballast(
+        tmp.path(),
+        &["check".as_ref(), scene_path("determinism.toml").as_os_str()],
+    );
+    assert!(stdout_of(&output).contains("(given;"));
+    let output = ballast(
+        tmp.path(),
+        &["check".as_ref(), scene_path("lost-stone.toml").as_os_str()],
+    );
+    assert!(stdout_of(&output).contains("(auto;"));
+}
+
+/// `ballast render DIR` remakes the frames of a run with `frames = true` from its saved states.
+#[test]
+fn render_makes_frames_from_a_run_output() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let text = replaced(
+        &scene_text("retry-cured.toml"),
+        "every = 0.002\n",
+        "every = 0.05\nframes = true\n",
+    );
+    let text = replaced(&text, "duration = 0.2", "duration = 0.1");
+    let scene = write_scene(tmp.path(), "frames.toml", &text);
+    let out = tmp.path().join("out");
+    let output = run_scene(&scene, &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let states = entries(&out.join("states")).len();
+    assert!(states >= 3, "states written: {states}");
+    std::fs::remove_dir_all(out.join("frames")).expect("the run made frames");
+    let output = ballast(tmp.path(), &["render".as_ref(), out.as_os_str()]);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let first = out.join("frames/00000.png");
+    assert!(first.is_file(), "no {}", first.display());
+    let picture = image::open(&first).expect("a readable PNG");
+    assert!(picture.width() > 100 && picture.height() > 100);
+    let stdout = stdout_of(&output);
+    assert!(stdout.starts_with(&format!("{states} frames in")), "{stdout}");
+    assert_eq!(entries(&out.join("frames")).len(), states);
+}
