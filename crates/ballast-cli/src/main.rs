@@ -32,6 +32,9 @@ enum Command {
         /// Override the scene's main-phase duration, s.
         #[arg(long)]
         duration: Option<f64>,
+        /// Cap the fill's settling time, s (a quick look at a scene, or CI).
+        #[arg(long)]
+        max_fill_time: Option<f64>,
     },
     /// Validate a scene and print what it would build, without running it.
     Check {
@@ -61,16 +64,18 @@ fn load(path: &Path) -> Result<Scene, ExitCode> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene: path, out, quiet, duration } => {
+        Command::Run { scene: path, out, quiet, duration, max_fill_time } => {
             let scene = match load(&path) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            if let Some(d) = duration
-                && !(d.is_finite() && d > 0.0)
-            {
-                eprintln!("error: --duration: must be a positive number of seconds, got {d}");
-                return ExitCode::from(2);
+            for (flag, value) in [("--duration", duration), ("--max-fill-time", max_fill_time)] {
+                if let Some(d) = value
+                    && !(d.is_finite() && d > 0.0)
+                {
+                    eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
+                    return ExitCode::from(2);
+                }
             }
             for w in &scene.warnings {
                 eprintln!("warning: {w}");
@@ -85,7 +90,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration };
+            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration, max_fill_time };
             match pool.install(|| run::run(&scene, &path, &options)) {
                 Ok(summary) => {
                     if !quiet {

@@ -33,6 +33,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Override of the scene's duration, s (for CI's shortened examples).
     pub duration: Option<f64>,
+    /// Cap on the fill's settling time, s (for CI's shortened examples).
+    pub max_fill_time: Option<f64>,
 }
 
 /// Why a run stopped early.
@@ -215,6 +217,11 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
     let mut fill_porosity = f64::NAN;
 
     // Fill and settle.
+    let mut capped = scene.clone();
+    if let (Some(cap), Some(fill)) = (options.max_fill_time, capped.fill.as_mut()) {
+        fill.settle_max_time = fill.settle_max_time.min(cap);
+    }
+    let scene = &capped;
     if let Some(fill) = &scene.fill {
         built.world.set_time(-fill.settle_max_time);
         tracker.initial_energy = total_energy(&built, &integrator);
