@@ -20,7 +20,10 @@
 //!    carries every penetrating vertex out, so it is at least that vertex's depth;
 //! 3. for at least 99 % of the convex overlapping pairs in the vertex-edge situation (the
 //!    penetrating vertices belong to one stone, none deeper than `d`), the deepest depth is
-//!    within 1 % (or 1e-9 m) of `-dist` and its normal within 1 degree of parry's.
+//!    within 1 % (or 1e-9 m) of `-dist` and its normal within 1 degree of parry's;
+//! 4. the same agreement, as briefed, for at least 99 % of *all* convex overlapping pairs with
+//!    small overlaps (parry penetration up to `SMALL_OVERLAP d`, the working range of a
+//!    simulation); deeper overlaps are reported by bin but not gated (see `--strict`).
 //!
 //! `--strict` adds the criteria as first briefed: criterion 3 over *all* convex overlapping
 //! pairs, corner-corner ones included, and no missed overlap at all. With penetrations spread
@@ -66,6 +69,10 @@ const DEPTH_ABSOLUTE_TOLERANCE: f64 = 1e-9;
 const NORMAL_TOLERANCE_DEG: f64 = 1.0;
 /// Share of convex overlapping pairs that must meet criteria 2 and 3.
 const REQUIRED_SHARE: f64 = 0.99;
+/// "Small overlaps": parry penetrations up to this fraction of `d`, the range a simulation
+/// works in (d is chosen several times the largest expected penetration, docs/near-level.md).
+/// The criterion as briefed is gated over all convex overlapping pairs in this range.
+const SMALL_OVERLAP: f64 = 0.2;
 /// Bins of parry's penetration depth over `d` for the agreement table.
 const PENETRATION_BINS: [(f64, f64); 5] = [(0.0, 0.1), (0.1, 0.2), (0.2, 0.4), (0.4, 0.6), (0.6, 0.9)];
 /// Angle under which parry's normal is taken to be a given edge normal, rad.
@@ -837,9 +844,16 @@ fn report(outcomes: &[Outcome], failed_pairs: usize, strict: bool) -> anyhow::Re
         };
         let everything: Vec<&&Outcome> = overlapping.iter().collect();
         let (all_depth, all_normal) = shares(&everything);
+        let small: Vec<&&Outcome> =
+            overlapping.iter().filter(|o| o.parry_depth() <= SMALL_OVERLAP * o.cell_depth).collect();
+        let (small_depth, small_normal) = shares(&small);
         let (one_depth, one_normal) = shares(&one_sided);
         println!(
             "| all overlapping (criterion as briefed)       | {n:>7} | {all_depth:>15.3} % | {all_normal:>16.3} % |"
+        );
+        println!(
+            "| all overlapping, parry penetration <= {SMALL_OVERLAP:.1} d  | {:>7} | {small_depth:>15.3} % | {small_normal:>16.3} % |",
+            small.len()
         );
         println!(
             "| vertex-edge: one stone's vertices, none deep | {:>7} | {one_depth:>15.3} % | {one_normal:>16.3} % |",
@@ -907,6 +921,12 @@ fn report(outcomes: &[Outcome], failed_pairs: usize, strict: bool) -> anyhow::Re
             failures.push(format!(
                 "convex agreement over all overlapping pairs: depth {all_depth:.3} %, normal \
                  {all_normal:.3} % < {required:.0} %"
+            ));
+        }
+        if convex && !(small_depth >= required && small_normal >= required) {
+            failures.push(format!(
+                "convex agreement over small overlaps (<= {SMALL_OVERLAP} d): depth {small_depth:.3} %, normal \
+                 {small_normal:.3} % < {required:.0} %"
             ));
         }
         if !(one_depth >= required && one_normal >= required) {

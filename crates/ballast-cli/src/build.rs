@@ -26,7 +26,7 @@ pub enum BuildError {
 }
 
 /// What each world body is in the scene.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Role {
     /// A wall of the box (no scene id).
     Wall,
@@ -39,7 +39,7 @@ pub enum Role {
 }
 
 /// Mapping between world indices and scene ids.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct BodyIds {
     /// Scene id of each world body (`None` for walls).
     pub scene_of_world: Vec<Option<u32>>,
@@ -65,7 +65,7 @@ impl BodyIds {
 }
 
 /// The world of a scene and how its bodies are numbered.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Built {
     /// The world.
     pub world: World,

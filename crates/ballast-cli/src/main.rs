@@ -35,6 +35,18 @@ enum Command {
         /// Cap the fill's settling time, s (a quick look at a scene, or CI).
         #[arg(long)]
         max_fill_time: Option<f64>,
+        /// Write a checkpoint (DIR/checkpoint.bin, atomically) every this many seconds of
+        /// simulated time; `ballast resume DIR` continues from it.
+        #[arg(long)]
+        checkpoint_every: Option<f64>,
+    },
+    /// Continue a run from the checkpoint in its output directory.
+    Resume {
+        /// The output directory of the interrupted run.
+        dir: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Validate a scene and print what it would build, without running it.
     Check {
@@ -64,12 +76,14 @@ fn load(path: &Path) -> Result<Scene, ExitCode> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene: path, out, quiet, duration, max_fill_time } => {
+        Command::Run { scene: path, out, quiet, duration, max_fill_time, checkpoint_every } => {
             let scene = match load(&path) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            for (flag, value) in [("--duration", duration), ("--max-fill-time", max_fill_time)] {
+            for (flag, value) in
+                [("--duration", duration), ("--max-fill-time", max_fill_time), ("--checkpoint-every", checkpoint_every)]
+            {
                 if let Some(d) = value
                     && !(d.is_finite() && d > 0.0)
                 {
@@ -90,29 +104,17 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration, max_fill_time };
-            match pool.install(|| run::run(&scene, &path, &options)) {
-                Ok(summary) => {
-                    if !quiet {
-                        println!(
-                            "{}: {} bodies, {} steps, {:.3} s simulated in {:.1} s; porosity {:.4} -> {:.4}; outputs in {}",
-                            path.display(),
-                            summary.bodies,
-                            summary.steps,
-                            summary.sim_time,
-                            summary.wall_time_s,
-                            summary.fill_porosity,
-                            summary.final_porosity,
-                            out_dir.display()
-                        );
-                    }
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("error: {}: {e}", path.display());
-                    ExitCode::from(1)
-                }
+            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration, max_fill_time, checkpoint_every };
+            report(&path, &out_dir, quiet, pool.install(|| run::run(&scene, &path, &options)))
+        }
+        Command::Resume { dir, quiet } => {
+            let checkpoint = dir.join(run::CHECKPOINT_FILE);
+            if !checkpoint.exists() {
+                eprintln!("error: {}: no checkpoint (run with --checkpoint-every)", checkpoint.display());
+                return ExitCode::from(2);
             }
+            // The thread count does not change the numbers; use all cores.
+            report(&checkpoint, &dir, quiet, run::resume(&dir, quiet))
         }
         Command::Check { scene: path } => {
             let scene = match load(&path) {
@@ -132,6 +134,36 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
+    }
+}
+
+fn report(
+    path: &Path,
+    out_dir: &Path,
+    quiet: bool,
+    result: Result<run::Summary, run::RunError>,
+) -> ExitCode {
+    match result {
+        Ok(summary) => {
+            if !quiet {
+                println!(
+                    "{}: {} bodies, {} steps, {:.3} s simulated in {:.1} s; porosity {:.4} -> {:.4}; outputs in {}",
+                    path.display(),
+                    summary.bodies,
+                    summary.steps,
+                    summary.sim_time,
+                    summary.wall_time_s,
+                    summary.fill_porosity,
+                    summary.final_porosity,
+                    out_dir.display()
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            ExitCode::from(1)
+        }
     }
 }
 

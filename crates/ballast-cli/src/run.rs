@@ -18,7 +18,7 @@ use ballast_contact::FrictionMode;
 use ballast_geom::{Aabb, Vec2};
 use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, StepError};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -35,6 +35,8 @@ pub struct RunOptions {
     pub duration: Option<f64>,
     /// Cap on the fill's settling time, s (for CI's shortened examples).
     pub max_fill_time: Option<f64>,
+    /// Write a checkpoint every this many seconds of simulated time.
+    pub checkpoint_every: Option<f64>,
 }
 
 /// Why a run stopped early.
@@ -62,12 +64,12 @@ fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
 }
 
 /// One row of `timeseries.csv`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Sample {
     /// Time, s (negative while filling).
     pub t: f64,
     /// `fill` or `main`.
-    pub phase: &'static str,
+    pub phase: String,
     /// Kinetic energy of the dynamic bodies, J.
     pub kinetic_energy: f64,
     /// Global porosity of the bed.
@@ -167,6 +169,7 @@ pub fn newton_of(scene: &Scene) -> NewtonSettings {
 }
 
 /// Everything the loop tracks between samples.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Tracker {
     samples: Vec<Sample>,
     track_rows: String,
@@ -183,18 +186,55 @@ struct Tracker {
     pvd: Vec<(f64, String)>,
 }
 
+/// Where the run loop is.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+enum Stage {
+    /// Filling and settling (negative times).
+    Fill { next_sample: f64, next_check: f64, rounds: u32, min_fall_time: f64 },
+    /// The main phase, at step `step` of `steps_total`.
+    Main { step: u64, steps_total: u64, next_sample: f64 },
+    /// Finished.
+    Done,
+}
+
+/// The whole state of a run: what a checkpoint holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct RunState {
+    scene_path: String,
+    scene_text: String,
+    duration: f64,
+    max_fill_time: Option<f64>,
+    checkpoint_every: Option<f64>,
+    next_checkpoint: f64,
+    built: Built,
+    history: ballast_integrate::ParkHistory,
+    tracker: Tracker,
+    stage: Stage,
+    fill_time: f64,
+    fill_porosity: f64,
+}
+
+/// File name of the checkpoint in the output directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+
+/// The scene as run: the file's scene with the command line's caps applied.
+fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
+    let mut capped = scene.clone();
+    if let (Some(cap), Some(fill)) = (max_fill_time, capped.fill.as_mut()) {
+        fill.settle_max_time = fill.settle_max_time.min(cap);
+    }
+    capped
+}
+
 /// Runs a validated scene; returns the summary (also written to `summary.json`).
 pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Summary, RunError> {
-    let started = Instant::now();
     let out = &options.out_dir;
+    let scene_text = std::fs::read_to_string(scene_path).map_err(|e| output_error(scene_path, e))?;
     std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
-    let mut built = build::build(scene)?;
-    let mut integrator = Integrator::new(method_of(scene), newton_of(scene));
-    integrator.max_halvings = 3;
-    let h = scene.simulation.dt;
-    let every = scene.output.every.max(h);
-    let duration = options.duration.unwrap_or(scene.simulation.duration);
-    let mut tracker = Tracker {
+    let scene = effective_scene(scene, options.max_fill_time);
+    let mut built = build::build(&scene)?;
+    let integrator = Integrator::new(method_of(&scene), newton_of(&scene));
+    let tracker = Tracker {
         samples: Vec::new(),
         track_rows: String::from("t,id,x,y,angle,vx,vy,omega\n"),
         steps: 0,
@@ -210,122 +250,208 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         pvd: Vec::new(),
     };
     write_shapes(out, &built)?;
-    let progress = progress_bar(options.quiet, duration);
-    let mut status = String::from("completed");
-    let mut fault = None;
-    let mut fill_time = 0.0;
-    let mut fill_porosity = f64::NAN;
-
-    // Fill and settle.
-    let mut capped = scene.clone();
-    if let (Some(cap), Some(fill)) = (options.max_fill_time, capped.fill.as_mut()) {
-        fill.settle_max_time = fill.settle_max_time.min(cap);
+    let stage = match &scene.fill {
+        Some(fill) => {
+            built.world.set_time(-fill.settle_max_time);
+            let highest = built.ids.stones().map(|i| built.world.states()[i].position.y).fold(0.0, f64::max);
+            let min_fall_time = (2.0 * (highest - build::floor_level(&built)).max(0.0)
+                / scene.simulation.gravity.length().max(1e-9))
+            .sqrt();
+            Stage::Fill { next_sample: built.world.time(), next_check: built.world.time(), rounds: 0, min_fall_time }
+        }
+        None => Stage::Main { step: 0, steps_total: 0, next_sample: 0.0 },
+    };
+    let mut state = RunState {
+        scene_path: scene_path.display().to_string(),
+        scene_text,
+        duration: options.duration.unwrap_or(scene.simulation.duration),
+        max_fill_time: options.max_fill_time,
+        checkpoint_every: options.checkpoint_every,
+        next_checkpoint: built.world.time() + options.checkpoint_every.unwrap_or(f64::INFINITY),
+        built,
+        history: integrator.history(),
+        tracker,
+        stage,
+        fill_time: 0.0,
+        fill_porosity: f64::NAN,
+    };
+    state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
+    if let Stage::Main { .. } = state.stage {
+        start_main_phase(&scene, &mut state, &integrator, out)?;
     }
-    let scene = &capped;
-    if let Some(fill) = &scene.fill {
-        built.world.set_time(-fill.settle_max_time);
-        tracker.initial_energy = total_energy(&built, &integrator);
-        let mut next_sample = built.world.time();
-        let mut next_check = built.world.time();
-        let mut rounds = 0;
-        let highest = built.ids.stones().map(|i| built.world.states()[i].position.y).fold(0.0, f64::max);
-        let mut min_fall_time = (2.0 * (highest - build::floor_level(&built)).max(0.0)
-            / scene.simulation.gravity.length().max(1e-9))
-        .sqrt();
-        loop {
-            if let Err(e) = advance(&mut built, &mut integrator, h, &mut tracker) {
-                fault = Some(e);
-                break;
-            }
-            let t = built.world.time();
-            if t >= next_sample - 1e-12 {
-                sample(scene, &built, &integrator, &mut tracker, "fill", out)?;
-                next_sample += every;
-            }
-            if t >= next_check {
-                next_check += 0.01;
-                // A bed at rest before the stones have had time to fall is not settled: wait at
-                // least the free-fall time from the highest stone.
-                let elapsed = t + fill.settle_max_time;
-                let settled = built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
-                if settled || t >= -h {
-                    if let scene::FillTarget::Height(target) = fill.target {
-                        let width = scene.container.as_ref().map_or(1.0, |c| c.width);
-                        let height = build::bed_height(&built, scene.fill.as_ref().map_or(0.04, |f| f.grading.mean_size()), width);
-                        if height < target && rounds < 8 && t < -0.2 {
-                            rounds += 1;
-                            let missing = ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
-                            build::add_stones(scene, &mut built, missing.max(1), height + fill.grading.largest())?;
-                            min_fall_time = elapsed + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
-                            built.world.invalidate_contacts();
-                            continue;
-                        }
-                    }
+    drive(&scene, state, integrator, options)
+}
+
+/// `ballast resume DIR`: continues a run from its last checkpoint; the result is bitwise the
+/// one the run would have given uninterrupted.
+pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let bytes = std::fs::read(&path).map_err(|e| output_error(&path, e))?;
+    let state: RunState = bincode::deserialize(&bytes).map_err(|e| output_error(&path, e))?;
+    let file_scene = scene::parse_scene(&state.scene_text, &state.scene_path)
+        .map_err(|e| output_error(&path, format!("the checkpointed scene no longer parses: {e}")))?;
+    let scene = effective_scene(&file_scene, state.max_fill_time);
+    let mut integrator = Integrator::new(method_of(&scene), newton_of(&scene));
+    integrator.restore_history(state.history.clone());
+    let options = RunOptions {
+        out_dir: dir.to_path_buf(),
+        quiet,
+        duration: Some(state.duration),
+        max_fill_time: state.max_fill_time,
+        checkpoint_every: state.checkpoint_every,
+    };
+    drive(&scene, state, integrator, &options)
+}
+
+fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -> Result<(), RunError> {
+    state.history = integrator.history();
+    let path = out.join(CHECKPOINT_FILE);
+    let bytes = bincode::serialize(&*state).map_err(|e| output_error(&path, e))?;
+    write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
+    // Keep the time series on disk in step with the checkpoint.
+    write_timeseries(out, &state.tracker.samples)
+}
+
+/// From the settled fill (or the initial state) to the start of the main phase: sleepers,
+/// the main clock at 0 and the first sample.
+fn start_main_phase(scene: &Scene, state: &mut RunState, integrator: &Integrator, out: &Path) -> Result<(), RunError> {
+    let built = &mut state.built;
+    build::place_sleepers(scene, built)?;
+    if !scene.sleepers.is_empty() {
+        built.world.invalidate_contacts();
+        write_shapes(out, built)?;
+    }
+    for (i, role) in built.ids.role.iter().enumerate() {
+        if *role == Role::Sleeper {
+            state.tracker.sleeper_rest.push((i, built.world.states()[i].position.y));
+        }
+    }
+    built.world.set_time(0.0);
+    sample(scene, built, integrator, &mut state.tracker, "main", out)?;
+    state.fill_porosity = state.tracker.samples.last().map_or(f64::NAN, |s| s.porosity);
+    let h = scene.simulation.dt;
+    state.stage = Stage::Main { step: 0, steps_total: (state.duration / h).round() as u64, next_sample: scene.output.every.max(h) };
+    if let Some(every) = state.checkpoint_every {
+        state.next_checkpoint = every;
+    }
+    Ok(())
+}
+
+/// The run loop from `state` to the end, then the final outputs.
+fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options: &RunOptions) -> Result<Summary, RunError> {
+    let started = Instant::now();
+    let out = &options.out_dir;
+    integrator.max_halvings = 3;
+    let h = scene.simulation.dt;
+    let every = scene.output.every.max(h);
+    let duration = state.duration;
+    let progress = progress_bar(options.quiet, duration);
+    let mut fault = None;
+    let steps_before = state.tracker.steps;
+    loop {
+        match state.stage {
+            Stage::Done => break,
+            Stage::Fill { mut next_sample, mut next_check, mut rounds, mut min_fall_time } => {
+                let fill = scene.fill.as_ref().expect("a fill stage has a fill");
+                if let Err(e) = advance(&mut state.built, &mut integrator, h, &mut state.tracker) {
+                    fault = Some(e);
                     break;
                 }
+                let built = &mut state.built;
+                let t = built.world.time();
+                if t >= next_sample - 1e-12 {
+                    sample(scene, built, &integrator, &mut state.tracker, "fill", out)?;
+                    next_sample += every;
+                }
+                let mut finished = false;
+                if t >= next_check {
+                    next_check += 0.01;
+                    // A bed at rest before the stones have had time to fall is not settled: wait
+                    // at least the free-fall time from the highest stone.
+                    let elapsed = t + fill.settle_max_time;
+                    let settled = built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
+                    if settled || t >= -h {
+                        finished = true;
+                        if let scene::FillTarget::Height(target) = fill.target {
+                            let width = scene.container.as_ref().map_or(1.0, |c| c.width);
+                            let height = build::bed_height(built, fill.grading.mean_size(), width);
+                            if height < target && rounds < 8 && t < -0.2 {
+                                rounds += 1;
+                                let missing =
+                                    ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
+                                build::add_stones(scene, built, missing.max(1), height + fill.grading.largest())?;
+                                min_fall_time =
+                                    elapsed + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
+                                built.world.invalidate_contacts();
+                                finished = false;
+                            }
+                        }
+                    }
+                }
+                progress.set_message(format!("filling  t = {t:.3} s  KE = {:.3e} J", built.world.kinetic_energy()));
+                progress.tick();
+                state.stage = Stage::Fill { next_sample, next_check, rounds, min_fall_time };
+                if finished {
+                    state.fill_time = built.world.time() + fill.settle_max_time;
+                    built.world.set_time(0.0);
+                    integrator.restart();
+                    start_main_phase(scene, &mut state, &integrator, out)?;
+                } else if t >= state.next_checkpoint {
+                    state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
+                    write_checkpoint(&mut state, &integrator, out)?;
+                }
             }
-            progress.set_message(format!("filling  t = {t:.3} s  KE = {:.3e} J", built.world.kinetic_energy()));
-            progress.tick();
-        }
-        fill_time = built.world.time() + fill.settle_max_time;
-        built.world.set_time(0.0);
-        integrator.restart();
-    }
-    if fault.is_none() {
-        build::place_sleepers(scene, &mut built)?;
-        if !scene.sleepers.is_empty() {
-            built.world.invalidate_contacts();
-            write_shapes(out, &built)?;
-        }
-        for (i, role) in built.ids.role.iter().enumerate() {
-            if *role == Role::Sleeper {
-                tracker.sleeper_rest.push((i, built.world.states()[i].position.y));
-            }
-        }
-        if scene.fill.is_none() {
-            tracker.initial_energy = total_energy(&built, &integrator);
-        }
-        built.world.set_time(0.0);
-        sample(scene, &built, &integrator, &mut tracker, "main", out)?;
-        fill_porosity = tracker.samples.last().map_or(f64::NAN, |s| s.porosity);
-        let mut next_sample = every;
-        let steps_total = (duration / h).round() as u64;
-        for step in 1..=steps_total {
-            if let Err(e) = advance(&mut built, &mut integrator, h, &mut tracker) {
-                fault = Some(e);
-                break;
-            }
-            // The clock of the main phase is step * h (no accumulated round-off).
-            let t = step as f64 * h;
-            built.world.set_time(t);
-            if t >= next_sample - 1e-9 * h || step == steps_total {
-                sample(scene, &built, &integrator, &mut tracker, "main", out)?;
-                next_sample += every;
-                let last = tracker.samples.last().expect("just sampled");
-                progress.set_position((t / duration * 1000.0) as u64);
-                progress.set_message(format!(
-                    "t = {t:.3} s  {:.0} steps/s  KE = {:.3e} J  porosity = {:.4}",
-                    tracker.steps as f64 / started.elapsed().as_secs_f64(),
-                    last.kinetic_energy,
-                    last.porosity
-                ));
-                if tracker.samples.len().is_multiple_of(50) {
-                    write_timeseries(out, &tracker.samples)?;
+            Stage::Main { step, steps_total, mut next_sample } => {
+                if step >= steps_total {
+                    state.stage = Stage::Done;
+                    continue;
+                }
+                if let Err(e) = advance(&mut state.built, &mut integrator, h, &mut state.tracker) {
+                    fault = Some(e);
+                    break;
+                }
+                let step = step + 1;
+                // The clock of the main phase is step * h (no accumulated round-off).
+                let t = step as f64 * h;
+                state.built.world.set_time(t);
+                if t >= next_sample - 1e-9 * h || step == steps_total {
+                    sample(scene, &state.built, &integrator, &mut state.tracker, "main", out)?;
+                    next_sample += every;
+                    let last = state.tracker.samples.last().expect("just sampled");
+                    progress.set_position((t / duration * 1000.0) as u64);
+                    progress.set_message(format!(
+                        "t = {t:.3} s  {:.0} steps/s  KE = {:.3e} J  porosity = {:.4}",
+                        (state.tracker.steps - steps_before) as f64 / started.elapsed().as_secs_f64(),
+                        last.kinetic_energy,
+                        last.porosity
+                    ));
+                    if state.tracker.samples.len().is_multiple_of(50) {
+                        write_timeseries(out, &state.tracker.samples)?;
+                    }
+                }
+                state.stage = Stage::Main { step, steps_total, next_sample };
+                if t >= state.next_checkpoint - 1e-9 * h && step < steps_total {
+                    state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
+                    write_checkpoint(&mut state, &integrator, out)?;
                 }
             }
         }
     }
+    let RunState { built, tracker, fill_time, fill_porosity, scene_path, .. } = state;
+    let mut status = String::from("completed");
+    let wall_started = started;
     progress.finish_and_clear();
     if let Some(e) = &fault {
         status = format!("stopped: {e}");
     }
+    let started = wall_started;
     let last = tracker.samples.last().cloned();
     let summary = Summary {
-        scene: scene_path.display().to_string(),
+        scene: scene_path,
         bodies: built.ids.scene_of_world.iter().filter(|s| s.is_some()).count(),
         stones: built.ids.stones().count(),
         steps: tracker.steps,
-        sim_time: if scene.fill.is_some() || fault.is_none() { built.world.time().max(0.0) } else { 0.0 },
+        sim_time: built.world.time().max(0.0),
         fill_time,
         wall_time_s: started.elapsed().as_secs_f64(),
         fill_porosity,
@@ -394,10 +520,6 @@ fn advance(built: &mut Built, integrator: &mut Integrator, h: f64, tracker: &mut
         tracker.max_penetration = tracker.max_penetration.max(f.depth);
     }
     Ok(())
-}
-
-fn total_energy(built: &Built, _integrator: &Integrator) -> f64 {
-    built.world.kinetic_energy() + built.world.potential_energy()
 }
 
 /// The measured region of the bed, in the moving box frame.
@@ -471,7 +593,7 @@ fn sample(
     let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(integrator.last_evaluation());
     tracker.samples.push(Sample {
         t,
-        phase,
+        phase: phase.to_string(),
         kinetic_energy: world.kinetic_energy(),
         porosity,
         bed_height,

@@ -18,6 +18,7 @@ use crate::material::ContactLaw;
 /// Keys are ordered pair first, `(lower body, higher body, which of the two owns the vertex,
 /// vertex, edge)`, which is exactly the order in which the near level reports contacts when it
 /// walks the sorted collision heap: the detected list needs no sorting.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ElementKey {
     /// Body owning the vertex.
@@ -63,6 +64,7 @@ pub struct DetectedContact {
 }
 
 /// A live contact force element with its committed state.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactElement {
     /// Its key.
@@ -93,9 +95,11 @@ pub struct ElementChanges {
 }
 
 /// The set of live contact elements, sorted by key (so iteration order is deterministic).
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Default)]
 pub struct ContactElements {
     elements: Vec<ContactElement>,
+    #[serde(skip)]
     previous: Vec<ContactElement>,
 }
 

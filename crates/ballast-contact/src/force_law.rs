@@ -35,6 +35,7 @@ use crate::material::ContactLaw;
 use ballast_geom::{Vec2, cross, perp};
 
 /// Position and velocity of a rigid body (3 DOF about its centroid).
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BodyState {
     /// Centroid, m.
@@ -48,6 +49,7 @@ pub struct BodyState {
 }
 
 /// Where the contact sits on each body, in the body frames (fixed for the element's lifetime).
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactGeometry {
     /// The vertex, in the vertex body's frame, m.
@@ -59,6 +61,7 @@ pub struct ContactGeometry {
 }
 
 /// Friction mode of a contact.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FrictionMode {
     /// Held by the tangential spring-dashpot.

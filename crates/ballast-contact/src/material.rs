@@ -16,6 +16,7 @@ use thiserror::Error;
 
 /// A contact material: the parameters of the force law of the paper (linear visco-elastic normal
 /// force, dry friction with sticking and sliding).
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactMaterial {
     /// Normal stiffness `k_n` of one vertex-edge contact, N/m (does not scale with thickness).
@@ -31,6 +32,7 @@ pub struct ContactMaterial {
 }
 
 /// Normal damping, either directly or from a target coefficient of restitution.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum NormalDamping {
     /// The dashpot coefficient `c_n`, N s/m.
@@ -41,6 +43,7 @@ pub enum NormalDamping {
 }
 
 /// The force-law parameters of one contact, resolved for a pair of materials and masses.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactLaw {
     /// `k_n`, N/m.
@@ -63,6 +66,7 @@ pub struct RestitutionOutOfRange(pub f64);
 /// The law of a pair of materials before the pair's effective mass is known: restitution-based
 /// damping needs the mass, so its damping ratio is solved once per material pair and the dashpot
 /// follows per contact as `c_n = 2 zeta sqrt(k_n m_eff)`.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PairLaw {
     base: ContactLaw,

@@ -4,6 +4,7 @@
 use crate::math::{Vec2, cross};
 
 /// An axis-aligned box, m.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
     /// Lower-left corner.
@@ -59,6 +60,7 @@ impl Aabb {
 }
 
 /// A bounding circle ("circle hull"), m.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoundingCircle {
     /// Centre.

@@ -18,6 +18,7 @@ const RELATIVE_TOLERANCE: f64 = 1e-12;
 /// A simple (non-self-intersecting) polygon with at least three distinct vertices and non-zero
 /// area, convex or not, stored counter-clockwise, with its edge frames, inner bisectors and exact
 /// mass properties precomputed.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Polygon {
     vertices: Vec<Vec2>,

@@ -88,6 +88,16 @@ impl Integrator {
         self.method
     }
 
+    /// The integrator's own state (Park's history) for a checkpoint.
+    pub fn history(&self) -> crate::park::ParkHistory {
+        self.park.history()
+    }
+
+    /// Restores a checkpointed history (the world is restored separately).
+    pub fn restore_history(&mut self, history: crate::park::ParkHistory) {
+        self.park.restore(history);
+    }
+
     /// Forgets Park's history (the next step starts up again).
     pub fn restart(&mut self) {
         self.park.restart();
@@ -144,8 +154,9 @@ impl Integrator {
             .as_ref()
             .is_none_or(|d| d.slot.len() != world.bodies().len());
         if stale {
+            // Bodies are only ever appended, so the history of the existing dynamic bodies
+            // stays valid; Park restarts by itself when the number of DOFs changes.
             self.dofs = Some(DofData::of(world));
-            self.park.restart();
         }
         if !world.contacts_are_current() {
             world.detect_contacts();

@@ -15,7 +15,7 @@ mod explicit;
 pub mod integrator;
 pub mod motion;
 mod newton;
-mod park;
+pub mod park;
 pub mod world;
 
 pub use body::{Body, BodyKind};
@@ -23,4 +23,5 @@ pub use error::StepError;
 pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
 pub use newton::{JacobianMode, NewtonSettings};
+pub use park::ParkHistory;
 pub use world::{BodyDef, DetectionReport, DetectionSettings, Evaluation, Material, World, WorldError};

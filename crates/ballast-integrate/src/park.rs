@@ -34,7 +34,37 @@ pub(crate) struct Park {
     alpha: f64,
 }
 
+/// The history of Park's method, for checkpoints.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct ParkHistory {
+    q_hist: [Vec<f64>; 3],
+    v_hist: [Vec<f64>; 3],
+    a_now: Vec<f64>,
+    h: f64,
+    steps_in_history: usize,
+}
+
 impl Park {
+    /// The history (positions, velocities, acceleration, step) to checkpoint.
+    pub fn history(&self) -> ParkHistory {
+        ParkHistory {
+            q_hist: self.q_hist.clone(),
+            v_hist: self.v_hist.clone(),
+            a_now: self.a_now.clone(),
+            h: self.h,
+            steps_in_history: self.steps_in_history,
+        }
+    }
+
+    /// Restores a checkpointed history.
+    pub fn restore(&mut self, history: ParkHistory) {
+        self.q_hist = history.q_hist;
+        self.v_hist = history.v_hist;
+        self.a_now = history.a_now;
+        self.h = history.h;
+        self.steps_in_history = history.steps_in_history;
+    }
+
     pub fn new(mode: JacobianMode, settings: NewtonSettings) -> Self {
         Self {
             solver: NewtonSolver::new(mode, settings),

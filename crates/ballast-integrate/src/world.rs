@@ -26,6 +26,7 @@ use thiserror::Error;
 type NearLevelChunk = (Vec<DetectedContact>, usize, Option<(u32, u32)>);
 
 /// A material of the world: bulk properties and its contact parameters.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, PartialEq)]
 pub struct Material {
     /// Name, for messages.
@@ -84,6 +85,7 @@ pub enum WorldError {
 }
 
 /// Settings of contact detection.
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectionSettings {
     /// Shorten the collision heap with circle hulls.
@@ -130,6 +132,9 @@ pub struct Evaluation {
 }
 
 /// The simulated world.
+/// Serialisable for checkpoints: the detection caches are skipped and rebuilt (the far level
+/// rebuilds exactly the same sorted heap, contacts are re-detected on the next step).
+#[derive(serde::Serialize, serde::Deserialize)]
 #[derive(Debug, Clone)]
 pub struct World {
     materials: Vec<Material>,
@@ -141,13 +146,20 @@ pub struct World {
     gravity: Vec2,
     detection: DetectionSettings,
     dof_bodies: Vec<u32>,
+    #[serde(skip)]
     far_level: SweepAndPrune,
+    #[serde(skip)]
     boxes: Vec<Aabb>,
+    #[serde(skip)]
     circles: Vec<BoundingCircle>,
+    #[serde(skip)]
     placements: Vec<Placement>,
+    #[serde(skip)]
     heap: Vec<(u32, u32)>,
+    #[serde(skip)]
     detected: Vec<DetectedContact>,
     elements: ContactElements,
+    #[serde(skip)]
     detected_once: bool,
 }
 
