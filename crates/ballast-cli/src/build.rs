@@ -6,7 +6,7 @@
 //! every output file) are: explicit bodies `0..`, sleepers next, generated stones last;
 //! [`BodyIds`] maps between the two.
 
-use crate::scene::{self, Drive, FillMethod, Scene, SleeperDrive, VibrationMode};
+use crate::scene::{self, Drive, FillMethod, Scene, SleeperDrive};
 use ballast_geom::{GradingCurve, Polygon, Pose, ShapeParams, StoneGenerator, Vec2};
 use ballast_integrate::{BodyDef, BodyKind, DetectionSettings, Material, PrescribedMotion, Vibration, World};
 use rand::{RngExt, SeedableRng};
@@ -79,14 +79,7 @@ pub struct Built {
 
 /// Converts a scene vibration into the simulator's.
 pub fn vibration_of(v: &scene::Vibration) -> Vibration {
-    let amplitude = match v.mode {
-        VibrationMode::Vertical => Vec2::new(0.0, v.amplitude),
-        VibrationMode::Horizontal => Vec2::new(v.amplitude, 0.0),
-        VibrationMode::Combined => Vec2::new(v.amplitude, v.amplitude),
-    };
-    // The horizontal-only vibration has no lag: it is the vertical formula turned sideways.
-    let lag = if v.mode == VibrationMode::Combined { v.phase } else { 0.0 };
-    Vibration { amplitude, frequency: v.frequency, lag, start: v.start, ramp: v.ramp, stop: v.stop }
+    v.to_simulator()
 }
 
 fn motion_of(m: &scene::Motion) -> PrescribedMotion {

@@ -248,66 +248,21 @@ impl Vibration {
         }
     }
 
-    /// The envelope and its first two time derivatives at `t`.
-    pub fn envelope(&self, t: f64) -> (f64, f64, f64) {
-        if t < self.start || t > self.stop {
-            return (0.0, 0.0, 0.0);
-        }
-        if self.ramp <= 0.0 {
-            return (1.0, 0.0, 0.0);
-        }
-        let rate = std::f64::consts::PI / self.ramp;
-        let rise = t - self.start;
-        let fall = self.stop - t;
-        if rise < self.ramp {
-            let a = rate * rise;
-            (
-                0.5 * (1.0 - a.cos()),
-                0.5 * rate * a.sin(),
-                0.5 * rate * rate * a.cos(),
-            )
-        } else if fall < self.ramp {
-            let a = rate * fall;
-            (
-                0.5 * (1.0 - a.cos()),
-                -0.5 * rate * a.sin(),
-                0.5 * rate * rate * a.cos(),
-            )
-        } else {
-            (1.0, 0.0, 0.0)
+    /// The simulator's vibration: the same envelope and phase convention, one implementation.
+    pub fn to_simulator(&self) -> ballast_integrate::Vibration {
+        ballast_integrate::Vibration {
+            amplitude: self.amplitude_vector(),
+            frequency: self.frequency,
+            lag: self.lag(),
+            start: self.start,
+            ramp: self.ramp,
+            stop: self.stop,
         }
     }
 
     /// Displacement, velocity and acceleration at `t` (m, m/s, m/s^2) from the rest position.
     pub fn kinematics(&self, t: f64) -> (Vec2, Vec2, Vec2) {
-        let (s, ds, dds) = self.envelope(t);
-        let omega = self.angular_frequency();
-        let tau = t - self.start;
-        // d^k/dt^k of A s(t) sin(omega tau - lag), by the product rule.
-        let component = |lag: f64| {
-            let (sin, cos) = (omega * tau - lag).sin_cos();
-            let a = self.amplitude;
-            (
-                a * s * sin,
-                a * (ds * sin + s * omega * cos),
-                a * (dds * sin + 2.0 * ds * omega * cos - s * omega * omega * sin),
-            )
-        };
-        match self.mode {
-            VibrationMode::Vertical => {
-                let (u, v, w) = component(0.0);
-                (Vec2::new(0.0, u), Vec2::new(0.0, v), Vec2::new(0.0, w))
-            }
-            VibrationMode::Horizontal => {
-                let (u, v, w) = component(0.0);
-                (Vec2::new(u, 0.0), Vec2::new(v, 0.0), Vec2::new(w, 0.0))
-            }
-            VibrationMode::Combined => {
-                let (uy, vy, wy) = component(0.0);
-                let (ux, vx, wx) = component(self.phase);
-                (Vec2::new(ux, uy), Vec2::new(vx, vy), Vec2::new(wx, wy))
-            }
-        }
+        self.to_simulator().kinematics(t)
     }
 
     /// Displacement from the rest position at `t`, m.
