@@ -280,9 +280,15 @@ pub fn add_stones(scene: &Scene, built: &mut Built, count: usize, above: f64) ->
     Ok(())
 }
 
-/// Height of the bed surface above the box floor, m: the mean, over columns one mean stone wide,
-/// of the highest stone top in the column (columns without stones count as 0).
+/// Height of the bed surface above the box floor, m: the mean of [`column_tops`].
 pub fn bed_height(built: &Built, mean_size: f64, width: f64) -> f64 {
+    let tops = column_tops(built, mean_size, width);
+    tops.iter().sum::<f64>() / tops.len() as f64
+}
+
+/// The bed surface by columns: the box width cut into columns about one mean stone wide, and the
+/// height above the floor of the highest stone top whose centre lies in each (0 for none), m.
+pub fn column_tops(built: &Built, mean_size: f64, width: f64) -> Vec<f64> {
     let floor_y = floor_level(built);
     let columns = ((width / mean_size.max(1e-9)).floor() as usize).max(1);
     let mut top = vec![0.0f64; columns];
@@ -295,7 +301,7 @@ pub fn bed_height(built: &Built, mean_size: f64, width: f64) -> f64 {
             *t = t.max(aabb.max.y - floor_y);
         }
     }
-    top.iter().sum::<f64>() / columns as f64
+    top
 }
 
 /// Current y of the top of the box floor (it moves with a vibrating box), m.

@@ -1,10 +1,11 @@
 //! Global and local porosity from exact polygon/window clipping.
 //!
 //! Definitions (2D, so "porosity" is the void area fraction):
-//! - global: `n = 1 - A_s / A_r` over the measured region `R`: the box interior from the floor
-//!   up to the bed surface, `[x_box, x_box + W] x [y_floor, y_floor + h_bed]`, moving with the
-//!   box; `h_bed` is the mean over columns one mean stone wide of the highest stone top in each
-//!   ([`crate::build::bed_height`]). `A_s` is the stone area inside `R`, clipped exactly.
+//! - global: `n = 1 - A_s / A_R` over the measured region `R`, moving with the box: the box
+//!   width cut into columns about one mean stone wide, each from the floor up to one mean stone
+//!   size below the highest stone top in that column ([`crate::build::column_tops`]), so a
+//!   sloped or heaped surface and its roughness are not counted as pores. `A_s` is the stone area
+//!   inside `R`, clipped exactly.
 //! - local: the same on a grid of square windows of side `w` (default a few mean stone sizes)
 //!   covering `R`; windows reaching above the surface are reported for the part below it.
 //!
@@ -31,18 +32,21 @@ pub struct LocalPorosity {
     pub values: Vec<f64>,
 }
 
-/// Porosity `1 - A_s / A_r` of `region` for stones given as world vertex lists.
-pub fn porosity_in(region: &Aabb, stones: &[Vec<Vec2>]) -> f64 {
-    let area = region.size().x * region.size().y;
+/// Porosity `1 - A_s / A_R` of the region made of the disjoint boxes `region`, for stones given
+/// as world vertex lists.
+pub fn porosity_in(region: &[Aabb], stones: &[Vec<Vec2>]) -> f64 {
+    let area: f64 = region.iter().map(|r| r.size().x * r.size().y).sum();
     if area <= 0.0 {
         return f64::NAN;
     }
     let mut scratch = Default::default();
-    let solid: f64 = stones
-        .iter()
-        .filter(|v| Aabb::from_points(v).overlaps(region))
-        .map(|v| area_in_window(v, region, &mut scratch))
-        .sum();
+    let mut solid = 0.0;
+    for v in stones {
+        let b = Aabb::from_points(v);
+        for r in region.iter().filter(|r| b.overlaps(r)) {
+            solid += area_in_window(v, r, &mut scratch);
+        }
+    }
     1.0 - solid / area
 }
 
@@ -97,7 +101,13 @@ mod tests {
         // Four unit squares in a 4 x 2 region: half full.
         let stones = vec![square(0.0, 0.0, 1.0), square(2.0, 0.0, 1.0), square(1.0, 1.0, 1.0), square(3.0, 1.0, 1.0)];
         let region = Aabb { min: Vec2::ZERO, max: Vec2::new(4.0, 2.0) };
-        assert!((porosity_in(&region, &stones) - 0.5).abs() < 1e-14);
+        assert!((porosity_in(&[region], &stones) - 0.5).abs() < 1e-14);
+        // The same region as two columns.
+        let halves = [
+            Aabb { min: Vec2::ZERO, max: Vec2::new(2.0, 2.0) },
+            Aabb { min: Vec2::new(2.0, 0.0), max: Vec2::new(4.0, 2.0) },
+        ];
+        assert!((porosity_in(&halves, &stones) - 0.5).abs() < 1e-14);
         let local = local_porosity(&region, 1.0, &stones);
         assert_eq!((local.rows, local.cols), (2, 4));
         assert_eq!(local.values, vec![0.0, 1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 0.0]);

@@ -522,14 +522,35 @@ fn advance(built: &mut Built, integrator: &mut Integrator, h: f64, tracker: &mut
     Ok(())
 }
 
-/// The measured region of the bed, in the moving box frame.
-fn bed_region(scene: &Scene, built: &Built) -> (Aabb, f64) {
+/// The measured region of the bed, in the moving box frame (docs/porosity.md): per column of
+/// the surface, from the floor to one mean stone size below that column's top. Returns the
+/// column boxes and the mean bed height.
+fn bed_region(scene: &Scene, built: &Built) -> (Vec<Aabb>, f64) {
     let mean = scene.fill.as_ref().map_or(0.04, |f| f.grading.mean_size());
     let width = scene.container.as_ref().map_or(1.0, |c| c.width);
-    let height = build::bed_height(built, mean, width);
+    let tops = build::column_tops(built, mean, width);
+    let height = tops.iter().sum::<f64>() / tops.len() as f64;
     let x0 = build::box_x(built);
     let y0 = build::floor_level(built);
-    (Aabb { min: Vec2::new(x0, y0), max: Vec2::new(x0 + width, y0 + height) }, height)
+    let w = width / tops.len() as f64;
+    // Below the surface layer, so its roughness (heaps, stones resting on top) is not pore space.
+    let columns = tops
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| **t > mean)
+        .map(|(k, t)| Aabb {
+            min: Vec2::new(x0 + k as f64 * w, y0),
+            max: Vec2::new(x0 + (k + 1) as f64 * w, y0 + t - mean),
+        })
+        .collect();
+    (columns, height)
+}
+
+/// The box interior up to the mean bed height, for the local porosity grid.
+fn bed_box(scene: &Scene, built: &Built, height: f64) -> Aabb {
+    let width = scene.container.as_ref().map_or(1.0, |c| c.width);
+    let (x0, y0) = (build::box_x(built), build::floor_level(built));
+    Aabb { min: Vec2::new(x0, y0), max: Vec2::new(x0 + width, y0 + height) }
 }
 
 fn stone_vertices(built: &Built) -> Vec<Vec<Vec2>> {
@@ -554,8 +575,8 @@ fn sample(
 ) -> Result<(), RunError> {
     let world = &built.world;
     let t = world.time();
-    let (region, bed_height) = bed_region(scene, built);
-    let porosity = if scene.fill.is_some() { porosity_in(&region, &stone_vertices(built)) } else { f64::NAN };
+    let (columns, bed_height) = bed_region(scene, built);
+    let porosity = if scene.fill.is_some() { porosity_in(&columns, &stone_vertices(built)) } else { f64::NAN };
     let elements = world.elements().as_slice();
     let forces = &integrator.last_evaluation().contact_forces;
     let forces = if forces.len() == elements.len() { &forces[..] } else { &[][..] };
@@ -762,7 +783,8 @@ fn write_final_outputs(
     std::fs::rename(out.join("states").join(format!("{:05}.csv", usize::MAX)), out.join("final_state.csv"))
         .map_err(|e| output_error(&out.join("final_state.csv"), e))?;
     if scene.fill.is_some() {
-        let (region, _) = bed_region(scene, built);
+        let (_, height) = bed_region(scene, built);
+        let region = bed_box(scene, built, height);
         let window = scene.output.porosity_window;
         let local = local_porosity(&region, window, &stone_vertices(built));
         let mut text = String::from("row,col,x_min,y_min,x_max,y_max,porosity\n");
