@@ -152,11 +152,7 @@ pub fn block_on_floor(
 ) -> anyhow::Result<BlockOnFloor> {
     let mut world = empty_world(contact, gravity)?;
     add_floor(&mut world, 10.0)?;
-    let shape = rectangle_at(
-        Vec2::new(0.0, 0.5 * height - initial_depth),
-        width,
-        height,
-    )?;
+    let shape = rectangle_at(Vec2::new(0.0, 0.5 * height - initial_depth), width, height)?;
     let mass = mass_of(&shape);
     let block = world.add_body(dynamic(shape, Vec2::ZERO))?;
     let static_depth = mass * (-gravity.y) / (2.0 * contact.normal_stiffness);
@@ -194,12 +190,7 @@ pub struct CornerDrop {
 /// A square of side `side`, corner down, `gap` m above a fixed floor, moving down at `speed` m/s
 /// with zero gravity. The lowest corner lies on the vertical through the centroid, so the normal
 /// force has no lever arm and the contact is a one-degree-of-freedom spring-dashpot.
-pub fn corner_drop(
-    contact: &ContactParams,
-    side: f64,
-    gap: f64,
-    speed: f64,
-) -> anyhow::Result<CornerDrop> {
+pub fn corner_drop(contact: &ContactParams, side: f64, gap: f64, speed: f64) -> anyhow::Result<CornerDrop> {
     let mut world = empty_world(contact, Vec2::ZERO)?;
     add_floor(&mut world, 2.0)?;
     let r = side / std::f64::consts::SQRT_2;
@@ -230,6 +221,9 @@ pub struct Stack {
     pub world: World,
     /// Mass of the lightest block, kg.
     pub lightest: f64,
+    /// Smallest effective mass of a contact, kg: `m1 m2 / (m1 + m2)` over neighbouring blocks,
+    /// and the bottom block's mass against the floor.
+    pub smallest_effective_mass: f64,
 }
 
 /// `count` blocks of height `height`, alternately `width` and `0.8 width` wide (so every
@@ -249,10 +243,7 @@ pub fn stack(
     let widths: Vec<f64> = (0..count)
         .map(|i| if i % 2 == 0 { width } else { 0.8 * width })
         .collect();
-    let masses: Vec<f64> = widths
-        .iter()
-        .map(|w| DENSITY * THICKNESS * w * height)
-        .collect();
+    let masses: Vec<f64> = widths.iter().map(|w| DENSITY * THICKNESS * w * height).collect();
     let mut bottom = 0.0;
     for i in 0..count {
         // Interface below block i carries the weight of blocks i.. on two contacts.
@@ -268,9 +259,15 @@ pub fn stack(
         world.add_body(dynamic(shape, velocity))?;
         bottom += height;
     }
+    let smallest_effective_mass = masses
+        .windows(2)
+        .map(|w| w[0] * w[1] / (w[0] + w[1]))
+        .chain(masses.first().copied())
+        .fold(f64::INFINITY, f64::min);
     Ok(Stack {
         world,
         lightest: masses.iter().copied().fold(f64::INFINITY, f64::min),
+        smallest_effective_mass,
     })
 }
 
@@ -295,8 +292,8 @@ pub fn add_closed_box(world: &mut World, width: f64, height: f64) -> anyhow::Res
 /// Stones of the grading 25-50 mm (sieve sizes; half the mass below 38 mm), convex, 5 to 10
 /// vertices, elongation 1 to 1.6, from `seed`.
 pub fn stones(count: usize, seed: u64) -> anyhow::Result<Vec<Polygon>> {
-    let grading = GradingCurve::try_new(vec![0.025, 0.038, 0.05], vec![0.0, 50.0, 100.0])
-        .context("grading")?;
+    let grading =
+        GradingCurve::try_new(vec![0.025, 0.038, 0.05], vec![0.0, 50.0, 100.0]).context("grading")?;
     let shape = ShapeParams::try_new(5..=10, 1.0..=1.6, 0.5, true).context("shape")?;
     Ok(StoneGenerator::new(grading, shape)
         .generate_sample(count, seed)
@@ -347,10 +344,7 @@ pub fn stones_in_box(
     let margin = 0.5 * (width - columns as f64 * cell);
     for (i, shape) in shapes.into_iter().enumerate() {
         let (row, column) = (i / columns, i % columns);
-        let center = Vec2::new(
-            margin + (column as f64 + 0.5) * cell,
-            (row as f64 + 0.5) * cell,
-        );
+        let center = Vec2::new(margin + (column as f64 + 0.5) * cell, (row as f64 + 0.5) * cell);
         let placed = shape.transformed(&Pose::new(center, 0.0));
         masses.push(mass_of(&placed));
         let direction = rng.random_range(0.0..std::f64::consts::TAU);
@@ -373,6 +367,55 @@ pub fn stones_in_box(
     })
 }
 
+/// `count` stones at rest packed in rows in a closed box `width` wide: each row is filled left
+/// to right by the stones' own boxes with `gap` m between them, rows `gap` apart, the first on
+/// the floor; the box is as tall as the rows plus `headroom`. Denser than [`stones_in_box`]'s
+/// grid, so a settling bed falls only a few centimetres.
+pub fn stone_bed(
+    contact: &ContactParams,
+    count: usize,
+    width: f64,
+    gap: f64,
+    headroom: f64,
+    seed: u64,
+) -> anyhow::Result<StonesInBox> {
+    let shapes = stones(count, seed)?;
+    let mut placed = Vec::with_capacity(count);
+    let (mut x, mut y, mut row_height) = (gap, gap, 0.0_f64);
+    for shape in shapes {
+        let b = shape.aabb(&Pose::new(Vec2::ZERO, 0.0));
+        let size = b.size();
+        ensure!(size.x + 2.0 * gap <= width, "box narrower than a stone");
+        if x + size.x + gap > width {
+            x = gap;
+            y += row_height + gap;
+            row_height = 0.0;
+        }
+        placed.push(shape.transformed(&Pose::new(Vec2::new(x - b.min.x, y - b.min.y), 0.0)));
+        x += size.x + gap;
+        row_height = row_height.max(size.y);
+    }
+    let height = y + row_height + headroom;
+    let mut world = empty_world(contact, Vec2::new(0.0, -G))?;
+    add_closed_box(&mut world, width, height)?;
+    let mut masses = Vec::with_capacity(count);
+    for shape in placed {
+        masses.push(mass_of(&shape));
+        world.add_body(dynamic(shape, Vec2::ZERO))?;
+    }
+    masses.sort_by(f64::total_cmp);
+    let smallest_effective_mass = match masses.as_slice() {
+        [a, b, ..] => a * b / (a + b),
+        [a] => *a,
+        [] => 0.0,
+    };
+    Ok(StonesInBox {
+        world,
+        smallest_effective_mass,
+        size: Vec2::new(width, height),
+    })
+}
+
 /// Total mechanical energy, J: kinetic plus potential in gravity (zero at the origin, which the
 /// scenes put on the floor) plus the elastic energy of the contact springs, evaluated at the
 /// current states (`buffer` is reused; `h` is the step over which friction springs would
@@ -380,13 +423,4 @@ pub fn stones_in_box(
 pub fn mechanical_energy(world: &World, h: f64, buffer: &mut Evaluation) -> f64 {
     world.evaluate(world.states(), world.time(), h, None, buffer);
     world.kinetic_energy() + world.potential_energy() + world.elastic_energy(buffer)
-}
-
-/// Largest depth of any contact element now, m (from an evaluation at the current states).
-pub fn deepest_contact(evaluation: &Evaluation) -> f64 {
-    evaluation
-        .contact_forces
-        .iter()
-        .map(|f| f.depth)
-        .fold(0.0, f64::max)
 }

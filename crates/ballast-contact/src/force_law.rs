@@ -197,7 +197,14 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
     let depth = k.n.dot(k.a - k.p);
     let depth_rate = -k.n.dot(k.v_rel);
     let sliding_velocity = k.t.dot(k.v_rel);
-    let normal_force = (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0);
+    // No force before the vertex touches (an element of the outward margin waits with zero
+    // force), and never a pull: the linear dashpot starts with the jump `c_n delta'` at first
+    // touch, as in the no-tension analysis of Schwager & Poschel.
+    let normal_force = if depth > 0.0 {
+        (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0)
+    } else {
+        0.0
+    };
     let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
         let trial_spring = spring + h * sliding_velocity;
         let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
@@ -206,8 +213,10 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
             (trial, trial_spring, FrictionMode::Sticking)
         } else {
             let sign = trial.signum();
+            // Reset so that spring and dashpot together give the capped force,
+            // -k_t xi - c_t v_t = F_t (Luding 2008): the spring keeps only what friction left.
             let reset = if law.tangential_stiffness > 0.0 {
-                -sign * cap / law.tangential_stiffness
+                -(sign * cap + law.tangential_damping * sliding_velocity) / law.tangential_stiffness
             } else {
                 0.0
             };
@@ -542,10 +551,7 @@ mod tests {
         let f = contact_force(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge);
         assert_eq!(f.mode, FrictionMode::Sliding);
         assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
-        assert_relative_eq!(
-            law.tangential_stiffness * f.spring.abs(),
-            0.3 * f.normal_force,
-            epsilon = 1e-9
-        );
+        let reproduced = -law.tangential_stiffness * f.spring - law.tangential_damping * f.sliding_velocity;
+        assert_relative_eq!(reproduced, f.tangential_force, epsilon = 1e-9);
     }
 }

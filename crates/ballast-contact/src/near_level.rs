@@ -151,12 +151,15 @@ pub struct NearLevelCounts {
     pub contacts: usize,
     /// Vertices inside the other polygon deeper than the depth of sensitivity (a fault).
     pub deep_vertices: usize,
+    /// Owner of the first deep vertex, for diagnostics.
+    pub first_deep_owner: Option<VertexOwner>,
 }
 
 impl std::ops::AddAssign for NearLevelCounts {
     fn add_assign(&mut self, rhs: Self) {
         self.contacts += rhs.contacts;
         self.deep_vertices += rhs.deep_vertices;
+        self.first_deep_owner = self.first_deep_owner.or(rhs.first_deep_owner);
     }
 }
 
@@ -242,7 +245,10 @@ fn one_direction(
                     position: vertex_place.position + rv.rotate(*v),
                 });
             }
-            CellHit::Deep => counts.deep_vertices += 1,
+            CellHit::Deep => {
+                counts.deep_vertices += 1;
+                counts.first_deep_owner.get_or_insert(owner);
+            }
             CellHit::Outside => {}
         }
     }

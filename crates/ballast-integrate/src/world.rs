@@ -450,7 +450,12 @@ impl World {
                     );
                     if counts.deep_vertices > 0 {
                         deep += counts.deep_vertices;
-                        deep_pair.get_or_insert((a as u32, b as u32));
+                        // Named (vertex body, edge body), as DetectionReport::deep_pair says.
+                        let pair = match counts.first_deep_owner {
+                            Some(VertexOwner::Second) => (b as u32, a as u32),
+                            _ => (a as u32, b as u32),
+                        };
+                        deep_pair.get_or_insert(pair);
                     }
                     let law = this.pair_laws
                         [this.bodies[a].material * this.materials.len() + this.bodies[b].material]
