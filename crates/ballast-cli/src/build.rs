@@ -60,7 +60,11 @@ impl BodyIds {
 
     /// World indices of the stones.
     pub fn stones(&self) -> impl Iterator<Item = usize> + '_ {
-        self.role.iter().enumerate().filter(|(_, r)| **r == Role::Stone).map(|(i, _)| i)
+        self.role
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| **r == Role::Stone)
+            .map(|(i, _)| i)
     }
 }
 
@@ -84,7 +88,10 @@ pub fn vibration_of(v: &scene::Vibration) -> Vibration {
 
 fn motion_of(m: &scene::Motion) -> PrescribedMotion {
     match m {
-        scene::Motion::Constant { velocity, angular_velocity } => PrescribedMotion {
+        scene::Motion::Constant {
+            velocity,
+            angular_velocity,
+        } => PrescribedMotion {
             base: Pose::default(),
             velocity: *velocity,
             angular_velocity: *angular_velocity,
@@ -132,7 +139,10 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
     let mut box_origin = Vec2::ZERO;
     if let Some(container) = &scene.container {
         box_origin = Vec2::ZERO;
-        let stack_height = scene.fill.as_ref().map_or(0.0, |f| initial_stack_height(scene, f));
+        let stack_height = scene
+            .fill
+            .as_ref()
+            .map_or(0.0, |f| initial_stack_height(scene, f));
         for wall in &container.walls {
             // Side walls are extended upwards when the initial stone column is taller than the
             // box, so stones released above it fall in rather than over.
@@ -142,7 +152,13 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
                 let vs: Vec<Vec2> = shape
                     .vertices()
                     .iter()
-                    .map(|v| if v.y > 0.5 * container.height { Vec2::new(v.x, v.y + extra) } else { *v })
+                    .map(|v| {
+                        if v.y > 0.5 * container.height {
+                            Vec2::new(v.x, v.y + extra)
+                        } else {
+                            *v
+                        }
+                    })
                     .collect();
                 shape = Polygon::try_new(vs).expect("stretching a rectangle keeps it valid");
             }
@@ -163,7 +179,11 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
             Drive::Fixed => BodyKind::Fixed,
             Drive::Prescribed(m) => BodyKind::Driven(motion_of(m)),
         };
-        let mut d = def(body.shape.transformed(&Pose::new(body.position, 0.0)), body.material, kind);
+        let mut d = def(
+            body.shape.transformed(&Pose::new(body.position, 0.0)),
+            body.material,
+            kind,
+        );
         d.velocity = body.velocity;
         d.angular_velocity = body.angular_velocity;
         if let Drive::Free { force } = body.drive {
@@ -172,7 +192,12 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
         world.add_body(d)?;
         ids.push(Some(body.id as u32), Role::Explicit);
     }
-    let mut built = Built { world, ids, box_origin, floor };
+    let mut built = Built {
+        world,
+        ids,
+        box_origin,
+        floor,
+    };
     if let Some(fill) = &scene.fill {
         let count = match fill.target {
             scene::FillTarget::Count(n) => n,
@@ -201,7 +226,12 @@ fn generator(fill: &scene::Fill) -> Result<StoneGenerator, BuildError> {
 }
 
 /// Stones of a fill, generated in order from the scene's seed and the number already placed.
-fn generate(scene: &Scene, fill: &scene::Fill, count: usize, placed: u64) -> Result<Vec<ballast_geom::Stone>, BuildError> {
+fn generate(
+    scene: &Scene,
+    fill: &scene::Fill,
+    count: usize,
+    placed: u64,
+) -> Result<Vec<ballast_geom::Stone>, BuildError> {
     let generator = generator(fill)?;
     let mut rng = Pcg64Mcg::seed_from_u64(scene.simulation.seed ^ placed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     Ok((0..count).map(|_| generator.generate(&mut rng)).collect())
@@ -251,7 +281,9 @@ pub fn add_stones(scene: &Scene, built: &mut Built, count: usize, above: f64) ->
     let Some(fill) = &scene.fill else { return Ok(()) };
     let placed = built.ids.stones().count() as u64;
     let stones = generate(scene, fill, count, placed)?;
-    let mut rng = Pcg64Mcg::seed_from_u64(scene.simulation.seed.wrapping_add(1) ^ placed.wrapping_mul(0xD1B5_4A32_D192_ED03));
+    let mut rng = Pcg64Mcg::seed_from_u64(
+        scene.simulation.seed.wrapping_add(1) ^ placed.wrapping_mul(0xD1B5_4A32_D192_ED03),
+    );
     let width = scene.container.as_ref().map_or(1.0, |c| c.width);
     let gap = 0.1 * fill.grading.smallest();
     let radii: Vec<f64> = stones.iter().map(|s| s.polygon().bounding_radius()).collect();
@@ -306,7 +338,9 @@ pub fn column_tops(built: &Built, mean_size: f64, width: f64) -> Vec<f64> {
 
 /// Current y of the top of the box floor (it moves with a vibrating box), m.
 pub fn floor_level(built: &Built) -> f64 {
-    built.floor.map_or(built.box_origin.y, |f| built.box_origin.y + built.world.states()[f].position.y - rest_floor_y(built))
+    built.floor.map_or(built.box_origin.y, |f| {
+        built.box_origin.y + built.world.states()[f].position.y - rest_floor_y(built)
+    })
 }
 
 fn rest_floor_y(built: &Built) -> f64 {

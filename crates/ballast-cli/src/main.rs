@@ -11,7 +11,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "ballast", version, about = "2D DEM simulator of railway track ballast")]
+#[command(
+    name = "ballast",
+    version,
+    about = "2D DEM simulator of railway track ballast"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -76,14 +80,23 @@ fn load(path: &Path) -> Result<Scene, ExitCode> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene: path, out, quiet, duration, max_fill_time, checkpoint_every } => {
+        Command::Run {
+            scene: path,
+            out,
+            quiet,
+            duration,
+            max_fill_time,
+            checkpoint_every,
+        } => {
             let scene = match load(&path) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            for (flag, value) in
-                [("--duration", duration), ("--max-fill-time", max_fill_time), ("--checkpoint-every", checkpoint_every)]
-            {
+            for (flag, value) in [
+                ("--duration", duration),
+                ("--max-fill-time", max_fill_time),
+                ("--checkpoint-every", checkpoint_every),
+            ] {
                 if let Some(d) = value
                     && !(d.is_finite() && d > 0.0)
                 {
@@ -94,7 +107,9 @@ fn main() -> ExitCode {
             for w in &scene.warnings {
                 eprintln!("warning: {w}");
             }
-            let stem = path.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
+            let stem = path
+                .file_stem()
+                .map_or("run".into(), |s| s.to_string_lossy().into_owned());
             let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(stem));
             let threads = scene.simulation.threads;
             let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
@@ -104,17 +119,37 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            let options = RunOptions { out_dir: out_dir.clone(), quiet, duration, max_fill_time, checkpoint_every };
-            report(&path, &out_dir, quiet, pool.install(|| run::run(&scene, &path, &options)))
+            let options = RunOptions {
+                out_dir: out_dir.clone(),
+                quiet,
+                duration,
+                max_fill_time,
+                checkpoint_every,
+            };
+            report(
+                &path,
+                &out_dir,
+                quiet,
+                pool.install(|| run::run(&scene, &path, &options)),
+            )
         }
         Command::Resume { dir, quiet } => {
             let checkpoint = dir.join(run::CHECKPOINT_FILE);
             if !checkpoint.exists() {
-                eprintln!("error: {}: no checkpoint (run with --checkpoint-every)", checkpoint.display());
+                eprintln!(
+                    "error: {}: no checkpoint (run with --checkpoint-every)",
+                    checkpoint.display()
+                );
                 return ExitCode::from(2);
             }
             // The thread count does not change the numbers; use all cores.
-            report(&checkpoint, &dir, quiet, run::resume(&dir, quiet))
+            match run::resume(&dir, quiet) {
+                Err(e @ run::RunError::Checkpoint { .. }) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+                result => report(&checkpoint, &dir, quiet, result),
+            }
         }
         Command::Check { scene: path } => {
             let scene = match load(&path) {
@@ -137,12 +172,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn report(
-    path: &Path,
-    out_dir: &Path,
-    quiet: bool,
-    result: Result<run::Summary, run::RunError>,
-) -> ExitCode {
+fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary, run::RunError>) -> ExitCode {
     match result {
         Ok(summary) => {
             if !quiet {
@@ -172,7 +202,15 @@ fn print_check(path: &Path, scene: &Scene) {
     if let Some(d) = &scene.description {
         println!("  {d}");
     }
-    println!("  materials: {}", scene.materials.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "));
+    println!(
+        "  materials: {}",
+        scene
+            .materials
+            .iter()
+            .map(|m| m.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     if let Some(c) = &scene.container {
         println!(
             "  box: {} x {} m, walls {} m{}",
@@ -188,9 +226,18 @@ fn print_check(path: &Path, scene: &Scene) {
             ))
         );
     }
-    println!("  explicit bodies: {}, sleepers: {}", scene.bodies.len(), scene.sleepers.len());
+    println!(
+        "  explicit bodies: {}, sleepers: {}",
+        scene.bodies.len(),
+        scene.sleepers.len()
+    );
     if let Some(f) = &scene.fill {
-        println!("  fill: {:?}, about {} stones of mean size {:.1} mm", f.method, f.estimated_count, f.grading.mean_size() * 1e3);
+        println!(
+            "  fill: {:?}, about {} stones of mean size {:.1} mm",
+            f.method,
+            f.estimated_count,
+            f.grading.mean_size() * 1e3
+        );
     }
     match scene::stiffest_contact(scene) {
         Some(c) => {
@@ -205,7 +252,11 @@ fn print_check(path: &Path, scene: &Scene) {
             println!(
                 "  chosen step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian",
                 scene.simulation.dt,
-                if scene.simulation.dt_is_auto { "auto" } else { "given" },
+                if scene.simulation.dt_is_auto {
+                    "auto"
+                } else {
+                    "given"
+                },
                 scene.simulation.dt * c.omega,
                 scene.simulation.integrator,
                 scene.simulation.jacobian

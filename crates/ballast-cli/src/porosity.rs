@@ -79,7 +79,14 @@ pub fn local_porosity(region: &Aabb, window: f64, stones: &[Vec<Vec2>]) -> Local
             if a > 0.0 { 1.0 - solid[i] / a } else { f64::NAN }
         })
         .collect();
-    LocalPorosity { window, rows, cols, origin: region.min, height: size.y, values }
+    LocalPorosity {
+        window,
+        rows,
+        cols,
+        origin: region.min,
+        height: size.y,
+        values,
+    }
 }
 
 fn window_box(region: &Aabb, row: usize, col: usize, wx: f64, wy: f64) -> Aabb {
@@ -93,19 +100,38 @@ mod tests {
     use super::*;
 
     fn square(x: f64, y: f64, s: f64) -> Vec<Vec2> {
-        vec![Vec2::new(x, y), Vec2::new(x + s, y), Vec2::new(x + s, y + s), Vec2::new(x, y + s)]
+        vec![
+            Vec2::new(x, y),
+            Vec2::new(x + s, y),
+            Vec2::new(x + s, y + s),
+            Vec2::new(x, y + s),
+        ]
     }
 
     #[test]
     fn porosity_of_a_known_packing() {
         // Four unit squares in a 4 x 2 region: half full.
-        let stones = vec![square(0.0, 0.0, 1.0), square(2.0, 0.0, 1.0), square(1.0, 1.0, 1.0), square(3.0, 1.0, 1.0)];
-        let region = Aabb { min: Vec2::ZERO, max: Vec2::new(4.0, 2.0) };
+        let stones = vec![
+            square(0.0, 0.0, 1.0),
+            square(2.0, 0.0, 1.0),
+            square(1.0, 1.0, 1.0),
+            square(3.0, 1.0, 1.0),
+        ];
+        let region = Aabb {
+            min: Vec2::ZERO,
+            max: Vec2::new(4.0, 2.0),
+        };
         assert!((porosity_in(&[region], &stones) - 0.5).abs() < 1e-14);
         // The same region as two columns.
         let halves = [
-            Aabb { min: Vec2::ZERO, max: Vec2::new(2.0, 2.0) },
-            Aabb { min: Vec2::new(2.0, 0.0), max: Vec2::new(4.0, 2.0) },
+            Aabb {
+                min: Vec2::ZERO,
+                max: Vec2::new(2.0, 2.0),
+            },
+            Aabb {
+                min: Vec2::new(2.0, 0.0),
+                max: Vec2::new(4.0, 2.0),
+            },
         ];
         assert!((porosity_in(&halves, &stones) - 0.5).abs() < 1e-14);
         let local = local_porosity(&region, 1.0, &stones);

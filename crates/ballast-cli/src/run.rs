@@ -16,7 +16,7 @@ use crate::scene::{self, Scene};
 use crate::vtk::{self, VtkBody};
 use ballast_contact::FrictionMode;
 use ballast_geom::{Aabb, Vec2};
-use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, StepError};
+use ballast_integrate::{Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -53,6 +53,14 @@ pub enum RunError {
     /// The scene could not be built.
     #[error("{0}")]
     Build(#[from] build::BuildError),
+    /// A checkpoint could not be read (bad input: exit code 2).
+    #[error("{path}: not a usable checkpoint: {message}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A numerical fault that retries did not cure; the outputs up to the last good state were
     /// written.
     #[error("simulation stopped: {0}; outputs up to the last good state are in {1}")]
@@ -60,7 +68,10 @@ pub enum RunError {
 }
 
 fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
-    RunError::Output { path: path.to_path_buf(), message: e.to_string() }
+    RunError::Output {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
 }
 
 /// One row of `timeseries.csv`.
@@ -190,9 +201,18 @@ struct Tracker {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 enum Stage {
     /// Filling and settling (negative times).
-    Fill { next_sample: f64, next_check: f64, rounds: u32, min_fall_time: f64 },
+    Fill {
+        next_sample: f64,
+        next_check: f64,
+        rounds: u32,
+        min_fall_time: f64,
+    },
     /// The main phase, at step `step` of `steps_total`.
-    Main { step: u64, steps_total: u64, next_sample: f64 },
+    Main {
+        step: u64,
+        steps_total: u64,
+        next_sample: f64,
+    },
     /// Finished.
     Done,
 }
@@ -253,13 +273,26 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
     let stage = match &scene.fill {
         Some(fill) => {
             built.world.set_time(-fill.settle_max_time);
-            let highest = built.ids.stones().map(|i| built.world.states()[i].position.y).fold(0.0, f64::max);
+            let highest = built
+                .ids
+                .stones()
+                .map(|i| built.world.states()[i].position.y)
+                .fold(0.0, f64::max);
             let min_fall_time = (2.0 * (highest - build::floor_level(&built)).max(0.0)
                 / scene.simulation.gravity.length().max(1e-9))
             .sqrt();
-            Stage::Fill { next_sample: built.world.time(), next_check: built.world.time(), rounds: 0, min_fall_time }
+            Stage::Fill {
+                next_sample: built.world.time(),
+                next_check: built.world.time(),
+                rounds: 0,
+                min_fall_time,
+            }
         }
-        None => Stage::Main { step: 0, steps_total: 0, next_sample: 0.0 },
+        None => Stage::Main {
+            step: 0,
+            steps_total: 0,
+            next_sample: 0.0,
+        },
     };
     let mut state = RunState {
         scene_path: scene_path.display().to_string(),
@@ -277,7 +310,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
     };
     state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
     if let Stage::Main { .. } = state.stage {
-        start_main_phase(&scene, &mut state, &integrator, out)?;
+        start_main_phase(&scene, &mut state, out)?;
     }
     drive(&scene, state, integrator, options)
 }
@@ -286,10 +319,18 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
 /// one the run would have given uninterrupted.
 pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
     let path = dir.join(CHECKPOINT_FILE);
-    let bytes = std::fs::read(&path).map_err(|e| output_error(&path, e))?;
-    let state: RunState = bincode::deserialize(&bytes).map_err(|e| output_error(&path, e))?;
+    let bad = |message: String| RunError::Checkpoint {
+        path: path.clone(),
+        message,
+    };
+    let bytes = std::fs::read(&path).map_err(|e| bad(e.to_string()))?;
+    let state: RunState = bincode::deserialize(&bytes).map_err(|e| {
+        bad(format!(
+            "cannot decode it ({e}); was it written by this version of ballast?"
+        ))
+    })?;
     let file_scene = scene::parse_scene(&state.scene_text, &state.scene_path)
-        .map_err(|e| output_error(&path, format!("the checkpointed scene no longer parses: {e}")))?;
+        .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
     let scene = effective_scene(&file_scene, state.max_fill_time);
     let mut integrator = Integrator::new(method_of(&scene), newton_of(&scene));
     integrator.restore_history(state.history.clone());
@@ -314,7 +355,7 @@ fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -
 
 /// From the settled fill (or the initial state) to the start of the main phase: sleepers,
 /// the main clock at 0 and the first sample.
-fn start_main_phase(scene: &Scene, state: &mut RunState, integrator: &Integrator, out: &Path) -> Result<(), RunError> {
+fn start_main_phase(scene: &Scene, state: &mut RunState, out: &Path) -> Result<(), RunError> {
     let built = &mut state.built;
     build::place_sleepers(scene, built)?;
     if !scene.sleepers.is_empty() {
@@ -323,14 +364,21 @@ fn start_main_phase(scene: &Scene, state: &mut RunState, integrator: &Integrator
     }
     for (i, role) in built.ids.role.iter().enumerate() {
         if *role == Role::Sleeper {
-            state.tracker.sleeper_rest.push((i, built.world.states()[i].position.y));
+            state
+                .tracker
+                .sleeper_rest
+                .push((i, built.world.states()[i].position.y));
         }
     }
     built.world.set_time(0.0);
-    sample(scene, built, integrator, &mut state.tracker, "main", out)?;
+    sample(scene, built, &mut state.tracker, "main", out)?;
     state.fill_porosity = state.tracker.samples.last().map_or(f64::NAN, |s| s.porosity);
     let h = scene.simulation.dt;
-    state.stage = Stage::Main { step: 0, steps_total: (state.duration / h).round() as u64, next_sample: scene.output.every.max(h) };
+    state.stage = Stage::Main {
+        step: 0,
+        steps_total: (state.duration / h).round() as u64,
+        next_sample: scene.output.every.max(h),
+    };
     if let Some(every) = state.checkpoint_every {
         state.next_checkpoint = every;
     }
@@ -338,7 +386,12 @@ fn start_main_phase(scene: &Scene, state: &mut RunState, integrator: &Integrator
 }
 
 /// The run loop from `state` to the end, then the final outputs.
-fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options: &RunOptions) -> Result<Summary, RunError> {
+fn drive(
+    scene: &Scene,
+    mut state: RunState,
+    mut integrator: Integrator,
+    options: &RunOptions,
+) -> Result<Summary, RunError> {
     let started = Instant::now();
     let out = &options.out_dir;
     integrator.max_halvings = 3;
@@ -351,7 +404,12 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
     loop {
         match state.stage {
             Stage::Done => break,
-            Stage::Fill { mut next_sample, mut next_check, mut rounds, mut min_fall_time } => {
+            Stage::Fill {
+                mut next_sample,
+                mut next_check,
+                mut rounds,
+                mut min_fall_time,
+            } => {
                 let fill = scene.fill.as_ref().expect("a fill stage has a fill");
                 if let Err(e) = advance(&mut state.built, &mut integrator, h, &mut state.tracker) {
                     fault = Some(e);
@@ -360,7 +418,7 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
                 let built = &mut state.built;
                 let t = built.world.time();
                 if t >= next_sample - 1e-12 {
-                    sample(scene, built, &integrator, &mut state.tracker, "fill", out)?;
+                    sample(scene, built, &mut state.tracker, "fill", out)?;
                     next_sample += every;
                 }
                 let mut finished = false;
@@ -369,7 +427,8 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
                     // A bed at rest before the stones have had time to fall is not settled: wait
                     // at least the free-fall time from the highest stone.
                     let elapsed = t + fill.settle_max_time;
-                    let settled = built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
+                    let settled =
+                        built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
                     if settled || t >= -h {
                         finished = true;
                         if let scene::FillTarget::Height(target) = fill.target {
@@ -377,31 +436,48 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
                             let height = build::bed_height(built, fill.grading.mean_size(), width);
                             if height < target && rounds < 8 && t < -0.2 {
                                 rounds += 1;
-                                let missing =
-                                    ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
-                                build::add_stones(scene, built, missing.max(1), height + fill.grading.largest())?;
-                                min_fall_time =
-                                    elapsed + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
+                                let missing = ((target - height) / target * fill.estimated_count as f64)
+                                    .ceil() as usize;
+                                build::add_stones(
+                                    scene,
+                                    built,
+                                    missing.max(1),
+                                    height + fill.grading.largest(),
+                                )?;
+                                min_fall_time = elapsed
+                                    + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
                                 built.world.invalidate_contacts();
                                 finished = false;
                             }
                         }
                     }
                 }
-                progress.set_message(format!("filling  t = {t:.3} s  KE = {:.3e} J", built.world.kinetic_energy()));
+                progress.set_message(format!(
+                    "filling  t = {t:.3} s  KE = {:.3e} J",
+                    built.world.kinetic_energy()
+                ));
                 progress.tick();
-                state.stage = Stage::Fill { next_sample, next_check, rounds, min_fall_time };
+                state.stage = Stage::Fill {
+                    next_sample,
+                    next_check,
+                    rounds,
+                    min_fall_time,
+                };
                 if finished {
                     state.fill_time = built.world.time() + fill.settle_max_time;
                     built.world.set_time(0.0);
                     integrator.restart();
-                    start_main_phase(scene, &mut state, &integrator, out)?;
+                    start_main_phase(scene, &mut state, out)?;
                 } else if t >= state.next_checkpoint {
                     state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
                     write_checkpoint(&mut state, &integrator, out)?;
                 }
             }
-            Stage::Main { step, steps_total, mut next_sample } => {
+            Stage::Main {
+                step,
+                steps_total,
+                mut next_sample,
+            } => {
                 if step >= steps_total {
                     state.stage = Stage::Done;
                     continue;
@@ -415,7 +491,7 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
                 let t = step as f64 * h;
                 state.built.world.set_time(t);
                 if t >= next_sample - 1e-9 * h || step == steps_total {
-                    sample(scene, &state.built, &integrator, &mut state.tracker, "main", out)?;
+                    sample(scene, &state.built, &mut state.tracker, "main", out)?;
                     next_sample += every;
                     let last = state.tracker.samples.last().expect("just sampled");
                     progress.set_position((t / duration * 1000.0) as u64);
@@ -429,7 +505,11 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
                         write_timeseries(out, &state.tracker.samples)?;
                     }
                 }
-                state.stage = Stage::Main { step, steps_total, next_sample };
+                state.stage = Stage::Main {
+                    step,
+                    steps_total,
+                    next_sample,
+                };
                 if t >= state.next_checkpoint - 1e-9 * h && step < steps_total {
                     state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
                     write_checkpoint(&mut state, &integrator, out)?;
@@ -437,7 +517,14 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
             }
         }
     }
-    let RunState { built, tracker, fill_time, fill_porosity, scene_path, .. } = state;
+    let RunState {
+        built,
+        tracker,
+        fill_time,
+        fill_porosity,
+        scene_path,
+        ..
+    } = state;
     let mut status = String::from("completed");
     let wall_started = started;
     progress.finish_and_clear();
@@ -474,7 +561,7 @@ fn drive(scene: &Scene, mut state: RunState, mut integrator: Integrator, options
         seed: scene.simulation.seed,
         status,
     };
-    write_final_outputs(scene, &built, &integrator, &tracker, out)?;
+    write_final_outputs(scene, &built, &tracker, out)?;
     let json = serde_json::to_vec_pretty(&summary).map_err(|e| output_error(out, e))?;
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
@@ -498,7 +585,12 @@ fn progress_bar(quiet: bool, duration: f64) -> ProgressBar {
 }
 
 /// One accepted step (with retries) and the bookkeeping of energy input and counters.
-fn advance(built: &mut Built, integrator: &mut Integrator, h: f64, tracker: &mut Tracker) -> Result<(), StepError> {
+fn advance(
+    built: &mut Built,
+    integrator: &mut Integrator,
+    h: f64,
+    tracker: &mut Tracker,
+) -> Result<(), StepError> {
     let report = integrator.step(&mut built.world, h)?;
     tracker.steps += 1;
     tracker.newton += report.newton_iterations as u64;
@@ -511,7 +603,9 @@ fn advance(built: &mut Built, integrator: &mut Integrator, h: f64, tracker: &mut
     let mut power = world.driven_power(world.states(), evaluation);
     for (b, s) in world.bodies().iter().zip(world.states()) {
         if b.is_dynamic() {
-            let excitation = b.exciter.map_or(Vec2::ZERO, |v| b.mass * v.kinematics(world.time()).2);
+            let excitation = b
+                .exciter
+                .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(world.time()).2);
             power += (b.applied_force + excitation).dot(s.velocity);
         }
     }
@@ -550,7 +644,10 @@ fn bed_region(scene: &Scene, built: &Built) -> (Vec<Aabb>, f64) {
 fn bed_box(scene: &Scene, built: &Built, height: f64) -> Aabb {
     let width = scene.container.as_ref().map_or(1.0, |c| c.width);
     let (x0, y0) = (build::box_x(built), build::floor_level(built));
-    Aabb { min: Vec2::new(x0, y0), max: Vec2::new(x0 + width, y0 + height) }
+    Aabb {
+        min: Vec2::new(x0, y0),
+        max: Vec2::new(x0 + width, y0 + height),
+    }
 }
 
 fn stone_vertices(built: &Built) -> Vec<Vec<Vec2>> {
@@ -568,18 +665,23 @@ fn stone_vertices(built: &Built) -> Vec<Vec<Vec2>> {
 fn sample(
     scene: &Scene,
     built: &Built,
-    integrator: &Integrator,
     tracker: &mut Tracker,
     phase: &'static str,
     out: &Path,
 ) -> Result<(), RunError> {
     let world = &built.world;
     let t = world.time();
+    // Forces of the elements as they are now (the integrator's last evaluation belongs to the
+    // element set before the end-of-step synchronisation).
+    let evaluation = current_evaluation(built, scene.simulation.dt);
     let (columns, bed_height) = bed_region(scene, built);
-    let porosity = if scene.fill.is_some() { porosity_in(&columns, &stone_vertices(built)) } else { f64::NAN };
+    let porosity = if scene.fill.is_some() {
+        porosity_in(&columns, &stone_vertices(built))
+    } else {
+        f64::NAN
+    };
     let elements = world.elements().as_slice();
-    let forces = &integrator.last_evaluation().contact_forces;
-    let forces = if forces.len() == elements.len() { &forces[..] } else { &[][..] };
+    let forces = &evaluation.contact_forces;
     let mut active = 0;
     let mut sliding = 0;
     let mut max_depth: f64 = 0.0;
@@ -591,7 +693,10 @@ fn sample(
             if f.mode == FrictionMode::Sliding && e.law.friction > 0.0 {
                 sliding += 1;
             }
-            let (a, b) = (e.key.vertex_body.min(e.key.edge_body), e.key.vertex_body.max(e.key.edge_body));
+            let (a, b) = (
+                e.key.vertex_body.min(e.key.edge_body),
+                e.key.vertex_body.max(e.key.edge_body),
+            );
             partners.push((a, b));
         }
     }
@@ -600,18 +705,27 @@ fn sample(
     let dynamic = world.dof_bodies().len().max(1);
     let touching: usize = partners
         .iter()
-        .map(|&(a, b)| world.bodies()[a as usize].is_dynamic() as usize + world.bodies()[b as usize].is_dynamic() as usize)
+        .map(|&(a, b)| {
+            world.bodies()[a as usize].is_dynamic() as usize
+                + world.bodies()[b as usize].is_dynamic() as usize
+        })
         .sum();
-    let (box_x, box_y) = built.floor.map_or((0.0, 0.0), |_| (build::box_x(built), build::floor_level(built)));
+    let (box_x, box_y) = built
+        .floor
+        .map_or((0.0, 0.0), |_| (build::box_x(built), build::floor_level(built)));
     let sleeper_settlement = if tracker.sleeper_rest.is_empty() {
         None
     } else {
         Some(
-            tracker.sleeper_rest.iter().map(|&(i, y0)| y0 - world.states()[i].position.y).sum::<f64>()
+            tracker
+                .sleeper_rest
+                .iter()
+                .map(|&(i, y0)| y0 - world.states()[i].position.y)
+                .sum::<f64>()
                 / tracker.sleeper_rest.len() as f64,
         )
     };
-    let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(integrator.last_evaluation());
+    let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(&evaluation);
     tracker.samples.push(Sample {
         t,
         phase: phase.to_string(),
@@ -620,7 +734,11 @@ fn sample(
         bed_height,
         contacts: active,
         coordination: touching as f64 / dynamic as f64,
-        sliding_fraction: if active > 0 { sliding as f64 / active as f64 } else { 0.0 },
+        sliding_fraction: if active > 0 {
+            sliding as f64 / active as f64
+        } else {
+            0.0
+        },
         max_penetration: max_depth,
         box_x,
         box_y,
@@ -639,20 +757,26 @@ fn sample(
         }
     }
     if scene.output.frames || scene.output.vtk {
-        write_state(out, built, integrator, tracker.frame_index, t)?;
+        write_state(out, built, &evaluation, tracker.frame_index, t)?;
     }
     if scene.output.vtk {
         let name = format!("vtk/{:05}.vtp", tracker.frame_index);
         let path = out.join(&name);
         std::fs::create_dir_all(out.join("vtk")).map_err(|e| output_error(&path, e))?;
-        let force = body_force_magnitudes(built, integrator);
+        let force = body_force_magnitudes(built, &evaluation);
         let bodies: Vec<VtkBody> = (0..world.bodies().len())
             .filter_map(|i| {
                 let id = built.ids.scene_of_world[i]?;
                 let mut v = Vec::new();
                 world.world_vertices(i, &mut v);
                 let s = &world.states()[i];
-                Some(VtkBody { vertices: v, id: id as u64, velocity: s.velocity, angular_velocity: s.angular_velocity, force: force[i] })
+                Some(VtkBody {
+                    vertices: v,
+                    id: id as u64,
+                    velocity: s.velocity,
+                    angular_velocity: s.angular_velocity,
+                    force: force[i],
+                })
             })
             .collect();
         vtk::write_vtp(&path, &bodies).map_err(|e| output_error(&path, e))?;
@@ -663,17 +787,29 @@ fn sample(
 }
 
 /// Sum of contact force magnitudes on each world body (the paper's "contact power factor").
-fn body_force_magnitudes(built: &Built, integrator: &Integrator) -> Vec<f64> {
+fn body_force_magnitudes(built: &Built, evaluation: &Evaluation) -> Vec<f64> {
     let mut force = vec![0.0; built.world.bodies().len()];
-    let forces = &integrator.last_evaluation().contact_forces;
-    if forces.len() == built.world.elements().len() {
-        for (e, f) in built.world.elements().as_slice().iter().zip(forces) {
-            let m = f.force.length();
-            force[e.key.vertex_body as usize] += m;
-            force[e.key.edge_body as usize] += m;
-        }
+    for (e, f) in built
+        .world
+        .elements()
+        .as_slice()
+        .iter()
+        .zip(&evaluation.contact_forces)
+    {
+        let m = f.force.length();
+        force[e.key.vertex_body as usize] += m;
+        force[e.key.edge_body as usize] += m;
     }
     force
+}
+
+/// The contact forces of the current elements at the current states.
+fn current_evaluation(built: &Built, h: f64) -> Evaluation {
+    let mut evaluation = Evaluation::default();
+    built
+        .world
+        .evaluate(built.world.states(), built.world.time(), h, None, &mut evaluation);
+    evaluation
 }
 
 /// `shapes.csv`: scene id, role and body-frame vertices of every body (walls with id -1), so
@@ -683,7 +819,12 @@ fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
     for (i, body) in built.world.bodies().iter().enumerate() {
         let id = built.ids.scene_of_world[i].map_or(-1, |s| s as i64);
         let role = format!("{:?}", built.ids.role[i]).to_lowercase();
-        let vs: Vec<String> = body.shape.vertices().iter().map(|v| format!("{} {}", v.x, v.y)).collect();
+        let vs: Vec<String> = body
+            .shape
+            .vertices()
+            .iter()
+            .map(|v| format!("{} {}", v.x, v.y))
+            .collect();
         let _ = writeln!(text, "{i},{id},{role},{},{}", !body.is_dynamic(), vs.join(";"));
     }
     let path = out.join("shapes.csv");
@@ -691,10 +832,16 @@ fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
 }
 
 /// `states/NNNNN.csv`: the pose, velocity and contact force of every body at one sample.
-fn write_state(out: &Path, built: &Built, integrator: &Integrator, index: usize, t: f64) -> Result<(), RunError> {
+fn write_state(
+    out: &Path,
+    built: &Built,
+    evaluation: &Evaluation,
+    index: usize,
+    t: f64,
+) -> Result<(), RunError> {
     let dir = out.join("states");
     std::fs::create_dir_all(&dir).map_err(|e| output_error(&dir, e))?;
-    let force = body_force_magnitudes(built, integrator);
+    let force = body_force_magnitudes(built, evaluation);
     let mut text = format!("# t = {t}\nworld_index,x,y,angle,vx,vy,omega,force\n");
     for (i, s) in built.world.states().iter().enumerate() {
         let _ = writeln!(
@@ -721,7 +868,9 @@ fn write_timeseries(out: &Path, samples: &[Sample]) -> Result<(), RunError> {
 }
 
 fn lost_bodies(scene: &Scene, built: &Built) -> usize {
-    let Some(container) = &scene.container else { return 0 };
+    let Some(container) = &scene.container else {
+        return 0;
+    };
     let (x0, y0) = (build::box_x(built), build::floor_level(built));
     let t = container.wall_thickness;
     built
@@ -734,18 +883,17 @@ fn lost_bodies(scene: &Scene, built: &Built) -> usize {
         .count()
 }
 
-fn write_final_outputs(
-    scene: &Scene,
-    built: &Built,
-    integrator: &Integrator,
-    tracker: &Tracker,
-    out: &Path,
-) -> Result<(), RunError> {
+fn write_final_outputs(scene: &Scene, built: &Built, tracker: &Tracker, out: &Path) -> Result<(), RunError> {
     write_timeseries(out, &tracker.samples)?;
     let world = &built.world;
     let mut bodies = String::from("id,x,y,angle,vx,vy,omega,area\n");
-    let mut rows: Vec<(u32, usize)> =
-        built.ids.scene_of_world.iter().enumerate().filter_map(|(i, s)| s.map(|s| (s, i))).collect();
+    let mut rows: Vec<(u32, usize)> = built
+        .ids
+        .scene_of_world
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.map(|s| (s, i)))
+        .collect();
     rows.sort_unstable();
     for (id, i) in rows {
         let s = &world.states()[i];
@@ -769,19 +917,26 @@ fn write_final_outputs(
     }
     // Contacts of the final state, for the force-chain picture.
     let mut contacts = String::from("from,to,force\n");
-    let forces = &integrator.last_evaluation().contact_forces;
-    if forces.len() == world.elements().len() {
-        for (e, f) in world.elements().as_slice().iter().zip(forces) {
-            if f.normal_force > 0.0 {
-                let _ = writeln!(contacts, "{},{},{}", e.key.vertex_body, e.key.edge_body, f.force.length());
-            }
+    let evaluation = current_evaluation(built, scene.simulation.dt);
+    for (e, f) in world.elements().as_slice().iter().zip(&evaluation.contact_forces) {
+        if f.normal_force > 0.0 {
+            let _ = writeln!(
+                contacts,
+                "{},{},{}",
+                e.key.vertex_body,
+                e.key.edge_body,
+                f.force.length()
+            );
         }
     }
     let path = out.join("contacts.csv");
     write_atomic(&path, contacts.as_bytes()).map_err(|e| output_error(&path, e))?;
-    write_state(out, built, integrator, usize::MAX, world.time()).ok();
-    std::fs::rename(out.join("states").join(format!("{:05}.csv", usize::MAX)), out.join("final_state.csv"))
-        .map_err(|e| output_error(&out.join("final_state.csv"), e))?;
+    write_state(out, built, &evaluation, usize::MAX, world.time()).ok();
+    std::fs::rename(
+        out.join("states").join(format!("{:05}.csv", usize::MAX)),
+        out.join("final_state.csv"),
+    )
+    .map_err(|e| output_error(&out.join("final_state.csv"), e))?;
     if scene.fill.is_some() {
         let (_, height) = bed_region(scene, built);
         let region = bed_box(scene, built, height);
@@ -804,8 +959,17 @@ fn write_final_outputs(
         let path = out.join("porosity_local.csv");
         write_atomic(&path, text.as_bytes()).map_err(|e| output_error(&path, e))?;
         let path = out.join("porosity_local.png");
+        if !(region.size().y > 0.0 && region.size().x > 0.0) {
+            // No bed (every stone lost, or none settled on the floor): the CSV has no windows
+            // and there is no picture to draw.
+            return write_rest_of_outputs(scene, tracker, out);
+        }
         let spec = crate::chart::HeatmapSpec {
-            title: format!("local porosity, windows of {:.0} mm, t = {:.3} s", window * 1e3, world.time()),
+            title: format!(
+                "local porosity, windows of {:.0} mm, t = {:.3} s",
+                window * 1e3,
+                world.time()
+            ),
             value_label: "porosity".into(),
             rows: local.rows,
             cols: local.cols,
@@ -817,6 +981,11 @@ fn write_final_outputs(
         };
         crate::chart::heatmap(&path, &spec).map_err(|e| output_error(&path, e))?;
     }
+    write_rest_of_outputs(scene, tracker, out)
+}
+
+/// The VTK collection and the pictures: last, since they are made from files already written.
+fn write_rest_of_outputs(scene: &Scene, tracker: &Tracker, out: &Path) -> Result<(), RunError> {
     if scene.output.vtk {
         let path = out.join("ballast.pvd");
         vtk::write_pvd(&path, &tracker.pvd).map_err(|e| output_error(&path, e))?;
@@ -890,24 +1059,41 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
     let value = |r: &[f64; 5]| if by_force { r[4] } else { r[3] };
     let mut values: Vec<f64> = loaded
         .iter()
-        .flat_map(|(_, rows)| rows.iter().zip(&shapes).filter(|(_, s)| !s.1).map(|(r, _)| value(r)))
+        .flat_map(|(_, rows)| {
+            rows.iter()
+                .zip(&shapes)
+                .filter(|(_, s)| !s.1)
+                .map(|(r, _)| value(r))
+        })
         .filter(|v| v.is_finite())
         .collect();
     values.sort_by(f64::total_cmp);
-    let high = values.get(values.len().saturating_sub(1) * 99 / 100).copied().unwrap_or(1.0).max(1e-9);
+    let high = values
+        .get(values.len().saturating_sub(1) * 99 / 100)
+        .copied()
+        .unwrap_or(1.0)
+        .max(1e-9);
     let draw = |rows: &[[f64; 5]]| -> Vec<DrawnBody> {
         shapes
             .iter()
             .zip(rows)
             .map(|((_, fixed, vs), r)| {
                 let pose = ballast_geom::Pose::new(Vec2::new(r[0], r[1]), r[2]);
-                DrawnBody { vertices: vs.iter().map(|v| pose.transform_point(*v)).collect(), value: value(r), fixed: *fixed }
+                DrawnBody {
+                    vertices: vs.iter().map(|v| pose.transform_point(*v)).collect(),
+                    value: value(r),
+                    fixed: *fixed,
+                }
             })
             .collect()
     };
     let mut view = None;
     let mut paths = Vec::new();
-    let color = if by_force { render::ColorBy::Force } else { render::ColorBy::Velocity };
+    let color = if by_force {
+        render::ColorBy::Force
+    } else {
+        render::ColorBy::Velocity
+    };
     for (k, (t, rows)) in loaded.iter().enumerate() {
         let bodies = draw(rows);
         if view.is_none() {
@@ -915,7 +1101,8 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
         }
         let Some(v) = view else { break };
         let path = frames_dir.join(format!("{k:05}.png"));
-        render::render_frame(&bodies, None, &v, color, (0.0, high), *t, &path).map_err(|e| output_error(&path, e))?;
+        render::render_frame(&bodies, None, &v, color, (0.0, high), *t, &path)
+            .map_err(|e| output_error(&path, e))?;
         paths.push(path);
     }
     if gif && !paths.is_empty() {
@@ -933,13 +1120,22 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
             .skip(1)
             .filter_map(|l| {
                 let v: Vec<&str> = l.split(',').collect();
-                let (a, b, f) = (v.first()?.parse::<usize>().ok()?, v.get(1)?.parse::<usize>().ok()?, v.get(2)?.parse().ok()?);
-                Some(DrawnContact { from: Vec2::new(rows.get(a)?[0], rows.get(a)?[1]), to: Vec2::new(rows.get(b)?[0], rows.get(b)?[1]), force: f })
+                let (a, b, f) = (
+                    v.first()?.parse::<usize>().ok()?,
+                    v.get(1)?.parse::<usize>().ok()?,
+                    v.get(2)?.parse().ok()?,
+                );
+                Some(DrawnContact {
+                    from: Vec2::new(rows.get(a)?[0], rows.get(a)?[1]),
+                    to: Vec2::new(rows.get(b)?[0], rows.get(b)?[1]),
+                    force: f,
+                })
             })
             .collect();
         if let Some(v) = view.or_else(|| FrameView::fit(&bodies, 0.03, 800)) {
             let path = dir.join("force_chains.png");
-            render::render_force_chains(&bodies, &contacts, &v, t, &path).map_err(|e| output_error(&path, e))?;
+            render::render_force_chains(&bodies, &contacts, &v, t, &path)
+                .map_err(|e| output_error(&path, e))?;
         }
     }
     Ok(paths.len())

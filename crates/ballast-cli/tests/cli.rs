@@ -15,7 +15,8 @@ use ballast_cli::scene::{self, parse_scene};
 use ballast_contact::{ContactMaterial, NormalDamping};
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::{
-    BodyDef, BodyKind, DetectionSettings, Integrator, Material, Method, NewtonSettings, StepError, World,
+    BodyDef, BodyKind, DetectionSettings, Integrator, JacobianMode, Material, Method, NewtonSettings,
+    StepError, World,
 };
 use serde_json::Value;
 
@@ -333,6 +334,11 @@ fn unreadable_or_absurd_input_is_refused_in_one_line_with_code_2() {
             vec!["render".as_ref(), dir.as_os_str()],
             "shapes.csv",
         ),
+        (
+            "resume without a checkpoint",
+            vec!["resume".as_ref(), dir.as_os_str()],
+            "no checkpoint",
+        ),
     ];
     let mut failures = Vec::new();
     for (what, args, fragment) in &cases {
@@ -355,6 +361,85 @@ fn unreadable_or_absurd_input_is_refused_in_one_line_with_code_2() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// PRODUCT BUG found by the `polygon` fuzz target (issue "Reliability: determinism, checkpoint
+/// and resume, numerical faults, bad input, fuzzing"; reported to the lead): a body whose
+/// coordinates are finite but so large that their products overflow (1e200 m) passes the scene
+/// validator; its area, mass and centroid are NaN, and `ballast run` (Park) completes with exit
+/// code 0 and NaN in `bodies.csv`. Such a scene is bad input: refused in one line naming the
+/// key, code 2, nothing written.
+#[test]
+fn a_body_with_overflowing_coordinates_is_refused() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let text = "[simulation]\nduration = 0.01\ndt = 1e-3\n\n[output]\nevery = 1e-3\n\n[[material]]\n\
+                name = \"granite\"\ndensity = 2700.0\nnormal_stiffness = 1.0e7\nrestitution = 0.5\n\
+                friction = 0.5\n\n[[body]]\nvertices = [[0.0, 0.0], [1e200, 2e200], [2e200, 1e200]]\n";
+    let scene = write_scene(tmp.path(), "huge.toml", text);
+    let out = tmp.path().join("out");
+    for args in [
+        vec!["check".as_ref(), scene.as_os_str()],
+        vec![
+            "run".as_ref(),
+            scene.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+        ],
+    ] {
+        let output = ballast(tmp.path(), &args);
+        let stderr = stderr_of(&output);
+        assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert!(
+            lines.len() == 1 && lines[0].contains("body[0].vertices"),
+            "{args:?}: {stderr:?}"
+        );
+        assert!(!out.exists(), "{args:?}: outputs were written");
+    }
+}
+
+/// A damaged checkpoint (random bytes, cut short, empty) is refused in one line naming it,
+/// without a panic and without outputs. (Checkpoints themselves are tested in `resume.rs`.)
+#[test]
+fn a_damaged_checkpoint_is_refused_in_one_line() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    // Deterministic noise: the top bytes of a linear congruential sequence.
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let noise: Vec<u8> = (0..4096)
+        .map(|_| {
+            x = x
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (x >> 56) as u8
+        })
+        .collect();
+    for (what, bytes) in [
+        ("noise", &noise[..]),
+        ("one byte", &b"x"[..]),
+        ("empty", &b""[..]),
+    ] {
+        let dir = tmp.path().join(what.replace(' ', "-"));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("checkpoint.bin"), bytes).expect("write");
+        let output = ballast(
+            tmp.path(),
+            &["resume".as_ref(), dir.as_os_str(), "--quiet".as_ref()],
+        );
+        let stderr = stderr_of(&output);
+        assert!(
+            !output.status.success(),
+            "{what}: a damaged checkpoint was accepted"
+        );
+        assert!(!stderr.contains("panicked"), "{what}: {stderr}");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(lines.len(), 1, "{what}: {stderr:?}");
+        assert!(
+            lines[0].starts_with("error: ") && lines[0].contains("checkpoint.bin"),
+            "{what}: {stderr:?}"
+        );
+        assert!(!dir.join("summary.json").exists(), "{what}: outputs were written");
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -453,6 +538,62 @@ fn runs_are_identical_across_thread_counts_and_repeats() {
     assert!(
         park_bodies != explicit_bodies,
         "Park and explicit gave the same bytes: the variant did not change"
+    );
+}
+
+/// PRODUCT BUG (issue "Reliability: determinism, checkpoint and resume, numerical faults, bad
+/// input, fuzzing"; reported to the lead): the contact figures of `timeseries.csv` (`contacts`,
+/// `coordination`, `sliding_fraction`, `max_penetration`) and `contacts.csv` read as zero
+/// whenever the contact elements changed in the last step, because `sample` uses the forces of
+/// the last evaluation only if their count equals the number of elements after the step (in
+/// the 1000-stone soak, 418 of 506 main-phase samples say 0 contacts). A settled bed of 40
+/// stones rests on at least 40 active contacts at every sample, with every stone touching two
+/// partners or more on average.
+#[test]
+fn settled_bed_samples_report_its_contacts() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let park = scene_text("determinism.toml");
+    let explicit = replaced(&park, "integrator = \"park\"", "integrator = \"explicit\"");
+    let explicit = replaced(&explicit, "dt = 2.5e-4", "dt = 5e-5");
+    let mut failures = Vec::new();
+    for (label, text) in [("park", park), ("explicit", explicit)] {
+        let scene = write_scene(tmp.path(), &format!("{label}.toml"), &text);
+        let out = tmp.path().join(label);
+        let output = run_scene(&scene, &out);
+        assert!(output.status.success(), "{label}: {}", stderr_of(&output));
+        let (header, rows) = read_csv(&out.join("timeseries.csv"));
+        let col = |name: &str| header.iter().position(|h| h == name).expect("column");
+        let (phase, ke, contacts, coordination) = (
+            col("phase"),
+            col("kinetic_energy"),
+            col("contacts"),
+            col("coordination"),
+        );
+        // Settled: after the lattice has fallen (the fill runs from t = -0.4 s; the stones land
+        // by -0.25 s), the 40 stones (about 20 kg) moving at less than 0.1 m/s on average.
+        let settled: Vec<&Vec<String>> = rows
+            .iter()
+            .filter(|r| {
+                let number = |c: usize| r[c].parse::<f64>().expect("number");
+                r[phase] == "fill" && number(0) > -0.2 && number(ke) < 0.1
+            })
+            .collect();
+        assert!(settled.len() >= 5, "{label}: the fill did not settle");
+        for r in settled {
+            let (n, z): (usize, f64) = (
+                r[contacts].parse().expect("contacts"),
+                r[coordination].parse().expect("z"),
+            );
+            if n < 40 || z < 2.0 {
+                failures.push(format!("{label}: t = {}: {n} contacts, coordination {z}", r[0]));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} settled samples without their contacts:\n{}",
+        failures.len(),
+        failures.join("\n")
     );
 }
 
@@ -555,6 +696,18 @@ fn penetration_beyond_the_sensitivity_depth_stops_the_run_with_the_last_good_sta
     );
 }
 
+/// The deep-penetration diagnostic names the body whose vertex went too deep first: here the
+/// stone's corner (body 1) goes into the wall (body 0), which has no vertex near the stone.
+/// (It named the pair in the far level's order, "body 0 into body 1", until 73cb1fd.)
+#[test]
+fn deep_penetration_diagnostic_names_the_penetrating_body() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let output = run_scene(&scene_path("fault-deep-penetration.toml"), &out);
+    let stderr = stderr_of(&output);
+    assert!(stderr.contains("(e.g. body 1 into body 0)"), "{stderr}");
+}
+
 /// (b) One Newton iteration with the mass matrix alone cannot resolve a stiff landing.
 #[test]
 fn newton_failure_stops_the_run_with_the_last_good_state() {
@@ -605,11 +758,8 @@ fn non_finite_state_stops_the_run_with_the_initial_state() {
     );
 }
 
-/// (c) at the library level, in mid-run: a body at 1e307 m/s overflows its position after
-/// about 18 steps of 1 s. The integrator must report the non-finite state with the time and the
-/// body (after trying halved steps), and leave the world at its last accepted, finite state.
-#[test]
-fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_state() {
+/// A world with one 20 mm square flying at `speed` m/s (no gravity, nothing to hit).
+fn flying_square(speed: f64) -> (World, u32) {
     let material = Material {
         name: "m".into(),
         density: 2700.0,
@@ -625,7 +775,6 @@ fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_stat
     };
     let mut world = World::new(vec![material], Vec2::ZERO, DetectionSettings::default()).expect("world");
     let square = Polygon::rectangle(0.02, 0.02).expect("square");
-    let speed = 1e307;
     let id = world
         .add_body(BodyDef {
             shape: square,
@@ -637,17 +786,43 @@ fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_stat
             exciter: None,
         })
         .expect("body");
-    let mut integrator = Integrator::new(Method::Explicit, NewtonSettings::default());
+    (world, id)
+}
+
+/// Steps `world` with `method` (3 halvings, as `ballast run`) by `h` until a step fails, at
+/// most `limit` steps; every accepted step must leave finite states. Returns the accepted steps
+/// and the error.
+fn step_until_fault(world: &mut World, method: Method, h: f64, limit: usize) -> (usize, StepError) {
+    let mut integrator = Integrator::new(method, NewtonSettings::default());
     integrator.max_halvings = 3;
-    let h = 1.0;
-    let mut accepted = 0;
-    let error = loop {
-        match integrator.step(&mut world, h) {
-            Ok(_) => accepted += 1,
-            Err(e) => break e,
+    for accepted in 0..limit {
+        if let Err(e) = integrator.step(world, h) {
+            return (accepted, e);
         }
-        assert!(accepted < 100, "no overflow after 100 steps");
-    };
+        for (i, s) in world.states().iter().enumerate() {
+            assert!(
+                s.position.is_finite()
+                    && s.velocity.is_finite()
+                    && s.angle.is_finite()
+                    && s.angular_velocity.is_finite(),
+                "{method}: step {} was accepted with a non-finite state of body {i}: {s:?}",
+                accepted + 1
+            );
+        }
+    }
+    panic!("{method}: no fault in {limit} steps");
+}
+
+/// (c) at the library level, in mid-run: a body at 1e307 m/s overflows its position after
+/// about 18 steps of 1 s. The explicit integrator must report the non-finite state with the
+/// time and the body (after trying halved steps), and leave the world at its last accepted,
+/// finite state.
+#[test]
+fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_state() {
+    let speed = 1e307;
+    let h = 1.0;
+    let (mut world, id) = flying_square(speed);
+    let (accepted, error) = step_until_fault(&mut world, Method::Explicit, h, 100);
     // x = n h v overflows f64::MAX = 1.797e308 at n = 18.
     assert_eq!(accepted, (f64::MAX / (speed * h)).floor() as usize, "{error}");
     match &error {
@@ -668,13 +843,58 @@ fn integrator_reports_a_non_finite_state_in_mid_run_and_keeps_the_last_good_stat
     );
     let state = world.states()[id as usize];
     assert!(
-        state.position.is_finite() && state.velocity.is_finite(),
-        "{state:?}"
-    );
-    assert!(
         state.position.x >= accepted as f64 * h * speed * (1.0 - 1e-12),
         "{state:?}"
     );
+}
+
+/// The same overflow stops Park too, with every Jacobian mode, and no accepted step has a
+/// non-finite state.
+#[test]
+fn park_reports_an_overflowing_state() {
+    for mode in [JacobianMode::Block, JacobianMode::None, JacobianMode::Full] {
+        let (mut world, id) = flying_square(1e307);
+        let (accepted, error) = step_until_fault(&mut world, Method::Park(mode), 1.0, 40);
+        assert!(
+            matches!(error, StepError::NonFinite { body: Some(b), .. } if b == id),
+            "Park({mode:?}): expected a non-finite state of body {id}, got {error}"
+        );
+        // Park's iteration works with multiples of the state (alpha q, alpha^2 q), which
+        // overflow a few steps before the state itself; still in mid-run.
+        assert!(accepted >= 1, "Park({mode:?}): fault at the first step");
+    }
+}
+
+/// PRODUCT BUG (issue "Reliability: determinism, checkpoint and resume, numerical faults, bad
+/// input, fuzzing"; reported to the lead): Park accepts NaN states. Its Newton loop takes the
+/// residual norm (and the increment) with `f64::max`, which drops NaN (`f64::max(0.0, NaN) ==
+/// 0.0`), so a NaN residual reads as converged and the step is accepted: the fault is never
+/// reported and NaN spreads to the outputs (seen with a body of NaN mass, see
+/// `a_body_with_overflowing_coordinates_is_refused`). The explicit method tests the states
+/// themselves and reports it. Here a NaN velocity is put into the state of a flying square:
+/// every method must stop with a non-finite-state fault naming the body.
+#[test]
+fn a_nan_state_is_reported_by_every_method() {
+    for method in [
+        Method::Explicit,
+        Method::Park(JacobianMode::Block),
+        Method::Park(JacobianMode::None),
+        Method::Park(JacobianMode::Full),
+    ] {
+        let (mut world, id) = flying_square(1.0);
+        let mut integrator = Integrator::new(method, NewtonSettings::default());
+        integrator.max_halvings = 3;
+        for _ in 0..3 {
+            integrator.step(&mut world, 1e-3).expect("a free flight");
+        }
+        world.states_mut()[id as usize].velocity.y = f64::NAN;
+        world.invalidate_contacts();
+        let outcome = integrator.step(&mut world, 1e-3);
+        assert!(
+            matches!(outcome, Err(StepError::NonFinite { body: Some(b), .. }) if b == id),
+            "{method}: a NaN velocity gave {outcome:?}"
+        );
+    }
 }
 
 /// A fault that a retry cures does not stop the run: Newton with the mass matrix alone diverges

@@ -28,7 +28,13 @@ fn killed_and_resumed_run_is_bitwise_identical() {
     let temp = tempfile::tempdir().unwrap();
     let reference = temp.path().join("reference");
     let status = Command::new(binary())
-        .args(["run", scene().to_str().unwrap(), "--out", reference.to_str().unwrap(), "--quiet"])
+        .args([
+            "run",
+            scene().to_str().unwrap(),
+            "--out",
+            reference.to_str().unwrap(),
+            "--quiet",
+        ])
         .status()
         .unwrap();
     assert!(status.success());
@@ -41,7 +47,10 @@ fn killed_and_resumed_run_is_bitwise_identical() {
         let v: serde_json::Value = serde_json::from_str(&s).unwrap();
         v["wall_time_s"].as_f64().unwrap()
     };
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
     let fraction = 0.3 + 0.5 * (nanos % 1000) as f64 / 1000.0;
     let killed = temp.path().join("killed");
     let mut child = Command::new(binary())
@@ -67,23 +76,41 @@ fn killed_and_resumed_run_is_bitwise_identical() {
     let _ = child.kill(); // SIGKILL on Unix
     let _ = child.wait();
     if !finished_before_kill {
-        assert!(killed.join("checkpoint.bin").exists(), "no checkpoint after {kill_at:?}");
-        assert!(!killed.join("bodies.csv").exists(), "the killed run should not have finished");
-        let status = Command::new(binary()).args(["resume", killed.to_str().unwrap(), "--quiet"]).status().unwrap();
+        assert!(
+            killed.join("checkpoint.bin").exists(),
+            "no checkpoint after {kill_at:?}"
+        );
+        assert!(
+            !killed.join("bodies.csv").exists(),
+            "the killed run should not have finished"
+        );
+        let status = Command::new(binary())
+            .args(["resume", killed.to_str().unwrap(), "--quiet"])
+            .status()
+            .unwrap();
         assert!(status.success());
     }
     for file in ["bodies.csv", "timeseries.csv", "track.csv"] {
         let a = std::fs::read(reference.join(file)).unwrap();
         let b = std::fs::read(killed.join(file)).unwrap();
-        assert!(a == b, "{file} differs after resume (killed at {fraction:.2} of the run)");
+        assert!(
+            a == b,
+            "{file} differs after resume (killed at {fraction:.2} of the run)"
+        );
     }
-    assert_eq!(summary_without_wall_time(&reference), summary_without_wall_time(&killed));
+    assert_eq!(
+        summary_without_wall_time(&reference),
+        summary_without_wall_time(&killed)
+    );
 }
 
 #[test]
 fn resume_without_checkpoint_is_a_clear_error() {
     let temp = tempfile::tempdir().unwrap();
-    let out = Command::new(binary()).args(["resume", temp.path().to_str().unwrap()]).output().unwrap();
+    let out = Command::new(binary())
+        .args(["resume", temp.path().to_str().unwrap()])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("no checkpoint"), "{stderr}");

@@ -18,8 +18,7 @@ use crate::material::ContactLaw;
 /// Keys are ordered pair first, `(lower body, higher body, which of the two owns the vertex,
 /// vertex, edge)`, which is exactly the order in which the near level reports contacts when it
 /// walks the sorted collision heap: the detected list needs no sorting.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ElementKey {
     /// Body owning the vertex.
     pub vertex_body: u32,
@@ -35,14 +34,19 @@ impl ElementKey {
     /// `(lower body, higher body, vertex owned by the higher body, vertex)`: the part shared by
     /// the elements of one vertex against one body.
     fn prefix(&self) -> (u32, u32, bool, u32) {
-        let (lo, hi) = (self.vertex_body.min(self.edge_body), self.vertex_body.max(self.edge_body));
+        let (lo, hi) = (
+            self.vertex_body.min(self.edge_body),
+            self.vertex_body.max(self.edge_body),
+        );
         (lo, hi, self.vertex_body > self.edge_body, self.vertex)
     }
 }
 
 impl Ord for ElementKey {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.prefix().cmp(&other.prefix()).then(self.edge.cmp(&other.edge))
+        self.prefix()
+            .cmp(&other.prefix())
+            .then(self.edge.cmp(&other.edge))
     }
 }
 
@@ -64,8 +68,7 @@ pub struct DetectedContact {
 }
 
 /// A live contact force element with its committed state.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct ContactElement {
     /// Its key.
     pub key: ElementKey,
@@ -95,8 +98,7 @@ pub struct ElementChanges {
 }
 
 /// The set of live contact elements, sorted by key (so iteration order is deterministic).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Default)]
 pub struct ContactElements {
     elements: Vec<ContactElement>,
     #[serde(skip)]

@@ -35,8 +35,7 @@ use crate::material::ContactLaw;
 use ballast_geom::{Vec2, cross, perp};
 
 /// Position and velocity of a rigid body (3 DOF about its centroid).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct BodyState {
     /// Centroid, m.
     pub position: Vec2,
@@ -49,8 +48,7 @@ pub struct BodyState {
 }
 
 /// Where the contact sits on each body, in the body frames (fixed for the element's lifetime).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct ContactGeometry {
     /// The vertex, in the vertex body's frame, m.
     pub vertex_local: Vec2,
@@ -61,8 +59,7 @@ pub struct ContactGeometry {
 }
 
 /// Friction mode of a contact.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FrictionMode {
     /// Held by the tangential spring-dashpot.
     #[default]
@@ -141,7 +138,12 @@ struct Kinematics {
     v_rel: Vec2,
 }
 
-fn kinematics(geometry: &ContactGeometry, vertex: &BodyState, edge: &BodyState, rotations: Rotations) -> Kinematics {
+fn kinematics(
+    geometry: &ContactGeometry,
+    vertex: &BodyState,
+    edge: &BodyState,
+    rotations: Rotations,
+) -> Kinematics {
     let (rot_v, rot_e) = rotations;
     let r_v = rot_v.rotate(geometry.vertex_local);
     let p = vertex.position + r_v;
@@ -262,7 +264,16 @@ pub fn contact_force_and_jacobian(
     edge: &BodyState,
     columns: JacobianColumns,
 ) -> (ContactForce, ContactJacobian) {
-    contact_force_and_jacobian_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge), columns)
+    contact_force_and_jacobian_rotated(
+        law,
+        geometry,
+        spring,
+        h,
+        vertex,
+        edge,
+        rotations_of(vertex, edge),
+        columns,
+    )
 }
 
 /// [`contact_force_and_jacobian`] with the bodies' rotations given.

@@ -28,5 +28,6 @@ pub use force_law::{
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};
 pub use near_level::{
-    CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner, detect_pair, detect_pair_placed,
+    CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner, detect_pair,
+    detect_pair_placed,
 };

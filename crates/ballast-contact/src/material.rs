@@ -16,8 +16,7 @@ use thiserror::Error;
 
 /// A contact material: the parameters of the force law of the paper (linear visco-elastic normal
 /// force, dry friction with sticking and sliding).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct ContactMaterial {
     /// Normal stiffness `k_n` of one vertex-edge contact, N/m (does not scale with thickness).
     pub normal_stiffness: f64,
@@ -32,8 +31,7 @@ pub struct ContactMaterial {
 }
 
 /// Normal damping, either directly or from a target coefficient of restitution.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub enum NormalDamping {
     /// The dashpot coefficient `c_n`, N s/m.
     Coefficient(f64),
@@ -43,8 +41,7 @@ pub enum NormalDamping {
 }
 
 /// The force-law parameters of one contact, resolved for a pair of materials and masses.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactLaw {
     /// `k_n`, N/m.
     pub normal_stiffness: f64,
@@ -66,8 +63,7 @@ pub struct RestitutionOutOfRange(pub f64);
 /// The law of a pair of materials before the pair's effective mass is known: restitution-based
 /// damping needs the mass, so its damping ratio is solved once per material pair and the dashpot
 /// follows per contact as `c_n = 2 zeta sqrt(k_n m_eff)`.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct PairLaw {
     base: ContactLaw,
     damping_ratio: Option<f64>,

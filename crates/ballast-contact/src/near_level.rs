@@ -175,7 +175,10 @@ pub struct Placement {
 
 impl From<&Pose> for Placement {
     fn from(pose: &Pose) -> Self {
-        Self { position: pose.position, rotation: pose.rotation() }
+        Self {
+            position: pose.position,
+            rotation: pose.rotation(),
+        }
     }
 }
 
@@ -203,8 +206,24 @@ pub fn detect_pair_placed(
     cell: CellParams,
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
-    let mut counts = one_direction(first, first_place, second, second_place, VertexOwner::First, cell, out);
-    counts += one_direction(second, second_place, first, first_place, VertexOwner::Second, cell, out);
+    let mut counts = one_direction(
+        first,
+        first_place,
+        second,
+        second_place,
+        VertexOwner::First,
+        cell,
+        out,
+    );
+    counts += one_direction(
+        second,
+        second_place,
+        first,
+        first_place,
+        VertexOwner::Second,
+        cell,
+        out,
+    );
     counts
 }
 
@@ -230,7 +249,11 @@ fn one_direction(
     let bounds = edge_polygon.local_bounds().expanded(cell.margin);
     for (i, v) in vertex_polygon.vertices().iter().enumerate() {
         let local = relative_translation + relative_rotation.rotate(*v);
-        if local.x < bounds.min.x || local.x > bounds.max.x || local.y < bounds.min.y || local.y > bounds.max.y {
+        if local.x < bounds.min.x
+            || local.x > bounds.max.x
+            || local.y < bounds.min.y
+            || local.y > bounds.max.y
+        {
             continue;
         }
         match classify_point(edge_polygon, local, cell) {
@@ -448,7 +471,11 @@ mod tests {
     fn vertex_exactly_on_the_boundary_is_not_deep() {
         let sq = unit_square();
         for p in [v(1.0, 1.0), v(0.3, 1.0), v(-1.0, -0.2)] {
-            assert_eq!(classify_point(&sq, p, CellParams::with_depth(0.1)), CellHit::Outside, "{p}");
+            assert_eq!(
+                classify_point(&sq, p, CellParams::with_depth(0.1)),
+                CellHit::Outside,
+                "{p}"
+            );
         }
     }
 

@@ -41,4 +41,11 @@ pub enum PolygonError {
     /// The enclosed area is zero (all vertices collinear).
     #[error("the polygon has zero area")]
     ZeroArea,
+    /// The coordinates are so large or so small that the area, centroid or second moment of
+    /// area overflow or underflow in f64.
+    #[error("coordinates out of range: the {quantity} is not a finite positive number (use metres)")]
+    OutOfRange {
+        /// `area`, `centroid` or `second moment of area`.
+        quantity: &'static str,
+    },
 }

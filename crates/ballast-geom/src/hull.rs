@@ -4,8 +4,7 @@
 use crate::math::{Vec2, cross};
 
 /// An axis-aligned box, m.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
     /// Lower-left corner.
     pub min: Vec2,
@@ -60,8 +59,7 @@ impl Aabb {
 }
 
 /// A bounding circle ("circle hull"), m.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct BoundingCircle {
     /// Centre.
     pub center: Vec2,

@@ -18,8 +18,7 @@ pub fn perp(v: Vec2) -> Vec2 {
 }
 
 /// A rigid planar pose: a body-frame point `p` sits at `position + R(angle) p` in the world.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pose {
     /// World position of the body-frame origin (the centroid for bodies), m.
     pub position: Vec2,

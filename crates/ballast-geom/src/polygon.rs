@@ -18,8 +18,7 @@ const RELATIVE_TOLERANCE: f64 = 1e-12;
 /// A simple (non-self-intersecting) polygon with at least three distinct vertices and non-zero
 /// area, convex or not, stored counter-clockwise, with its edge frames, inner bisectors and exact
 /// mass properties precomputed.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Polygon {
     vertices: Vec<Vec2>,
     edge_directions: Vec<Vec2>,
@@ -83,7 +82,27 @@ impl Polygon {
         if signed_area < 0.0 {
             vertices[1..].reverse();
         }
-        Ok(Self::from_ccw_unchecked(vertices))
+        let polygon = Self::from_ccw_unchecked(vertices);
+        let quantity = if !(polygon.area.is_finite() && polygon.area > 0.0) {
+            Some("area")
+        } else if !polygon.centroid.is_finite() {
+            Some("centroid")
+        } else if !(polygon.second_moment.is_finite() && polygon.second_moment > 0.0) {
+            Some("second moment of area")
+        } else if polygon
+            .edge_directions
+            .iter()
+            .chain(&polygon.bisectors)
+            .any(|v| !v.is_finite())
+        {
+            Some("edge direction")
+        } else {
+            None
+        };
+        match quantity {
+            Some(quantity) => Err(PolygonError::OutOfRange { quantity }),
+            None => Ok(polygon),
+        }
     }
 
     /// Builds the derived data of an already validated CCW vertex list.
@@ -157,7 +176,10 @@ impl Polygon {
             *v -= c;
         }
         moved.centroid = Vec2::ZERO;
-        moved.bounds = Aabb { min: moved.bounds.min - c, max: moved.bounds.max - c };
+        moved.bounds = Aabb {
+            min: moved.bounds.min - c,
+            max: moved.bounds.max - c,
+        };
         (moved, c)
     }
 

@@ -10,8 +10,7 @@ use crate::motion::PrescribedMotion;
 use ballast_geom::{Polygon, Vec2};
 
 /// How a body moves.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub enum BodyKind {
     /// Free rigid body with 3 DOF, under gravity, contacts and its applied load.
     Dynamic,
@@ -22,8 +21,7 @@ pub enum BodyKind {
 }
 
 /// A body of the world.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Body {
     /// Shape in the body frame, centroid at the origin.
     pub shape: Polygon,

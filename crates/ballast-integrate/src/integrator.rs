@@ -158,6 +158,19 @@ impl Integrator {
             // stays valid; Park restarts by itself when the number of DOFs changes.
             self.dofs = Some(DofData::of(world));
         }
+        // A state made non-finite from outside (or by a bug) must not be integrated: Park's
+        // history would hide it.
+        if let Some(b) = world.states().iter().position(|s| {
+            !(s.position.is_finite()
+                && s.velocity.is_finite()
+                && s.angle.is_finite()
+                && s.angular_velocity.is_finite())
+        }) {
+            return Err(StepError::NonFinite {
+                time: world.time(),
+                body: Some(b as u32),
+            });
+        }
         if !world.contacts_are_current() {
             world.detect_contacts();
         }

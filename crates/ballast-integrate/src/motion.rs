@@ -11,8 +11,7 @@ use ballast_geom::{Pose, Vec2};
 /// `w = 2 pi frequency`. The envelope `s(t)` is 0 before `start` and after `stop`, 1 between
 /// the ramps, and follows half a cosine `(1 - cos(pi u)) / 2` over `ramp` seconds after `start`
 /// and before `stop`, so displacement and velocity are continuous when `ramp > 0`.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct Vibration {
     /// Amplitudes along x and y, m (vertical: `(0, A)`, horizontal: `(A, 0)`, combined: both).
     pub amplitude: Vec2,
@@ -89,8 +88,7 @@ impl Vibration {
 
 /// The trajectory of a driven body: a base pose moving at constant velocity and angular
 /// velocity plus an optional vibration of the centroid.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct PrescribedMotion {
     /// Pose at `t = 0` (set by the world to the body's initial pose).
     pub base: Pose,

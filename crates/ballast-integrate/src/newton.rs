@@ -231,7 +231,8 @@ impl NewtonSolver {
                     );
                 }
             }
-            if !residual_norm.is_finite() {
+            // `f64::max` drops NaN, so look at the residuals themselves.
+            if !residual_norm.is_finite() || self.residual.iter().any(|r| !r.is_finite()) {
                 return Err(StepError::NonFinite {
                     time: t_new,
                     body: first_non_finite(&self.residual, dofs),
@@ -251,6 +252,12 @@ impl NewtonSolver {
             for i in 0..n {
                 self.q[i] += self.increment[i];
                 last_increment = f64::max(last_increment, self.increment[i].abs() * dofs.length_scale[i]);
+            }
+            if self.increment.iter().any(|d| !d.is_finite()) {
+                return Err(StepError::NonFinite {
+                    time: t_new,
+                    body: first_non_finite(&self.increment, dofs),
+                });
             }
             // One more evaluation is needed to know the residual at the new iterate, unless the
             // increment already says it cannot have moved.

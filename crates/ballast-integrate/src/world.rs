@@ -15,8 +15,8 @@ use crate::motion::Vibration;
 use ballast_contact::far_level::SweepAndPrune;
 use ballast_contact::{
     BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactMaterial,
-    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, VertexOwner,
-    Placement, contact_force_and_jacobian_rotated, contact_force_rotated, detect_pair_placed,
+    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, Placement, VertexOwner,
+    contact_force_and_jacobian_rotated, contact_force_rotated, detect_pair_placed,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -26,8 +26,7 @@ use thiserror::Error;
 type NearLevelChunk = (Vec<DetectedContact>, usize, Option<(u32, u32)>);
 
 /// A material of the world: bulk properties and its contact parameters.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Material {
     /// Name, for messages.
     pub name: String,
@@ -85,8 +84,7 @@ pub enum WorldError {
 }
 
 /// Settings of contact detection.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
 pub struct DetectionSettings {
     /// Shorten the collision heap with circle hulls.
     pub circle_filter: bool,
@@ -134,8 +132,7 @@ pub struct Evaluation {
 /// The simulated world.
 /// Serialisable for checkpoints: the detection caches are skipped and rebuilt (the far level
 /// rebuilds exactly the same sorted heap, contacts are re-detected on the next step).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[derive(Debug, Clone)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone)]
 pub struct World {
     materials: Vec<Material>,
     pair_laws: Vec<PairLaw>,
@@ -393,10 +390,17 @@ impl World {
         self.boxes.clear();
         self.circles.clear();
         self.placements.clear();
-        let max_margin = self.materials.iter().map(|m| m.sensitivity_depth).fold(0.0, f64::max)
+        let max_margin = self
+            .materials
+            .iter()
+            .map(|m| m.sensitivity_depth)
+            .fold(0.0, f64::max)
             * self.detection.margin_fraction;
         for (body, state) in self.bodies.iter().zip(states) {
-            let place = Placement { position: state.position, rotation: Vec2::from_angle(state.angle) };
+            let place = Placement {
+                position: state.position,
+                rotation: Vec2::from_angle(state.angle),
+            };
             let mut min = Vec2::splat(f64::INFINITY);
             let mut max = Vec2::splat(f64::NEG_INFINITY);
             for v in body.shape.vertices() {
@@ -525,10 +529,14 @@ impl World {
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact.
         out.rotations.clear();
-        out.rotations.extend(states.iter().map(|s| Vec2::from_angle(s.angle)));
+        out.rotations
+            .extend(states.iter().map(|s| Vec2::from_angle(s.angle)));
         let rotations = &out.rotations;
         let rot = |e: &ballast_contact::ContactElement| {
-            (rotations[e.key.vertex_body as usize], rotations[e.key.edge_body as usize])
+            (
+                rotations[e.key.vertex_body as usize],
+                rotations[e.key.edge_body as usize],
+            )
         };
         match columns {
             None => {
