@@ -844,8 +844,10 @@ fn report(outcomes: &[Outcome], failed_pairs: usize, strict: bool) -> anyhow::Re
         };
         let everything: Vec<&&Outcome> = overlapping.iter().collect();
         let (all_depth, all_normal) = shares(&everything);
-        let small: Vec<&&Outcome> =
-            overlapping.iter().filter(|o| o.parry_depth() <= SMALL_OVERLAP * o.cell_depth).collect();
+        let small: Vec<&&Outcome> = overlapping
+            .iter()
+            .filter(|o| o.parry_depth() <= SMALL_OVERLAP * o.cell_depth)
+            .collect();
         let (small_depth, small_normal) = shares(&small);
         let (one_depth, one_normal) = shares(&one_sided);
         println!(

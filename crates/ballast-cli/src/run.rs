@@ -64,7 +64,7 @@ pub enum RunError {
     /// A numerical fault that retries did not cure; the outputs up to the last good state were
     /// written.
     #[error("simulation stopped: {0}; outputs up to the last good state are in {1}")]
-    Fault(StepError, PathBuf),
+    Fault(String, PathBuf),
 }
 
 fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
@@ -529,7 +529,7 @@ fn drive(
     let wall_started = started;
     progress.finish_and_clear();
     if let Some(e) = &fault {
-        status = format!("stopped: {e}");
+        status = format!("stopped: {}", describe_fault(e, &built.ids));
     }
     let started = wall_started;
     let last = tracker.samples.last().cloned();
@@ -566,8 +566,33 @@ fn drive(
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
     match fault {
-        Some(e) => Err(RunError::Fault(e, out.clone())),
+        Some(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.clone())),
         None => Ok(summary),
+    }
+}
+
+/// A fault in the words of the output files: bodies by their scene id (walls by name).
+fn describe_fault(e: &StepError, ids: &build::BodyIds) -> String {
+    let name = |world: u32| match ids.scene_of_world.get(world as usize) {
+        Some(Some(id)) => format!("body {id}"),
+        Some(None) => "a wall of the box".to_string(),
+        None => format!("world body {world}"),
+    };
+    match e {
+        StepError::DeepPenetration {
+            time,
+            count,
+            vertex_body,
+            edge_body,
+        } => format!(
+            "t = {time:.6} s: {count} vertex(es) deeper than the sensitivity depth (e.g. {} into {})",
+            name(*vertex_body),
+            name(*edge_body)
+        ),
+        StepError::NonFinite { time, body: Some(b) } => {
+            format!("t = {time:.6} s: non-finite state at {}", name(*b))
+        }
+        other => other.to_string(),
     }
 }
 
