@@ -22,6 +22,6 @@ pub use body::{Body, BodyKind};
 pub use error::StepError;
 pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
-pub use newton::{JacobianMode, NewtonSettings};
+pub use newton::{JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
 pub use world::{BodyDef, DetectionReport, DetectionSettings, Evaluation, Material, World, WorldError};

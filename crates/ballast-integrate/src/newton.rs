@@ -422,7 +422,7 @@ impl NewtonSolver {
 /// Solves a 3x3 system by Gaussian elimination with partial pivoting (the blocks are not
 /// symmetric once friction couples the directions).
 #[allow(clippy::needless_range_loop)]
-fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
+pub fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let mut a = [
         [m[0][0], m[0][1], m[0][2], b[0]],
         [m[1][0], m[1][1], m[1][2], b[1]],

@@ -311,37 +311,8 @@ impl BlockSolve {
     }
 }
 
-/// Gaussian elimination with partial pivoting on a 3x3 system.
-#[allow(clippy::needless_range_loop)]
-fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let mut a = [
-        [m[0][0], m[0][1], m[0][2], b[0]],
-        [m[1][0], m[1][1], m[1][2], b[1]],
-        [m[2][0], m[2][1], m[2][2], b[2]],
-    ];
-    for col in 0..3 {
-        let pivot = (col..3)
-            .max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))
-            .unwrap_or(col);
-        a.swap(col, pivot);
-        let p = a[col][col];
-        for row in col + 1..3 {
-            let f = a[row][col] / p;
-            for k in col..4 {
-                a[row][k] -= f * a[col][k];
-            }
-        }
-    }
-    let mut x = [0.0; 3];
-    for row in (0..3).rev() {
-        let mut s = a[row][3];
-        for k in row + 1..3 {
-            s -= a[row][k] * x[k];
-        }
-        x[row] = s / a[row][row];
-    }
-    x
-}
+/// The simulator's own 3x3 block solve, timed as it is.
+use ballast_integrate::solve3;
 
 /// One way of stepping a world.
 pub enum Stepper {
