@@ -33,7 +33,6 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::Context;
 use ballast_cli::chart::{ChartSpec, LegendCorner, Series, SeriesStyle, line_chart};
-use ballast_contact::NormalDamping;
 use ballast_geom::Vec2;
 use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, World};
 
@@ -295,16 +294,8 @@ struct StackScene {
 
 impl StackScene {
     fn new(duration: f64) -> anyhow::Result<Self> {
-        let contact = ContactParams {
-            normal_stiffness: 1e6,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: 0.5,
-            tangential_stiffness: 5e5,
-            tangential_damping: 0.0,
-            sensitivity_depth: 0.01,
-            margin_fraction: 0.0,
-        };
-        let stack = scenes::stack(&contact, 10, 0.1, 0.05, 0.5, 0.05)?;
+        // The same stack as validation case 7.
+        let (stack, contact) = crate::validate::stack_scene()?;
         Ok(Self {
             omega: (2.0 * contact.normal_stiffness / stack.lightest).sqrt(),
             world: stack.world,

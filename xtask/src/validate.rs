@@ -1080,7 +1080,7 @@ pub fn energy_box(mode: Mode) -> anyhow::Result<CaseReport> {
 
 /// The stack of case 7: 10 blocks of 10 cm (and 8 cm) x 5 cm, friction 0.5, restitution 0.5,
 /// released half a static penetration high with the top block sliding sideways at 5 cm/s.
-fn stack_scene() -> anyhow::Result<(scenes::Stack, ContactParams)> {
+pub fn stack_scene() -> anyhow::Result<(scenes::Stack, ContactParams)> {
     let contact = ContactParams {
         normal_stiffness: 1e6,
         normal_damping: NormalDamping::Restitution(0.5),
