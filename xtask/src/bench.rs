@@ -65,6 +65,10 @@ pub struct Args {
     /// (`perf record -g target/release/xtask bench --profile explicit --sizes 16000`).
     #[arg(long)]
     profile: Option<String>,
+    /// With `--profile`: the neighbour list's skin as a fraction of the depth of sensitivity
+    /// (default: the simulator's).
+    #[arg(long)]
+    skin: Option<f64>,
     /// The Markdown file whose generated sections are replaced.
     #[arg(long, default_value = "docs/performance.md")]
     doc: PathBuf,
@@ -274,7 +278,7 @@ fn integrator(method: Method) -> Integrator {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let plan = Plan::of(&args);
     if let Some(method) = &args.profile {
-        return profile(method, &plan, args.seed);
+        return profile(method, &plan, args.seed, args.skin);
     }
     let started = Instant::now();
     let load_before = sys::load_average();
@@ -332,7 +336,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Steps one deposited bed with one method for the budget (for profilers), and prints the rate.
-fn profile(method: &str, plan: &Plan, seed: u64) -> anyhow::Result<()> {
+fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>) -> anyhow::Result<()> {
     let method = match method {
         "explicit" => Method::Explicit,
         "park-none" => Method::Park(JacobianMode::None),
@@ -350,6 +354,12 @@ fn profile(method: &str, plan: &Plan, seed: u64) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     pool.install(|| {
         let mut world = bed.world.clone();
+        if let Some(skin_fraction) = skin {
+            world.set_detection_settings(ballast_integrate::DetectionSettings {
+                skin_fraction,
+                ..world.detection_settings()
+            });
+        }
         let mut integrator = integrator(method);
         let clock = sys::CpuClock::start();
         let mut steps = 0usize;
@@ -361,6 +371,19 @@ fn profile(method: &str, plan: &Plan, seed: u64) -> anyhow::Result<()> {
         println!(
             "{method}: {n} stones, {steps} steps of {h:.2e} s, {:.0} CPU ns per body-step",
             seconds * 1e9 / (steps * n) as f64
+        );
+        let timings = world.detection_timings();
+        let list = timings.list;
+        println!(
+            "  neighbour list: {} builds in {} detections; {:.2} listed pairs and {:.2} candidate vertices per stone; \
+             wall s: list {:.2}, near level {:.2}, elements {:.2}",
+            list.builds,
+            list.refreshes,
+            list.pairs as f64 / n as f64,
+            list.candidates as f64 / n as f64,
+            timings.neighbour_list.as_secs_f64(),
+            timings.near_level.as_secs_f64(),
+            timings.elements.as_secs_f64(),
         );
         Ok(())
     })
@@ -486,8 +509,7 @@ fn bench_bed(
                 h_e,
                 explicit_world.clone(),
                 Stepper::StagedExplicit(StagedExplicit::new(&explicit_world)),
-            )
-            .with_far_mirror(),
+            ),
             Run::new(
                 PARK_BLOCK,
                 1,
@@ -537,8 +559,9 @@ fn bench_bed(
     stages.update *= per_step;
     stages.detection *= per_step;
     stages.elements *= per_step;
-    stages.far *= per_step;
-    let heap_pairs = staged.far.as_ref().map_or(0, |m| m.heap_len());
+    stages.list *= per_step;
+    stages.list_builds *= per_step;
+    let heap_pairs = staged.world.detection_timings().list.pairs;
     Ok(SizeResult {
         stones: n,
         kind,
@@ -760,8 +783,8 @@ fn scaling_stage_chart(results: &Results, path: &std::path::Path) -> anyhow::Res
     let deposits: Vec<&SizeResult> = results.scaling.iter().filter(|s| s.kind == "deposit").collect();
     type Stage = fn(&crate::perf::stages::StageTimes) -> f64;
     let stages: [(&str, Stage); 5] = [
-        ("far level", |st| st.far),
-        ("near level", |st| (st.detection - st.far).max(0.0)),
+        ("neighbour list", |st| st.list),
+        ("near level", |st| (st.detection - st.list).max(0.0)),
         ("forces", |st| st.forces),
         ("update", |st| st.update),
         ("elements", |st| st.elements),
@@ -798,12 +821,12 @@ fn bed_label(s: &SizeResult) -> String {
     }
 }
 
-/// The stage split of the explicit step: (serial, parallel) on-CPU seconds per step. The far
-/// level, the update and the elements run on one thread; the near level and the forces are
-/// rayon loops.
+/// The stage split of the explicit step: (serial, parallel) on-CPU seconds per step. The
+/// neighbour list's placements and far level, the update and the elements run on one thread;
+/// the near level and the forces are rayon loops.
 fn serial_parallel(st: &crate::perf::stages::StageTimes) -> (f64, f64) {
-    let serial = st.far + st.update + st.elements;
-    let parallel = (st.detection - st.far).max(0.0) + st.forces;
+    let serial = st.list + st.update + st.elements;
+    let parallel = (st.detection - st.list).max(0.0) + st.forces;
     (serial, parallel)
 }
 
@@ -872,7 +895,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Threads.** Measured speed-up next to the bound the explicit step's own stage split allows (Amdahl: `total / (serial + parallel / 2)`, serial = far level + update + elements):\n"
+        "\n**Threads.** Measured speed-up next to the bound the explicit step's own stage split allows (Amdahl: `total / (serial + parallel / 2)`, serial = neighbour list + update + elements):\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
@@ -932,7 +955,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             "stones",
             "build (s)",
             "contacts/stone",
-            "heap pairs/stone",
+            "listed pairs/stone",
             "B bodies",
             "B detection",
             "B explicit steps",
@@ -960,8 +983,9 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             let total = st.forces + st.update + st.detection + st.elements;
             vec![
                 bed_label(s),
-                per(st.far),
-                per((st.detection - st.far).max(0.0)),
+                format!("{:.1}", st.list_builds * 100.0),
+                per(st.list),
+                per((st.detection - st.list).max(0.0)),
                 per(st.forces),
                 per(st.update),
                 per(st.elements),
@@ -972,8 +996,9 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     out.push_str(&table(
         &[
             "stones",
-            "far level (mirror)",
-            "near level (rest of find_contacts)",
+            "list rebuilds per 100 steps",
+            "neighbour list",
+            "near level",
             "forces",
             "update",
             "elements (accept_step)",

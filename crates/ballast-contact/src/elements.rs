@@ -12,6 +12,7 @@
 
 use crate::force_law::{ContactForce, ContactGeometry, FrictionMode};
 use crate::material::ContactLaw;
+use rayon::prelude::*;
 
 /// Identity of a contact element.
 ///
@@ -54,17 +55,6 @@ impl PartialOrd for ElementKey {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
-}
-
-/// A contact that the near level found this step, before it is matched with the history.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DetectedContact {
-    /// Its key.
-    pub key: ElementKey,
-    /// Where it sits on both bodies.
-    pub geometry: ContactGeometry,
-    /// The force law of the pair.
-    pub law: ContactLaw,
 }
 
 /// A live contact force element with its committed state.
@@ -131,49 +121,55 @@ impl ContactElements {
         self.elements.is_empty()
     }
 
-    /// Replaces the live set by this step's detections (which must be sorted by key, without
-    /// duplicates), keeping the history of continuing contacts, transferring it across corners,
-    /// and destroying the rest. Uses internal buffers; no allocation in steady state.
-    pub fn synchronize(&mut self, detected: &[DetectedContact]) -> ElementChanges {
-        debug_assert!(detected.windows(2).all(|w| w[0].key < w[1].key));
+    /// Replaces the live set by this step's detections (keys sorted, without duplicates),
+    /// keeping the history of continuing contacts, transferring it across corners, and
+    /// destroying the rest. `describe` gives the geometry and force law of a new element; a
+    /// continuing element keeps its own, which depend on the key alone (the vertex and edge in
+    /// their body frames, the pair's materials and masses). Uses internal buffers: no allocation
+    /// in steady state.
+    pub fn synchronize(
+        &mut self,
+        detected: &[ElementKey],
+        mut describe: impl FnMut(&ElementKey) -> (ContactGeometry, ContactLaw),
+    ) -> ElementChanges {
+        debug_assert!(detected.windows(2).all(|w| w[0] < w[1]));
         std::mem::swap(&mut self.elements, &mut self.previous);
         self.elements.clear();
         let mut changes = ElementChanges::default();
         let old = &self.previous;
         let mut cursor = 0;
-        for d in detected {
-            while cursor < old.len() && old[cursor].key < d.key {
+        for key in detected {
+            while cursor < old.len() && old[cursor].key < *key {
                 cursor += 1;
             }
-            if cursor < old.len() && old[cursor].key == d.key {
+            if cursor < old.len() && old[cursor].key == *key {
                 let mut e = old[cursor];
-                e.geometry = d.geometry;
-                e.law = d.law;
                 e.age += 1;
                 self.elements.push(e);
                 changes.kept += 1;
                 continue;
             }
+            let (geometry, law) = describe(key);
             let mut element = ContactElement {
-                key: d.key,
-                geometry: d.geometry,
-                law: d.law,
+                key: *key,
+                geometry,
+                law,
                 spring: 0.0,
                 mode: FrictionMode::Sticking,
                 age: 0,
             };
             // A vertex that has slid onto another edge of the same body: an old element with the
             // same (vertex body, vertex, edge body) whose own key is no longer detected.
-            let start = old.partition_point(|e| e.key.prefix() < d.key.prefix());
-            let end = old.partition_point(|e| e.key.prefix() <= d.key.prefix());
+            let start = old.partition_point(|e| e.key.prefix() < key.prefix());
+            let end = old.partition_point(|e| e.key.prefix() <= key.prefix());
             if let Some(source) = old[start..end]
                 .iter()
-                .find(|e| detected.binary_search_by(|x| x.key.cmp(&e.key)).is_err())
+                .find(|e| detected.binary_search(&e.key).is_err())
             {
                 let projection = source
                     .geometry
                     .edge_direction_local
-                    .dot(d.geometry.edge_direction_local);
+                    .dot(element.geometry.edge_direction_local);
                 element.spring = source.spring * projection;
                 element.mode = source.mode;
                 changes.transferred += 1;
@@ -188,10 +184,14 @@ impl ContactElements {
     /// Commits the state of an accepted step: `forces[i]` is the evaluation of element `i`.
     pub fn commit(&mut self, forces: &[ContactForce]) {
         debug_assert_eq!(forces.len(), self.elements.len());
-        for (e, f) in self.elements.iter_mut().zip(forces) {
-            e.spring = f.spring;
-            e.mode = f.mode;
-        }
+        self.elements
+            .par_iter_mut()
+            .zip(forces.par_iter())
+            .with_min_len(4096)
+            .for_each(|(e, f)| {
+                e.spring = f.spring;
+                e.mode = f.mode;
+            });
     }
 }
 
@@ -200,26 +200,26 @@ mod tests {
     use super::*;
     use ballast_geom::Vec2;
 
-    fn detected(
-        vertex_body: u32,
-        vertex: u32,
-        edge_body: u32,
-        edge: u32,
-        direction: Vec2,
-    ) -> DetectedContact {
-        DetectedContact {
-            key: ElementKey {
-                vertex_body,
-                vertex,
-                edge_body,
-                edge,
-            },
-            geometry: ContactGeometry {
-                vertex_local: Vec2::ZERO,
-                edge_start_local: Vec2::ZERO,
-                edge_direction_local: direction,
-            },
-            law: ContactLaw::default(),
+    fn key(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32) -> ElementKey {
+        ElementKey {
+            vertex_body,
+            vertex,
+            edge_body,
+            edge,
+        }
+    }
+
+    /// Gives every new element the edge direction `direction`.
+    fn along(direction: Vec2) -> impl FnMut(&ElementKey) -> (ContactGeometry, ContactLaw) {
+        move |_| {
+            (
+                ContactGeometry {
+                    vertex_local: Vec2::ZERO,
+                    edge_start_local: Vec2::ZERO,
+                    edge_direction_local: direction,
+                },
+                ContactLaw::default(),
+            )
         }
     }
 
@@ -234,12 +234,12 @@ mod tests {
     #[test]
     fn history_survives_and_broken_contacts_go() {
         let mut set = ContactElements::new();
-        let a = detected(0, 1, 2, 3, Vec2::X);
-        let b = detected(1, 0, 2, 0, Vec2::X);
-        let c = set.synchronize(&[a, b]);
+        let a = key(0, 1, 2, 3);
+        let b = key(1, 0, 2, 0);
+        let c = set.synchronize(&[a, b], along(Vec2::X));
         assert_eq!((c.created, c.kept, c.destroyed), (2, 0, 0));
         set.commit(&[force_with_spring(1e-4), force_with_spring(2e-4)]);
-        let c = set.synchronize(&[a]);
+        let c = set.synchronize(&[a], |_| panic!("a continuing element is not described again"));
         assert_eq!((c.created, c.kept, c.destroyed), (0, 1, 1));
         assert_eq!(set.as_slice()[0].spring, 1e-4);
         assert_eq!(set.as_slice()[0].age, 1);
@@ -248,19 +248,19 @@ mod tests {
     #[test]
     fn sliding_across_a_corner_transfers_the_projected_spring() {
         let mut set = ContactElements::new();
-        let before = detected(0, 1, 2, 3, Vec2::X);
-        set.synchronize(&[before]);
+        let before = key(0, 1, 2, 3);
+        set.synchronize(&[before], along(Vec2::X));
         set.commit(&[force_with_spring(1e-3)]);
         // The vertex moved onto edge 4, turned by 60 degrees.
-        let after = detected(0, 1, 2, 4, Vec2::from_angle(std::f64::consts::FRAC_PI_3));
-        let c = set.synchronize(&[after]);
+        let after = key(0, 1, 2, 4);
+        let c = set.synchronize(&[after], along(Vec2::from_angle(std::f64::consts::FRAC_PI_3)));
         assert_eq!((c.created, c.transferred, c.destroyed), (1, 1, 1));
         approx::assert_relative_eq!(set.as_slice()[0].spring, 0.5e-3, epsilon = 1e-15);
         // A contact of another vertex does not inherit it.
         let mut set2 = ContactElements::new();
-        set2.synchronize(&[before]);
+        set2.synchronize(&[before], along(Vec2::X));
         set2.commit(&[force_with_spring(1e-3)]);
-        set2.synchronize(&[detected(0, 2, 2, 4, Vec2::X)]);
+        set2.synchronize(&[key(0, 2, 2, 4)], along(Vec2::X));
         assert_eq!(set2.as_slice()[0].spring, 0.0);
     }
 }

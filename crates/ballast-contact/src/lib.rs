@@ -6,6 +6,8 @@
 //! - [`far_level`]: square hulls (axis-aligned boxes) in persistent sorted bound lists per axis,
 //!   updated by insertion sort (sort and sweep, "linked linear lists" of Muth, Eberhard & Luding
 //!   2002), maintaining the collision heap of overlapping pairs; optional circle-hull filter.
+//! - [`neighbour_list`]: the far level and the candidate vertices of each pair, run with a skin
+//!   and reused until some body has moved too far (Verlet lists), without changing any result.
 //! - [`near_level`]: the sensitivity cells of each edge, tested against the other polygon's
 //!   vertices, both ways.
 //! - [`elements`]: contact force elements created when a vertex enters a cell, kept with their
@@ -19,8 +21,9 @@ pub mod far_level;
 pub mod force_law;
 pub mod material;
 pub mod near_level;
+pub mod neighbour_list;
 
-pub use elements::{ContactElement, ContactElements, DetectedContact, ElementChanges, ElementKey};
+pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
 pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns, Rotations,
     contact_force, contact_force_and_jacobian, contact_force_and_jacobian_rotated, contact_force_rotated,
@@ -28,6 +31,7 @@ pub use force_law::{
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};
 pub use near_level::{
-    CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner, detect_pair,
-    detect_pair_placed,
+    CandidateVertex, CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner,
+    detect_candidates, detect_pair, detect_pair_placed, pair_candidates,
 };
+pub use neighbour_list::{ListInputs, NeighbourList, NeighbourStats};

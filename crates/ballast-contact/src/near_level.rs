@@ -227,9 +227,79 @@ pub fn detect_pair_placed(
     counts
 }
 
-/// Vertices of `vertex_polygon` against the cells of `edge_polygon`. The vertices are mapped
-/// into the edge polygon's frame by one relative rigid transform (computed once per pair), so
-/// that its precomputed edge directions and bisectors are used as they are.
+/// The rigid transform from a vertex body's frame into an edge body's frame, computed once per
+/// pair and direction, so that the edge polygon's precomputed directions and bisectors are used
+/// as they are: `local = R_E^T (R_V v + x_V - x_E) = R_rel v + t_rel`.
+#[derive(Debug, Clone, Copy)]
+struct RelativeFrame {
+    rotation: Vec2,
+    translation: Vec2,
+}
+
+impl RelativeFrame {
+    fn new(vertex_place: &Placement, edge_place: &Placement) -> Self {
+        // R_E^T is the conjugate rotation.
+        let edge_inverse = Vec2::new(edge_place.rotation.x, -edge_place.rotation.y);
+        Self {
+            rotation: edge_inverse.rotate(vertex_place.rotation),
+            translation: edge_inverse.rotate(vertex_place.position - edge_place.position),
+        }
+    }
+
+    #[inline]
+    fn apply(&self, v: Vec2) -> Vec2 {
+        self.translation + self.rotation.rotate(v)
+    }
+}
+
+/// Tests vertex `i` of `vertex_polygon` against the cells of `edge_polygon` and records the
+/// outcome: a contact in `out`, a deep vertex in `counts`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn test_vertex(
+    i: usize,
+    vertex_polygon: &Polygon,
+    vertex_place: &Placement,
+    edge_polygon: &Polygon,
+    edge_place: &Placement,
+    frame: &RelativeFrame,
+    owner: VertexOwner,
+    cell: CellParams,
+    counts: &mut NearLevelCounts,
+    out: &mut Vec<VertexEdgeContact>,
+) {
+    let v = vertex_polygon.vertex(i);
+    let local = frame.apply(v);
+    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
+    let bounds = edge_polygon.local_bounds();
+    if local.x < bounds.min.x - cell.margin
+        || local.x > bounds.max.x + cell.margin
+        || local.y < bounds.min.y - cell.margin
+        || local.y > bounds.max.y + cell.margin
+    {
+        return;
+    }
+    match classify_point(edge_polygon, local, cell) {
+        CellHit::Cell { edge, depth } => {
+            counts.contacts += 1;
+            out.push(VertexEdgeContact {
+                owner,
+                vertex: i as u32,
+                edge: edge as u32,
+                depth,
+                normal: edge_place.rotation.rotate(edge_polygon.edge_normal(edge)),
+                position: vertex_place.position + vertex_place.rotation.rotate(v),
+            });
+        }
+        CellHit::Deep => {
+            counts.deep_vertices += 1;
+            counts.first_deep_owner.get_or_insert(owner);
+        }
+        CellHit::Outside => {}
+    }
+}
+
+/// Vertices of `vertex_polygon` against the cells of `edge_polygon`.
 fn one_direction(
     vertex_polygon: &Polygon,
     vertex_place: &Placement,
@@ -240,39 +310,154 @@ fn one_direction(
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
-    let (rv, re) = (vertex_place.rotation, edge_place.rotation);
-    // local = R_E^T (R_V v + x_V - x_E) = R_rel v + t_rel; R_E^T is the conjugate rotation.
-    let edge_inverse = Vec2::new(re.x, -re.y);
-    let relative_rotation = edge_inverse.rotate(rv);
-    let relative_translation = edge_inverse.rotate(vertex_place.position - edge_place.position);
-    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
-    let bounds = edge_polygon.local_bounds().expanded(cell.margin);
-    for (i, v) in vertex_polygon.vertices().iter().enumerate() {
-        let local = relative_translation + relative_rotation.rotate(*v);
-        if local.x < bounds.min.x
-            || local.x > bounds.max.x
-            || local.y < bounds.min.y
-            || local.y > bounds.max.y
-        {
-            continue;
+    let frame = RelativeFrame::new(vertex_place, edge_place);
+    for i in 0..vertex_polygon.len() {
+        test_vertex(
+            i,
+            vertex_polygon,
+            vertex_place,
+            edge_polygon,
+            edge_place,
+            &frame,
+            owner,
+            cell,
+            &mut counts,
+            out,
+        );
+    }
+    counts
+}
+
+/// A vertex of a pair that may come into a cell of the other body before the pair's
+/// neighbour list is rebuilt: its owner and its index, packed in 32 bits.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct CandidateVertex(u32);
+
+impl CandidateVertex {
+    const SECOND: u32 = 1 << 31;
+
+    /// Vertex `vertex` of the pair's `owner`.
+    pub fn new(owner: VertexOwner, vertex: u32) -> Self {
+        debug_assert!(vertex < Self::SECOND);
+        match owner {
+            VertexOwner::First => Self(vertex),
+            VertexOwner::Second => Self(vertex | Self::SECOND),
         }
-        match classify_point(edge_polygon, local, cell) {
-            CellHit::Cell { edge, depth } => {
-                counts.contacts += 1;
-                out.push(VertexEdgeContact {
-                    owner,
-                    vertex: i as u32,
-                    edge: edge as u32,
-                    depth,
-                    normal: re.rotate(edge_polygon.edge_normal(edge)),
-                    position: vertex_place.position + rv.rotate(*v),
-                });
+    }
+
+    /// Which body of the pair owns the vertex.
+    pub fn owner(self) -> VertexOwner {
+        if self.0 & Self::SECOND == 0 {
+            VertexOwner::First
+        } else {
+            VertexOwner::Second
+        }
+    }
+
+    /// Its index in the owner's polygon.
+    pub fn vertex(self) -> u32 {
+        self.0 & !Self::SECOND
+    }
+}
+
+/// Whether `point` (edge polygon frame) is within `reach` of every place a cell of
+/// `edge_polygon` (with outward margin `margin`) could hold a point: inside the polygon's
+/// bounding circle and box grown by `margin + reach`, and for a convex polygon inside every edge
+/// line moved out by `margin + reach`. Each of these distances is 1-Lipschitz in the point, so a
+/// point that fails the test cannot reach a cell (or go deep) by moving less than `reach`.
+fn may_reach_a_cell(edge_polygon: &Polygon, point: Vec2, margin: f64, reach: f64) -> bool {
+    let grow = margin + reach;
+    let bounds = edge_polygon.local_bounds().expanded(grow);
+    if point.x < bounds.min.x || point.x > bounds.max.x || point.y < bounds.min.y || point.y > bounds.max.y {
+        return false;
+    }
+    if point.distance_squared(edge_polygon.centroid()) > (edge_polygon.bounding_radius() + grow).powi(2) {
+        return false;
+    }
+    if edge_polygon.is_convex() {
+        // In a cell of a convex polygon every d_e exceeds -margin (see `classify_point`).
+        let vertices = edge_polygon.vertices();
+        let directions = edge_polygon.edge_directions();
+        return (0..vertices.len()).all(|j| cross(directions[j], point - vertices[j]) > -grow);
+    }
+    true
+}
+
+/// The candidate vertices of a pair for a neighbour list: the vertices of either body that
+/// could enter a cell of the other while the relative displacement of any vertex stays below
+/// `reach`, in the order [`detect_pair_placed`] reports (first body's vertices, then the
+/// second's, by index). Appends to `out`; returns how many.
+pub fn pair_candidates(
+    first: &Polygon,
+    first_place: &Placement,
+    second: &Polygon,
+    second_place: &Placement,
+    cell: CellParams,
+    reach: f64,
+    out: &mut Vec<CandidateVertex>,
+) -> usize {
+    let before = out.len();
+    for (vertex_polygon, vertex_place, edge_polygon, edge_place, owner) in [
+        (first, first_place, second, second_place, VertexOwner::First),
+        (second, second_place, first, first_place, VertexOwner::Second),
+    ] {
+        let frame = RelativeFrame::new(vertex_place, edge_place);
+        for (i, v) in vertex_polygon.vertices().iter().enumerate() {
+            if may_reach_a_cell(edge_polygon, frame.apply(*v), cell.margin, reach) {
+                out.push(CandidateVertex::new(owner, i as u32));
             }
-            CellHit::Deep => {
-                counts.deep_vertices += 1;
-                counts.first_deep_owner.get_or_insert(owner);
-            }
-            CellHit::Outside => {}
+        }
+    }
+    out.len() - before
+}
+
+/// [`detect_pair_placed`] restricted to `candidates` (from [`pair_candidates`], in its order):
+/// the same contacts in the same order as long as no vertex has moved by `reach` or more
+/// relative to the other body since the candidates were listed.
+pub fn detect_candidates(
+    first: &Polygon,
+    first_place: &Placement,
+    second: &Polygon,
+    second_place: &Placement,
+    cell: CellParams,
+    candidates: &[CandidateVertex],
+    out: &mut Vec<VertexEdgeContact>,
+) -> NearLevelCounts {
+    let mut counts = NearLevelCounts::default();
+    let split = candidates.partition_point(|c| c.owner() == VertexOwner::First);
+    let (of_first, of_second) = candidates.split_at(split);
+    if !of_first.is_empty() {
+        let frame = RelativeFrame::new(first_place, second_place);
+        for c in of_first {
+            test_vertex(
+                c.vertex() as usize,
+                first,
+                first_place,
+                second,
+                second_place,
+                &frame,
+                VertexOwner::First,
+                cell,
+                &mut counts,
+                out,
+            );
+        }
+    }
+    if !of_second.is_empty() {
+        let frame = RelativeFrame::new(second_place, first_place);
+        for c in of_second {
+            test_vertex(
+                c.vertex() as usize,
+                second,
+                second_place,
+                first,
+                first_place,
+                &frame,
+                VertexOwner::Second,
+                cell,
+                &mut counts,
+                out,
+            );
         }
     }
     counts

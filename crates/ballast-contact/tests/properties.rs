@@ -5,7 +5,10 @@
 //! coordinates. See `docs/reliability.md`.
 
 use ballast_contact::far_level::{SweepAndPrune, brute_force_pairs};
-use ballast_contact::{CellParams, VertexEdgeContact, VertexOwner, detect_pair};
+use ballast_contact::{
+    CellParams, VertexEdgeContact, VertexOwner, detect_candidates, detect_pair, detect_pair_placed,
+    pair_candidates,
+};
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2, cross, perp};
 use proptest::prelude::*;
 use std::f64::consts::TAU;
@@ -410,6 +413,127 @@ proptest! {
 
 /// The property generator exercises the near level: over a fixed sample (measured: 491 of 500
 /// touch, 247 both ways), most placements have contacts and many have contacts of both owners.
+/// A rigid motion of a body whose points within `radius` of its centroid each move by at most
+/// `bound`: a translation and a turn sharing the bound in proportion `share`.
+fn moved(pose: &Pose, radius: f64, bound: f64, share: f64, direction: f64, turn_sign: f64) -> Pose {
+    let shift = share * bound * Vec2::from_angle(direction);
+    // A point at distance r moves by 2 r sin(|turn| / 2) <= r |turn|.
+    let turn = turn_sign * (1.0 - share) * bound / radius;
+    Pose::new(pose.position + shift, pose.angle + turn)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(1024))]
+
+    /// The neighbour list's promise (`ballast_contact::neighbour_list`): candidates listed with
+    /// reach `s`, then both bodies moved so that no point within the cells' reach moves by more
+    /// than `0.45 s`, give exactly the contacts (and deep vertices) of the whole near level at the
+    /// new placements, in the same order. A candidate list computed with a smaller reach than
+    /// the motion must, at least sometimes, miss contacts (so the test can fail).
+    #[test]
+    fn candidates_give_the_whole_near_level_after_motion_within_the_skin(
+        p in placement(),
+        skin_fraction in 0.0f64..2.0,
+        (share_a, dir_a, sign_a) in (0.0f64..=1.0, -TAU..TAU, prop_oneof![Just(-1.0), Just(1.0)]),
+        (share_b, dir_b, sign_b) in (0.0f64..=1.0, -TAU..TAU, prop_oneof![Just(-1.0), Just(1.0)]),
+        use_of_bound in 0.0f64..=1.0,
+    ) {
+        let skin = skin_fraction * p.cell.depth;
+        let place = |pose: &Pose| ballast_contact::Placement::from(pose);
+        let mut candidates = Vec::new();
+        pair_candidates(
+            &p.first, &place(&p.first_pose), &p.second, &place(&p.second_pose), p.cell, skin,
+            &mut candidates,
+        );
+        let bound = 0.45 * skin * use_of_bound;
+        let ra = p.first.bounding_radius() + p.cell.margin;
+        let rb = p.second.bounding_radius() + p.cell.margin;
+        let first_pose = moved(&p.first_pose, ra, bound, share_a, dir_a, sign_a);
+        let second_pose = moved(&p.second_pose, rb, bound, share_b, dir_b, sign_b);
+        let (fa, fb) = (place(&first_pose), place(&second_pose));
+        let mut whole = Vec::new();
+        let all = detect_pair_placed(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
+        let mut listed = Vec::new();
+        let some = detect_candidates(&p.first, &fa, &p.second, &fb, p.cell, &candidates, &mut listed);
+        prop_assert_eq!(&whole, &listed);
+        prop_assert_eq!(all, some);
+    }
+}
+
+#[test]
+fn a_candidate_list_without_skin_misses_contacts_after_motion() {
+    // A vertex 1 mm outside a square, listed with no skin, then moved 2 mm in: the whole near
+    // level finds it, the stale list does not.
+    let square = Polygon::rectangle(0.1, 0.1).unwrap();
+    let tri = Polygon::try_new(vec![
+        Vec2::new(-0.02, 0.0),
+        Vec2::new(0.02, 0.0),
+        Vec2::new(0.0, -0.03),
+    ])
+    .unwrap()
+    .centered()
+    .0;
+    let cell = CellParams::with_depth(0.005);
+    // Counter-clockwise order puts the tip at index 1.
+    let tip = tri.vertex(1);
+    assert!(tip.y < tri.vertex(0).y && tip.y < tri.vertex(2).y);
+    let before = Pose::new(Vec2::new(0.0, 0.051) - tip, 0.0);
+    let after = Pose::new(before.position - Vec2::new(0.0, 0.002), 0.0);
+    let place = |pose: &Pose| ballast_contact::Placement::from(pose);
+    let mut candidates = Vec::new();
+    pair_candidates(
+        &tri,
+        &place(&before),
+        &square,
+        &place(&Pose::default()),
+        cell,
+        0.0,
+        &mut candidates,
+    );
+    let (mut whole, mut listed) = (Vec::new(), Vec::new());
+    detect_pair_placed(
+        &tri,
+        &place(&after),
+        &square,
+        &place(&Pose::default()),
+        cell,
+        &mut whole,
+    );
+    detect_candidates(
+        &tri,
+        &place(&after),
+        &square,
+        &place(&Pose::default()),
+        cell,
+        &candidates,
+        &mut listed,
+    );
+    assert_eq!(whole.len(), 1);
+    assert!(listed.is_empty());
+    // With a skin of 5 mm the same motion is covered.
+    candidates.clear();
+    pair_candidates(
+        &tri,
+        &place(&before),
+        &square,
+        &place(&Pose::default()),
+        cell,
+        0.005,
+        &mut candidates,
+    );
+    listed.clear();
+    detect_candidates(
+        &tri,
+        &place(&after),
+        &square,
+        &place(&Pose::default()),
+        cell,
+        &candidates,
+        &mut listed,
+    );
+    assert_eq!(whole, listed);
+}
+
 #[test]
 fn placements_produce_contacts_of_both_owners() {
     use proptest::strategy::ValueTree;

@@ -15,6 +15,7 @@ use crate::error::StepError;
 use crate::newton::DofData;
 use crate::world::{Evaluation, World};
 use ballast_contact::BodyState;
+use rayon::prelude::*;
 
 /// Buffers of the explicit integrator.
 #[derive(Debug, Default)]
@@ -33,24 +34,38 @@ impl Explicit {
         world.evaluate(world.states(), t, h, None, &mut self.evaluation);
         self.next.clear();
         self.next.extend_from_slice(world.states());
-        for (k, &b) in dofs.bodies.iter().enumerate() {
-            let f = self.evaluation.body_forces[b as usize];
-            let s = &mut self.next[b as usize];
-            s.velocity.x += h * f[0] / dofs.mass[3 * k];
-            s.velocity.y += h * f[1] / dofs.mass[3 * k + 1];
-            s.angular_velocity += h * f[2] / dofs.mass[3 * k + 2];
-            s.position += h * s.velocity;
-            s.angle += h * s.angular_velocity;
-            if !(s.position.is_finite()
-                && s.velocity.is_finite()
-                && s.angle.is_finite()
-                && s.angular_velocity.is_finite())
-            {
-                return Err(StepError::NonFinite {
-                    time: t + h,
-                    body: Some(b),
-                });
-            }
+        // Each body's update is independent: parallel over bodies, the same arithmetic in any
+        // order. The first non-finite body (lowest id) is reported.
+        let forces = &self.evaluation.body_forces;
+        let first_bad = self
+            .next
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(1024)
+            .filter_map(|(b, s)| {
+                let k = dofs.slot[b];
+                if k == u32::MAX {
+                    return None;
+                }
+                let k = k as usize;
+                let f = forces[b];
+                s.velocity.x += h * f[0] / dofs.mass[3 * k];
+                s.velocity.y += h * f[1] / dofs.mass[3 * k + 1];
+                s.angular_velocity += h * f[2] / dofs.mass[3 * k + 2];
+                s.position += h * s.velocity;
+                s.angle += h * s.angular_velocity;
+                let finite = s.position.is_finite()
+                    && s.velocity.is_finite()
+                    && s.angle.is_finite()
+                    && s.angular_velocity.is_finite();
+                (!finite).then_some(b as u32)
+            })
+            .min();
+        if let Some(b) = first_bad {
+            return Err(StepError::NonFinite {
+                time: t + h,
+                body: Some(b),
+            });
         }
         world.apply_prescribed(&mut self.next, t + h);
         Ok(())

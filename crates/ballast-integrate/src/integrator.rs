@@ -8,6 +8,7 @@ use crate::newton::{DofData, JacobianMode, NewtonSettings};
 use crate::park::Park;
 use crate::world::{DetectionReport, Evaluation, World};
 use ballast_contact::{BodyState, ElementChanges};
+use rayon::prelude::*;
 
 /// The integration method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,7 +161,7 @@ impl Integrator {
         }
         // A state made non-finite from outside (or by a bug) must not be integrated: Park's
         // history would hide it.
-        if let Some(b) = world.states().iter().position(|s| {
+        if let Some(b) = world.states().par_iter().with_min_len(4096).position_first(|s| {
             !(s.position.is_finite()
                 && s.velocity.is_finite()
                 && s.angle.is_finite()

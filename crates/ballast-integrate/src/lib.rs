@@ -24,4 +24,7 @@ pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
 pub use newton::{JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
-pub use world::{BodyDef, DetectionReport, DetectionSettings, Evaluation, Material, World, WorldError};
+pub use world::{
+    BodyDef, DEFAULT_SKIN_FRACTION, DetectionReport, DetectionSettings, DetectionTimings, Evaluation,
+    Material, World, WorldError,
+};

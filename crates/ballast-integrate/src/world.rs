@@ -1,10 +1,14 @@
 //! The world: bodies, their states, materials, and the stages of the paper's loop that come
 //! before integration.
 //!
-//! Each step of Agapov, Pogorelov & Bidulya runs, in this order:
-//! 1. [`World::detect_contacts`] builds the square hulls and updates the sorted bound lists;
-//! 2. the far level gives the collision heap (optionally shortened by circle hulls);
-//! 3. the near level tests the heap's pairs with sensitivity cells;
+//! Each step of Agapov, Pogorelov & Bidulya runs, in this order (all in
+//! [`World::find_contacts`], then [`World::synchronize_elements`]):
+//! 1. square hulls and the sorted bound lists, 2. the far level's collision heap (optionally
+//!    shortened by circle hulls) and the candidate vertices of each pair: both in
+//!    [`ballast_contact::NeighbourList::refresh`], which runs them with a skin and only when
+//!    some body has moved far enough to need it (the results are those of running them every
+//!    step);
+//! 3. the near level tests the candidates with sensitivity cells;
 //! 4. contact force elements are created for new vertex-in-cell events, kept for continuing ones
 //!    and destroyed for broken ones ([`ballast_contact::ContactElements::synchronize`]);
 //! 5. the integrator (`crate::explicit`, `crate::park`) advances the states, evaluating forces
@@ -12,18 +16,32 @@
 
 use crate::body::{Body, BodyKind};
 use crate::motion::Vibration;
-use ballast_contact::far_level::SweepAndPrune;
 use ballast_contact::{
-    BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactMaterial,
-    DetectedContact, ElementChanges, ElementKey, JacobianColumns, PairLaw, Placement, VertexOwner,
-    contact_force_and_jacobian_rotated, contact_force_rotated, detect_pair_placed,
+    BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactLaw,
+    ContactMaterial, ElementChanges, ElementKey, JacobianColumns, ListInputs, NeighbourList, NeighbourStats,
+    PairLaw, Placement, VertexEdgeContact, VertexOwner, contact_force_and_jacobian_rotated,
+    contact_force_rotated, detect_candidates,
 };
-use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
+use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
+use std::time::{Duration, Instant};
 use thiserror::Error;
 
-/// Contacts found in one chunk of the heap, deep vertices, and one pair with a deep vertex.
-type NearLevelChunk = (Vec<DetectedContact>, usize, Option<(u32, u32)>);
+/// Pairs of the neighbour list per parallel chunk of the near level.
+const NEAR_CHUNK: usize = 256;
+
+/// Scratch of one chunk of the near level, reused from step to step.
+#[derive(Debug, Clone, Default)]
+struct NearChunk {
+    /// Keys of the contacts found, in key order.
+    keys: Vec<ElementKey>,
+    /// The contacts of the pair being tested.
+    raw: Vec<VertexEdgeContact>,
+    /// Vertices deeper than the depth of sensitivity.
+    deep: usize,
+    /// One pair `(vertex body, edge body)` with a deep vertex.
+    deep_pair: Option<(u32, u32)>,
+}
 
 /// A material of the world: bulk properties and its contact parameters.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
@@ -91,6 +109,19 @@ pub struct DetectionSettings {
     /// Outward margin of the cells as a fraction of the depth of sensitivity: elements are
     /// created this far before touching, with zero force until they do.
     pub margin_fraction: f64,
+    /// Skin of the neighbour list as a fraction of the largest depth of sensitivity: the far
+    /// level and the candidate vertices are rebuilt when a body has moved 0.45 of it. It changes
+    /// cost only, never results (`ballast_contact::neighbour_list`); 0 rebuilds every step.
+    #[serde(default = "default_skin_fraction")]
+    pub skin_fraction: f64,
+}
+
+/// Default of [`DetectionSettings::skin_fraction`] (chosen by `cargo xtask bench`, see
+/// docs/performance.md).
+pub const DEFAULT_SKIN_FRACTION: f64 = 0.5;
+
+fn default_skin_fraction() -> f64 {
+    DEFAULT_SKIN_FRACTION
 }
 
 impl Default for DetectionSettings {
@@ -98,15 +129,32 @@ impl Default for DetectionSettings {
         Self {
             circle_filter: true,
             margin_fraction: 0.0,
+            skin_fraction: DEFAULT_SKIN_FRACTION,
         }
     }
+}
+
+/// Where contact detection has spent its time, summed over all calls of
+/// [`World::find_contacts`] (wall clock).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DetectionTimings {
+    /// Placements and the neighbour list (hulls, far level, candidates), when it is rebuilt.
+    pub neighbour_list: Duration,
+    /// The near level over the candidates.
+    pub near_level: Duration,
+    /// Element synchronisation.
+    pub elements: Duration,
+    /// Counts of the neighbour list.
+    pub list: NeighbourStats,
 }
 
 /// What one contact detection found.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DetectionReport {
-    /// Pairs in the collision heap (after the circle filter if on).
+    /// Pairs of the neighbour list the near level tested (those with candidate vertices).
     pub heap_pairs: usize,
+    /// Whether the neighbour list was rebuilt for this detection.
+    pub list_rebuilt: bool,
     /// Element changes.
     pub changes: ElementChanges,
     /// Vertices found deeper than the depth of sensitivity (a fault).
@@ -129,6 +177,23 @@ pub struct Evaluation {
     rotations: Vec<Vec2>,
 }
 
+/// Sensitivity cell of a pair of bodies: the smaller depth of their two materials.
+fn pair_cell_params(
+    materials: &[Material],
+    bodies: &[Body],
+    detection: DetectionSettings,
+    a: usize,
+    b: usize,
+) -> CellParams {
+    let depth = materials[bodies[a].material]
+        .sensitivity_depth
+        .min(materials[bodies[b].material].sensitivity_depth);
+    CellParams {
+        depth,
+        margin: detection.margin_fraction * depth,
+    }
+}
+
 /// The simulated world.
 /// Serialisable for checkpoints: the detection caches are skipped and rebuilt (the far level
 /// rebuilds exactly the same sorted heap, contacts are re-detected on the next step).
@@ -144,20 +209,18 @@ pub struct World {
     detection: DetectionSettings,
     dof_bodies: Vec<u32>,
     #[serde(skip)]
-    far_level: SweepAndPrune,
-    #[serde(skip)]
-    boxes: Vec<Aabb>,
-    #[serde(skip)]
-    circles: Vec<BoundingCircle>,
+    neighbours: NeighbourList,
     #[serde(skip)]
     placements: Vec<Placement>,
     #[serde(skip)]
-    heap: Vec<(u32, u32)>,
+    near_chunks: Vec<NearChunk>,
     #[serde(skip)]
-    detected: Vec<DetectedContact>,
+    detected: Vec<ElementKey>,
     elements: ContactElements,
     #[serde(skip)]
     detected_once: bool,
+    #[serde(skip)]
+    timings: DetectionTimings,
 }
 
 impl World {
@@ -194,14 +257,13 @@ impl World {
             gravity,
             detection,
             dof_bodies: Vec::new(),
-            far_level: SweepAndPrune::new(),
-            boxes: Vec::new(),
-            circles: Vec::new(),
+            neighbours: NeighbourList::new(0.0),
             placements: Vec::new(),
-            heap: Vec::new(),
+            near_chunks: Vec::new(),
             detected: Vec::new(),
             elements: ContactElements::new(),
             detected_once: false,
+            timings: DetectionTimings::default(),
         })
     }
 
@@ -258,6 +320,7 @@ impl World {
         });
         self.states.push(state);
         self.detected_once = false;
+        self.neighbours.invalidate();
         Ok(id as u32)
     }
 
@@ -329,6 +392,26 @@ impl World {
     /// Marks the detected contacts stale (after states were changed from outside).
     pub fn invalidate_contacts(&mut self) {
         self.detected_once = false;
+        self.neighbours.invalidate();
+    }
+
+    /// Where contact detection has spent its time so far, and the neighbour list's counts.
+    pub fn detection_timings(&self) -> DetectionTimings {
+        DetectionTimings {
+            list: self.neighbours.stats(),
+            ..self.timings
+        }
+    }
+
+    /// The detection settings.
+    pub fn detection_settings(&self) -> DetectionSettings {
+        self.detection
+    }
+
+    /// Changes the detection settings; contacts are detected afresh on the next step.
+    pub fn set_detection_settings(&mut self, detection: DetectionSettings) {
+        self.detection = detection;
+        self.invalidate_contacts();
     }
 
     /// Overwrites the states of driven and fixed bodies with their prescribed motion at `t`.
@@ -343,17 +426,6 @@ impl World {
                     angular_velocity,
                 };
             }
-        }
-    }
-
-    /// Sensitivity cell of a pair: the smaller depth of the two materials.
-    fn cell_params(&self, a: usize, b: usize) -> CellParams {
-        let depth = self.materials[self.bodies[a].material]
-            .sensitivity_depth
-            .min(self.materials[self.bodies[b].material].sensitivity_depth);
-        CellParams {
-            depth,
-            margin: self.detection.margin_fraction * depth,
         }
     }
 
@@ -384,134 +456,138 @@ impl World {
     /// contacts found are kept until [`World::synchronize_elements`], so a step whose end is
     /// faulty (a vertex deeper than `d`) can be rejected with the world unchanged.
     pub fn find_contacts(&mut self, states: &[BodyState]) -> DetectionReport {
-        // 1. Square hulls (and circle hulls), enlarged by the cell margin so that a vertex
-        // within the margin is still seen by the far level. One sine and cosine per body.
-        let n = self.bodies.len();
-        self.boxes.clear();
-        self.circles.clear();
-        self.placements.clear();
-        let max_margin = self
+        let clock = Instant::now();
+        // One sine and cosine per body per step.
+        states
+            .par_iter()
+            .with_min_len(1024)
+            .map(|s| Placement {
+                position: s.position,
+                rotation: Vec2::from_angle(s.angle),
+            })
+            .collect_into_vec(&mut self.placements);
+        // 1-2. Square hulls, bound lists, far level and candidate vertices: the neighbour list,
+        // rebuilt only when a body has moved too far for the last one. Hulls are grown by the
+        // cell margin so that a vertex within the margin is still seen.
+        let max_depth = self
             .materials
             .iter()
             .map(|m| m.sensitivity_depth)
-            .fold(0.0, f64::max)
-            * self.detection.margin_fraction;
-        for (body, state) in self.bodies.iter().zip(states) {
-            let place = Placement {
-                position: state.position,
-                rotation: Vec2::from_angle(state.angle),
-            };
-            let mut min = Vec2::splat(f64::INFINITY);
-            let mut max = Vec2::splat(f64::NEG_INFINITY);
-            for v in body.shape.vertices() {
-                let w = place.position + place.rotation.rotate(*v);
-                min = min.min(w);
-                max = max.max(w);
-            }
-            self.boxes.push(Aabb { min, max }.expanded(max_margin));
-            // Body frames have the centroid at the origin.
-            self.circles.push(BoundingCircle {
-                center: state.position,
-                radius: body.shape.bounding_radius() + max_margin,
-            });
-            self.placements.push(place);
+            .fold(0.0, f64::max);
+        let skin = self.detection.skin_fraction.max(0.0) * max_depth;
+        if self.neighbours.skin() != skin {
+            self.neighbours = NeighbourList::new(skin);
         }
-        // 2. Far level: incremental sort and sweep; the collision heap.
-        self.far_level.update(&self.boxes);
-        self.heap.clear();
-        if self.detection.circle_filter {
-            self.far_level
-                .pairs_with_circle_filter(&self.circles, &mut self.heap);
-        } else {
-            self.heap.extend_from_slice(self.far_level.pairs());
-        }
-        let bodies = &self.bodies;
-        self.heap
-            .retain(|&(a, b)| bodies[a as usize].is_dynamic() || bodies[b as usize].is_dynamic());
-        debug_assert!(n == 0 || self.heap.iter().all(|&(a, b)| (b as usize) < n && a < b));
+        let (bodies, materials, detection) = (&self.bodies, &self.materials, self.detection);
+        let cell = |a: usize, b: usize| pair_cell_params(materials, bodies, detection, a, b);
+        let list_rebuilt = self.neighbours.refresh(ListInputs {
+            placements: &self.placements,
+            shape: |i: usize| &bodies[i].shape,
+            margin: max_depth * detection.margin_fraction,
+            circle_filter: detection.circle_filter,
+            keep_pair: |a, b| bodies[a as usize].is_dynamic() || bodies[b as usize].is_dynamic(),
+            cell: |a, b| cell(a as usize, b as usize),
+        });
+        let listed = clock.elapsed();
 
-        // 3. Near level, in parallel over chunks of the heap; chunk results are concatenated in
-        // heap order so the outcome does not depend on the thread count.
-        let this = &*self;
-        let chunks: Vec<NearLevelChunk> = this
-            .heap
-            .par_chunks(256)
-            .map(|chunk| {
-                let mut found = Vec::new();
-                let mut raw = Vec::new();
-                let mut deep = 0;
-                let mut deep_pair = None;
-                for &(a, b) in chunk {
+        // 3. Near level over the candidates, in parallel over chunks of the list; chunk results
+        // are concatenated in list order so the outcome does not depend on the thread count.
+        let clock = Instant::now();
+        let pairs = self.neighbours.pairs();
+        let chunks = pairs.len().div_ceil(NEAR_CHUNK);
+        self.near_chunks.resize_with(chunks, NearChunk::default);
+        let (neighbours, placements) = (&self.neighbours, &self.placements);
+        self.near_chunks[..chunks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                chunk.keys.clear();
+                chunk.deep = 0;
+                chunk.deep_pair = None;
+                let start = c * NEAR_CHUNK;
+                for (k, &(a, b)) in pairs.iter().enumerate().skip(start).take(NEAR_CHUNK) {
                     let (a, b) = (a as usize, b as usize);
-                    raw.clear();
-                    let counts = detect_pair_placed(
-                        &this.bodies[a].shape,
-                        &this.placements[a],
-                        &this.bodies[b].shape,
-                        &this.placements[b],
-                        this.cell_params(a, b),
-                        &mut raw,
+                    chunk.raw.clear();
+                    let counts = detect_candidates(
+                        &bodies[a].shape,
+                        &placements[a],
+                        &bodies[b].shape,
+                        &placements[b],
+                        cell(a, b),
+                        neighbours.candidates(k),
+                        &mut chunk.raw,
                     );
                     if counts.deep_vertices > 0 {
-                        deep += counts.deep_vertices;
+                        chunk.deep += counts.deep_vertices;
                         // Named (vertex body, edge body), as DetectionReport::deep_pair says.
                         let pair = match counts.first_deep_owner {
                             Some(VertexOwner::Second) => (b as u32, a as u32),
                             _ => (a as u32, b as u32),
                         };
-                        deep_pair.get_or_insert(pair);
+                        chunk.deep_pair.get_or_insert(pair);
                     }
-                    let law = this.pair_laws
-                        [this.bodies[a].material * this.materials.len() + this.bodies[b].material]
-                        .law(this.effective_mass(a, b));
-                    for c in &raw {
-                        let (vb, eb) = match c.owner {
+                    chunk.keys.extend(chunk.raw.iter().map(|c| {
+                        let (vertex_body, edge_body) = match c.owner {
                             VertexOwner::First => (a, b),
                             VertexOwner::Second => (b, a),
                         };
-                        let edge_shape = &this.bodies[eb].shape;
-                        found.push(DetectedContact {
-                            key: ElementKey {
-                                vertex_body: vb as u32,
-                                vertex: c.vertex,
-                                edge_body: eb as u32,
-                                edge: c.edge,
-                            },
-                            geometry: ContactGeometry {
-                                vertex_local: this.bodies[vb].shape.vertex(c.vertex as usize),
-                                edge_start_local: edge_shape.vertex(c.edge as usize),
-                                edge_direction_local: edge_shape.edge_direction(c.edge as usize),
-                            },
-                            law,
-                        });
-                    }
+                        ElementKey {
+                            vertex_body: vertex_body as u32,
+                            vertex: c.vertex,
+                            edge_body: edge_body as u32,
+                            edge: c.edge,
+                        }
+                    }));
                 }
-                (found, deep, deep_pair)
-            })
-            .collect();
+            });
         let mut report = DetectionReport {
-            heap_pairs: self.heap.len(),
+            heap_pairs: pairs.len(),
+            list_rebuilt,
             ..Default::default()
         };
         self.detected.clear();
-        for (found, deep, deep_pair) in chunks {
-            self.detected.extend_from_slice(&found);
-            report.deep_vertices += deep;
+        for chunk in &self.near_chunks[..chunks] {
+            self.detected.extend_from_slice(&chunk.keys);
+            report.deep_vertices += chunk.deep;
             if report.deep_pair.is_none() {
-                report.deep_pair = deep_pair;
+                report.deep_pair = chunk.deep_pair;
             }
         }
-        // The heap is sorted and each pair reports its contacts owner by owner, vertex by
+        // The list is sorted and each pair reports its contacts owner by owner, vertex by
         // vertex: already in element-key order (see `ElementKey`).
-        debug_assert!(self.detected.windows(2).all(|w| w[0].key < w[1].key));
+        debug_assert!(self.detected.windows(2).all(|w| w[0] < w[1]));
+        self.timings.neighbour_list += listed;
+        self.timings.near_level += clock.elapsed();
         report
+    }
+
+    /// Where a new contact element sits on its bodies and which force law it follows: both
+    /// depend on its key alone.
+    fn describe(&self, key: &ElementKey) -> (ContactGeometry, ContactLaw) {
+        let (vb, eb) = (key.vertex_body as usize, key.edge_body as usize);
+        let edge_shape = &self.bodies[eb].shape;
+        let geometry = ContactGeometry {
+            vertex_local: self.bodies[vb].shape.vertex(key.vertex as usize),
+            edge_start_local: edge_shape.vertex(key.edge as usize),
+            edge_direction_local: edge_shape.edge_direction(key.edge as usize),
+        };
+        // The pair law is symmetric in its materials; index it lower body first as before.
+        let (a, b) = (vb.min(eb), vb.max(eb));
+        let law = self.pair_laws[self.bodies[a].material * self.materials.len() + self.bodies[b].material]
+            .law(self.effective_mass(a, b));
+        (geometry, law)
     }
 
     /// Stage 4: creates, keeps (with history) and destroys force elements from the contacts of
     /// the last [`World::find_contacts`], which must have been run on the current states.
     pub fn synchronize_elements(&mut self) -> ElementChanges {
+        let clock = Instant::now();
         self.detected_once = true;
-        self.elements.synchronize(&self.detected)
+        let mut elements = std::mem::take(&mut self.elements);
+        let changes = elements.synchronize(&self.detected, |key| self.describe(key));
+        self.elements = elements;
+        self.timings.elements += clock.elapsed();
+        changes
     }
 
     /// Evaluates all contact forces (and, if `columns` is given, their Jacobians) for `states`
@@ -528,9 +604,11 @@ impl World {
         let elements = self.elements.as_slice();
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact.
-        out.rotations.clear();
-        out.rotations
-            .extend(states.iter().map(|s| Vec2::from_angle(s.angle)));
+        states
+            .par_iter()
+            .with_min_len(1024)
+            .map(|s| Vec2::from_angle(s.angle))
+            .collect_into_vec(&mut out.rotations);
         let rotations = &out.rotations;
         let rot = |e: &ballast_contact::ContactElement| {
             (
@@ -578,16 +656,20 @@ impl World {
                     });
             }
         }
-        out.body_forces.clear();
-        out.body_forces.extend(self.bodies.iter().map(|b| {
-            if b.is_dynamic() {
-                let excitation = b.exciter.map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
-                let w = b.mass * self.gravity + b.applied_force + excitation;
-                [w.x, w.y, 0.0]
-            } else {
-                [0.0; 3]
-            }
-        }));
+        let gravity = self.gravity;
+        self.bodies
+            .par_iter()
+            .with_min_len(1024)
+            .map(|b| {
+                if b.is_dynamic() {
+                    let excitation = b.exciter.map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
+                    let w = b.mass * gravity + b.applied_force + excitation;
+                    [w.x, w.y, 0.0]
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect_into_vec(&mut out.body_forces);
         // Serial scatter in element order: deterministic whatever the thread count.
         for (e, f) in elements.iter().zip(&out.contact_forces) {
             let v = &mut out.body_forces[e.key.vertex_body as usize];

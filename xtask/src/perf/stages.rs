@@ -10,9 +10,10 @@
 //!   element synchronisation). It is the same arithmetic as `Integrator::step` with the explicit
 //!   method; the benchmark checks that the two stay bitwise identical.
 //!
-//! The far level inside `find_contacts` cannot be clocked from outside, so a [`FarMirror`]
-//! repeats it (square and circle hulls, the incremental sort-and-sweep update, the circle
-//! filter) after every step on the same states; the near level is the rest of `find_contacts`.
+//! Inside `find_contacts` the world clocks its neighbour list (placements, and when a body has
+//! moved too far the hulls, far level and candidate vertices) and its near level
+//! ([`World::detection_timings`]); the on-CPU time of `find_contacts` is split in their
+//! proportion, and the list's rebuilds are counted.
 //!
 //! Park's Newton loop is private to the integrator, so for Park the breakdown comes from
 //! [`probe`]: single force evaluations with and without Jacobian blocks and a replica of the
@@ -23,9 +24,7 @@ use std::time::Instant;
 
 use crate::perf::sys::CpuClock;
 
-use ballast_contact::far_level::SweepAndPrune;
 use ballast_contact::{BodyState, JacobianColumns};
-use ballast_geom::{Aabb, BoundingCircle, Pose};
 use ballast_integrate::{Evaluation, Integrator, StepError, World};
 
 /// Seconds spent in each stage, summed over the steps taken.
@@ -39,8 +38,11 @@ pub struct StageTimes {
     pub detection: f64,
     /// `accept_step` (commit, copy, element synchronisation).
     pub elements: f64,
-    /// The mirrored far level (a subset of `detection`, measured separately).
-    pub far: f64,
+    /// The neighbour list's share of `detection` (placements; hulls, far level and candidate
+    /// vertices when rebuilt).
+    pub list: f64,
+    /// Rebuilds of the neighbour list.
+    pub list_builds: f64,
 }
 
 impl std::ops::AddAssign for StageTimes {
@@ -49,7 +51,8 @@ impl std::ops::AddAssign for StageTimes {
         self.update += o.update;
         self.detection += o.detection;
         self.elements += o.elements;
-        self.far += o.far;
+        self.list += o.list;
+        self.list_builds += o.list_builds;
     }
 }
 
@@ -112,9 +115,14 @@ impl StagedExplicit {
         world.apply_prescribed(&mut self.next, t + h);
         let update = clock.seconds();
 
+        let before = world.detection_timings();
         let clock = CpuClock::start();
         let detection_report = world.find_contacts(&self.next);
         let detection = clock.seconds();
+        let after = world.detection_timings();
+        let list_wall = (after.neighbour_list - before.neighbour_list).as_secs_f64();
+        let near_wall = (after.near_level - before.near_level).as_secs_f64();
+        let list_share = list_wall / (list_wall + near_wall).max(f64::MIN_POSITIVE);
         if detection_report.deep_vertices > 0 {
             let (vertex_body, edge_body) = detection_report.deep_pair.unwrap_or((u32::MAX, u32::MAX));
             return Err(StepError::DeepPenetration {
@@ -132,44 +140,10 @@ impl StagedExplicit {
             update,
             detection,
             elements,
-            far: 0.0,
+            list: detection * list_share,
+            list_builds: (after.list.builds - before.list.builds) as f64,
         };
         Ok(())
-    }
-}
-
-/// The far level of [`World::find_contacts`] repeated outside the world (module docs).
-#[derive(Debug, Default)]
-pub struct FarMirror {
-    sweep: SweepAndPrune,
-    boxes: Vec<Aabb>,
-    circles: Vec<BoundingCircle>,
-    heap: Vec<(u32, u32)>,
-}
-
-impl FarMirror {
-    /// Updates the mirror to the world's current states; returns the seconds it took.
-    pub fn update(&mut self, world: &World) -> f64 {
-        let clock = CpuClock::start();
-        self.boxes.clear();
-        self.circles.clear();
-        for (body, state) in world.bodies().iter().zip(world.states()) {
-            let pose = Pose::new(state.position, state.angle);
-            self.boxes.push(body.shape.aabb(&pose));
-            self.circles.push(body.shape.bounding_circle(&pose));
-        }
-        self.sweep.update(&self.boxes);
-        self.heap.clear();
-        self.sweep.pairs_with_circle_filter(&self.circles, &mut self.heap);
-        let bodies = world.bodies();
-        self.heap
-            .retain(|&(a, b)| bodies[a as usize].is_dynamic() || bodies[b as usize].is_dynamic());
-        clock.seconds()
-    }
-
-    /// Pairs in the mirrored collision heap.
-    pub fn heap_len(&self) -> usize {
-        self.heap.len()
     }
 }
 
@@ -357,8 +331,6 @@ pub struct Run {
     pub counts: StepCounts,
     /// Stage times (staged explicit only), summed.
     pub stages: StageTimes,
-    /// The mirrored far level, if timed.
-    pub far: Option<FarMirror>,
     /// Probes taken along the run.
     pub probes: Vec<Probe>,
 }
@@ -376,17 +348,8 @@ impl Run {
             block_cpu: Vec::new(),
             counts: StepCounts::default(),
             stages: StageTimes::default(),
-            far: None,
             probes: Vec::new(),
         }
-    }
-
-    /// Also time a mirror of the far level after every step.
-    pub fn with_far_mirror(mut self) -> Self {
-        let mut mirror = FarMirror::default();
-        mirror.update(&self.world);
-        self.far = Some(mirror);
-        self
     }
 
     /// Takes `steps` timed steps (to be called inside the run's thread pool).
@@ -411,9 +374,6 @@ impl Run {
             cpu += cpu_clock.seconds();
             wall += clock.elapsed().as_secs_f64();
             self.counts.steps += 1;
-            if let Some(mirror) = &mut self.far {
-                self.stages.far += mirror.update(&self.world);
-            }
         }
         let steps_f = steps.max(1) as f64;
         self.block_seconds.push(wall / steps_f);
@@ -433,9 +393,6 @@ impl Run {
         self.counts.retries += other.counts.retries;
         self.stages += other.stages;
         self.world = other.world;
-        if other.far.is_some() {
-            self.far = other.far;
-        }
     }
 
     /// Median wall-clock seconds per step over the blocks.

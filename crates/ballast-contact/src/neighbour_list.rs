@@ -1,0 +1,244 @@
+//! Neighbour lists with a skin (Verlet lists), between the far level and the near level.
+//!
+//! The far level of the paper (square hulls in sorted bound lists, optionally circle hulls) and a
+//! first cut of the near level (which vertices of a pair can reach a cell of the other body) are
+//! run with every body grown by a *skin* `s`, and then reused while no body has moved enough to
+//! invalidate them. With `u_i = |x_i - x_i^ref| + (R_i + m) |rot_i - rot_i^ref|` the largest
+//! displacement of any point of body `i` within its grown circle hull since the list was built
+//! (`R_i` the circle hull's radius, `m` the cell margin, `rot = (cos, sin)`: a point at distance
+//! `r` from the centroid moves by exactly `r |rot - rot^ref|` under rotation), the list is rebuilt
+//! as soon as some `u_i > 0.45 s`. Until then every vertex has moved less than `0.9 s` relative
+//! to any other body, so:
+//!
+//! * a pair whose margin-grown boxes (and circles) overlap now had overlapping boxes grown by
+//!   `m + s / 2` when the list was built: it is in the list;
+//! * a vertex in a cell now (or deeper than `d`) was within `s` of the places a cell can hold
+//!   (see [`crate::near_level::pair_candidates`]): it is a candidate.
+//!
+//! The near level over the list's candidates therefore finds exactly the contacts, in the same
+//! order, that it finds over the whole collision heap of this step's boxes: the skin changes
+//! cost, never results. Verlet (1967) for molecular dynamics; the skin of DEM codes
+//! (LIGGGHTS' `neighbor` skin) is the same device. A skin of zero rebuilds every step.
+
+use crate::far_level::{BodyPair, SweepAndPrune};
+use crate::near_level::{CandidateVertex, CellParams, Placement, pair_candidates};
+use ballast_geom::{Aabb, BoundingCircle, Polygon, Vec2};
+use rayon::prelude::*;
+
+/// Share of the skin a body may move before the list is rebuilt: half the skin for each body
+/// of a pair, less 10 % kept against rounding.
+const REBUILD_SHARE: f64 = 0.45;
+
+/// Pairs per parallel chunk of a rebuild.
+const CHUNK: usize = 256;
+
+/// Counts of a neighbour list.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NeighbourStats {
+    /// Times the list was built.
+    pub builds: u64,
+    /// Times it was asked to be current.
+    pub refreshes: u64,
+    /// Pairs in the collision heap of the last build (grown boxes, after the circle filter and
+    /// the pair filter).
+    pub heap_pairs: usize,
+    /// Pairs with at least one candidate vertex (the list the near level walks).
+    pub pairs: usize,
+    /// Candidate vertices.
+    pub candidates: usize,
+}
+
+/// What a rebuild needs to know about the world.
+pub struct ListInputs<'a, S, K, C> {
+    /// Placement of every body now.
+    pub placements: &'a [Placement],
+    /// Shape of body `i`, in its body frame.
+    pub shape: S,
+    /// Largest outward cell margin of any material, m.
+    pub margin: f64,
+    /// Shorten the heap with circle hulls.
+    pub circle_filter: bool,
+    /// Whether a far-level pair can ever have contacts (e.g. not two fixed bodies).
+    pub keep_pair: K,
+    /// Cell parameters of a pair.
+    pub cell: C,
+}
+
+/// The neighbour list (module docs).
+#[derive(Debug, Clone, Default)]
+pub struct NeighbourList {
+    skin: f64,
+    far_level: SweepAndPrune,
+    boxes: Vec<Aabb>,
+    circles: Vec<BoundingCircle>,
+    heap: Vec<BodyPair>,
+    /// Placements at the last build.
+    reference: Vec<Placement>,
+    /// Pairs with candidates, sorted.
+    pairs: Vec<BodyPair>,
+    /// `candidates[offsets[k]..offsets[k + 1]]` belong to `pairs[k]`.
+    offsets: Vec<u32>,
+    candidates: Vec<CandidateVertex>,
+    /// Per chunk of a rebuild: its pairs, their candidate counts, their candidates.
+    scratch: Vec<(Vec<BodyPair>, Vec<u32>, Vec<CandidateVertex>)>,
+    built: bool,
+    stats: NeighbourStats,
+}
+
+impl NeighbourList {
+    /// An empty list with skin `skin` (m, >= 0).
+    pub fn new(skin: f64) -> Self {
+        Self {
+            skin: skin.max(0.0),
+            ..Self::default()
+        }
+    }
+
+    /// The skin, m.
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// Forgets the list: the next [`NeighbourList::refresh`] rebuilds it (after bodies were
+    /// added or states were changed from outside).
+    pub fn invalidate(&mut self) {
+        self.built = false;
+    }
+
+    /// Counts.
+    pub fn stats(&self) -> NeighbourStats {
+        self.stats
+    }
+
+    /// The pairs that have candidates, sorted `(i, j)`, `i < j`.
+    pub fn pairs(&self) -> &[BodyPair] {
+        &self.pairs
+    }
+
+    /// Candidate vertices of `pairs()[k]`, in the near level's order.
+    pub fn candidates(&self, k: usize) -> &[CandidateVertex] {
+        &self.candidates[self.offsets[k] as usize..self.offsets[k + 1] as usize]
+    }
+
+    /// Whether the list built for the reference placements still holds for `placements`.
+    fn holds_for(&self, placements: &[Placement], radius: impl Fn(usize) -> f64, margin: f64) -> bool {
+        if !self.built || self.reference.len() != placements.len() {
+            return false;
+        }
+        let limit = REBUILD_SHARE * self.skin;
+        self.reference
+            .iter()
+            .zip(placements)
+            .enumerate()
+            .all(|(i, (old, now))| {
+                let moved = (now.position - old.position).length()
+                    + (radius(i) + margin) * (now.rotation - old.rotation).length();
+                moved <= limit
+            })
+    }
+
+    /// Makes the list valid for `inputs.placements`, rebuilding it if some body has moved too
+    /// far. Returns whether it was rebuilt. The result does not depend on the thread count.
+    pub fn refresh<'a, S, K, C>(&mut self, inputs: ListInputs<'a, S, K, C>) -> bool
+    where
+        S: Fn(usize) -> &'a Polygon + Sync,
+        K: Fn(u32, u32) -> bool,
+        C: Fn(u32, u32) -> CellParams + Sync,
+    {
+        self.stats.refreshes += 1;
+        let ListInputs {
+            placements,
+            shape,
+            margin,
+            circle_filter,
+            keep_pair,
+            cell,
+        } = inputs;
+        if self.holds_for(placements, |i| shape(i).bounding_radius(), margin) {
+            return false;
+        }
+        // 1. Square and circle hulls grown by the margin and half the skin.
+        let grow = margin + 0.5 * self.skin;
+        placements
+            .par_iter()
+            .enumerate()
+            .with_min_len(1024)
+            .map(|(i, place)| {
+                let mut min = Vec2::splat(f64::INFINITY);
+                let mut max = Vec2::splat(f64::NEG_INFINITY);
+                for v in shape(i).vertices() {
+                    let w = place.position + place.rotation.rotate(*v);
+                    min = min.min(w);
+                    max = max.max(w);
+                }
+                Aabb { min, max }.expanded(grow)
+            })
+            .collect_into_vec(&mut self.boxes);
+        self.circles.clear();
+        self.circles
+            .extend(placements.iter().enumerate().map(|(i, place)| BoundingCircle {
+                // Body frames have the centroid at the origin.
+                center: place.position,
+                radius: shape(i).bounding_radius() + grow,
+            }));
+        // 2. Far level: incremental sort and sweep of the bound lists; the collision heap.
+        self.far_level.update(&self.boxes);
+        self.heap.clear();
+        if circle_filter {
+            self.far_level
+                .pairs_with_circle_filter(&self.circles, &mut self.heap);
+        } else {
+            self.heap.extend_from_slice(self.far_level.pairs());
+        }
+        self.heap.retain(|&(a, b)| keep_pair(a, b));
+        // 3. Candidate vertices per pair, in parallel over chunks; concatenated in heap order.
+        let chunks = self.heap.len().div_ceil(CHUNK);
+        self.scratch.resize_with(chunks, Default::default);
+        let skin = self.skin;
+        self.heap
+            .par_chunks(CHUNK)
+            .zip(self.scratch.par_iter_mut())
+            .for_each(|(heap, (pairs, counts, candidates))| {
+                pairs.clear();
+                counts.clear();
+                candidates.clear();
+                for &(a, b) in heap {
+                    let (i, j) = (a as usize, b as usize);
+                    let found = pair_candidates(
+                        shape(i),
+                        &placements[i],
+                        shape(j),
+                        &placements[j],
+                        cell(a, b),
+                        skin,
+                        candidates,
+                    );
+                    if found > 0 {
+                        pairs.push((a, b));
+                        counts.push(found as u32);
+                    }
+                }
+            });
+        self.pairs.clear();
+        self.candidates.clear();
+        self.offsets.clear();
+        self.offsets.push(0);
+        for (pairs, counts, candidates) in &self.scratch[..chunks] {
+            self.pairs.extend_from_slice(pairs);
+            self.candidates.extend_from_slice(candidates);
+            let mut end = *self.offsets.last().unwrap_or(&0);
+            for &c in counts {
+                end += c;
+                self.offsets.push(end);
+            }
+        }
+        self.reference.clear();
+        self.reference.extend_from_slice(placements);
+        self.built = true;
+        self.stats.builds += 1;
+        self.stats.heap_pairs = self.heap.len();
+        self.stats.pairs = self.pairs.len();
+        self.stats.candidates = self.candidates.len();
+        true
+    }
+}
