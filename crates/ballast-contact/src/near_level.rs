@@ -92,9 +92,12 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
     let vertices = polygon.vertices();
     let directions = polygon.edge_directions();
     let bisectors = polygon.bisectors();
+    let convex = polygon.is_convex();
+    if convex && n <= CONVEX_FAST_PATH_VERTICES {
+        return classify_convex(polygon, point, cell);
+    }
     let mut best: Option<(usize, f64)> = None;
     let mut inside_every_edge = true;
-    let convex = polygon.is_convex();
     for j in 0..n {
         let k = if j + 1 == n { 0 } else { j + 1 };
         let rel = point - vertices[j];
@@ -124,6 +127,52 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
         None if polygon.is_convex() && !inside_every_edge => CellHit::Outside,
         // Inside but in no cell: deeper than d, unless the point lies on the boundary itself
         // (d_e = 0 exactly, where the crossing rule may call it inside).
+        None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => {
+            CellHit::Deep
+        }
+        None => CellHit::Outside,
+    }
+}
+
+/// Largest convex polygon classified by [`classify_convex`] (its depths fit on the stack).
+const CONVEX_FAST_PATH_VERTICES: usize = 16;
+
+/// [`classify_point`] for a convex polygon of at most [`CONVEX_FAST_PATH_VERTICES`] vertices,
+/// with the same result: all edge depths first in one branch-free pass (a point outside one edge
+/// line by the margin is outside every cell), then the bisector tests only for the edges whose
+/// depth is within the cell's range.
+fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit {
+    let n = polygon.len();
+    let vertices = polygon.vertices();
+    let directions = polygon.edge_directions();
+    let bisectors = polygon.bisectors();
+    let mut depths = [0.0f64; CONVEX_FAST_PATH_VERTICES];
+    let mut outside = false;
+    let mut inside_every_edge = true;
+    for j in 0..n {
+        let d_e = cross(directions[j], point - vertices[j]);
+        depths[j] = d_e;
+        outside |= d_e <= -cell.margin;
+        inside_every_edge &= d_e > 0.0;
+    }
+    if outside {
+        return CellHit::Outside;
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for (j, &d_e) in depths[..n].iter().enumerate() {
+        if d_e > cell.depth {
+            continue;
+        }
+        let k = if j + 1 == n { 0 } else { j + 1 };
+        let d_b = cross(bisectors[j], point - vertices[j]);
+        let d_b_next = -cross(bisectors[k], point - vertices[k]);
+        if d_b <= 0.0 && d_b_next < 0.0 && best.is_none_or(|(_, d)| d_e < d) {
+            best = Some((j, d_e));
+        }
+    }
+    match best {
+        Some((edge, depth)) => CellHit::Cell { edge, depth },
+        None if !inside_every_edge => CellHit::Outside,
         None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => {
             CellHit::Deep
         }

@@ -20,10 +20,11 @@ const RELATIVE_TOLERANCE: f64 = 1e-12;
 /// mass properties precomputed.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Polygon {
-    vertices: Vec<Vec2>,
-    edge_directions: Vec<Vec2>,
+    /// The vertices, then the edge directions, then the inner bisectors, `n` of each in one
+    /// allocation: the near level reads all three for every tested point, so they share cache
+    /// lines and one stream instead of three.
+    points: Vec<Vec2>,
     edge_lengths: Vec<f64>,
-    bisectors: Vec<Vec2>,
     reflex: Vec<bool>,
     area: f64,
     centroid: Vec2,
@@ -90,9 +91,9 @@ impl Polygon {
         } else if !(polygon.second_moment.is_finite() && polygon.second_moment > 0.0) {
             Some("second moment of area")
         } else if polygon
-            .edge_directions
+            .edge_directions()
             .iter()
-            .chain(&polygon.bisectors)
+            .chain(polygon.bisectors())
             .any(|v| !v.is_finite())
         {
             Some("edge direction")
@@ -130,11 +131,13 @@ impl Polygon {
         let bounding_radius = vertices.iter().map(|v| v.distance(centroid)).fold(0.0, f64::max);
         let convex = !reflex.iter().any(|r| *r);
         let bounds = Aabb::from_points(&vertices);
+        let mut points = vertices;
+        points.reserve_exact(2 * n);
+        points.extend_from_slice(&edge_directions);
+        points.extend_from_slice(&bisectors);
         Self {
-            vertices,
-            edge_directions,
+            points,
             edge_lengths,
-            bisectors,
             reflex,
             area,
             centroid,
@@ -172,7 +175,8 @@ impl Polygon {
     pub fn centered(&self) -> (Self, Vec2) {
         let c = self.centroid;
         let mut moved = self.clone();
-        for v in &mut moved.vertices {
+        let n = moved.len();
+        for v in &mut moved.points[..n] {
             *v -= c;
         }
         moved.centroid = Vec2::ZERO;
@@ -186,7 +190,7 @@ impl Polygon {
     /// Number of vertices (and of edges).
     #[inline]
     pub fn len(&self) -> usize {
-        self.vertices.len()
+        self.reflex.len()
     }
 
     /// Always false: a valid polygon has at least three vertices.
@@ -198,25 +202,26 @@ impl Polygon {
     /// The vertices, counter-clockwise.
     #[inline]
     pub fn vertices(&self) -> &[Vec2] {
-        &self.vertices
+        &self.points[..self.len()]
     }
 
     /// Vertex `j` (modulo the vertex count).
     #[inline]
     pub fn vertex(&self, j: usize) -> Vec2 {
-        self.vertices[j % self.len()]
+        self.points[j % self.len()]
     }
 
     /// Unit direction `e_j` of edge `j`, from vertex `j` to vertex `j + 1`.
     #[inline]
     pub fn edge_direction(&self, j: usize) -> Vec2 {
-        self.edge_directions[j]
+        self.edge_directions()[j]
     }
 
     /// All edge directions.
     #[inline]
     pub fn edge_directions(&self) -> &[Vec2] {
-        &self.edge_directions
+        let n = self.len();
+        &self.points[n..2 * n]
     }
 
     /// Length of edge `j`, m.
@@ -228,20 +233,21 @@ impl Polygon {
     /// Outward unit normal of edge `j`: `e_j` rotated by -90 degrees.
     #[inline]
     pub fn edge_normal(&self, j: usize) -> Vec2 {
-        let e = self.edge_directions[j];
+        let e = self.edge_direction(j);
         Vec2::new(e.y, -e.x)
     }
 
     /// Inner unit bisector `b_j` of the interior angle at vertex `j`.
     #[inline]
     pub fn bisector(&self, j: usize) -> Vec2 {
-        self.bisectors[j]
+        self.bisectors()[j]
     }
 
     /// All inner bisectors.
     #[inline]
     pub fn bisectors(&self) -> &[Vec2] {
-        &self.bisectors
+        let n = self.len();
+        &self.points[2 * n..]
     }
 
     /// Whether vertex `j` is reflex (interior angle above 180 degrees).
@@ -305,7 +311,7 @@ impl Polygon {
     pub fn world_vertices_into(&self, pose: &Pose, out: &mut Vec<Vec2>) {
         out.clear();
         let r = pose.rotation();
-        out.extend(self.vertices.iter().map(|v| pose.position + r.rotate(*v)));
+        out.extend(self.vertices().iter().map(|v| pose.position + r.rotate(*v)));
     }
 
     /// The polygon moved rigidly to `pose` (vertices mapped by `pose`).
@@ -320,7 +326,7 @@ impl Polygon {
         let r = pose.rotation();
         let mut min = Vec2::splat(f64::INFINITY);
         let mut max = Vec2::splat(f64::NEG_INFINITY);
-        for v in &self.vertices {
+        for v in self.vertices() {
             let w = pose.position + r.rotate(*v);
             min = min.min(w);
             max = max.max(w);
@@ -343,7 +349,7 @@ impl Polygon {
         let mut inside = false;
         let mut j = n - 1;
         for i in 0..n {
-            let (a, b) = (self.vertices[i], self.vertices[j]);
+            let (a, b) = (self.points[i], self.points[j]);
             if (a.y > point.y) != (b.y > point.y) {
                 let x = a.x + (point.y - a.y) * (b.x - a.x) / (b.y - a.y);
                 if point.x < x {

@@ -212,6 +212,10 @@ pub struct World {
     neighbours: NeighbourList,
     #[serde(skip)]
     placements: Vec<Placement>,
+    /// Whether `placements` are those of `states` (so evaluations at the current states reuse
+    /// their rotations instead of a second sine and cosine per body).
+    #[serde(skip)]
+    placements_are_current: bool,
     #[serde(skip)]
     near_chunks: Vec<NearChunk>,
     #[serde(skip)]
@@ -259,6 +263,7 @@ impl World {
             dof_bodies: Vec::new(),
             neighbours: NeighbourList::new(0.0),
             placements: Vec::new(),
+            placements_are_current: false,
             near_chunks: Vec::new(),
             detected: Vec::new(),
             elements: ContactElements::new(),
@@ -320,6 +325,7 @@ impl World {
         });
         self.states.push(state);
         self.detected_once = false;
+        self.placements_are_current = false;
         self.neighbours.invalidate();
         Ok(id as u32)
     }
@@ -341,6 +347,7 @@ impl World {
 
     /// Mutable states (for setting initial conditions and restoring checkpoints).
     pub fn states_mut(&mut self) -> &mut [BodyState] {
+        self.placements_are_current = false;
         &mut self.states
     }
 
@@ -392,6 +399,7 @@ impl World {
     /// Marks the detected contacts stale (after states were changed from outside).
     pub fn invalidate_contacts(&mut self) {
         self.detected_once = false;
+        self.placements_are_current = false;
         self.neighbours.invalidate();
     }
 
@@ -446,8 +454,10 @@ impl World {
     /// Stages 1-4 of the loop for the current states: square hulls and bound lists, far level,
     /// near level, creation and destruction of contact elements.
     pub fn detect_contacts(&mut self) -> DetectionReport {
-        let states = self.states.clone();
+        let states = std::mem::take(&mut self.states);
         let mut report = self.find_contacts(&states);
+        self.states = states;
+        self.placements_are_current = true;
         report.changes = self.synchronize_elements();
         report
     }
@@ -457,6 +467,7 @@ impl World {
     /// faulty (a vertex deeper than `d`) can be rejected with the world unchanged.
     pub fn find_contacts(&mut self, states: &[BodyState]) -> DetectionReport {
         let clock = Instant::now();
+        self.placements_are_current = false;
         // One sine and cosine per body per step.
         states
             .par_iter()
@@ -603,18 +614,30 @@ impl World {
     ) {
         let elements = self.elements.as_slice();
         out.contact_forces.resize(elements.len(), ContactForce::default());
-        // One sine and cosine per body, not per contact.
-        states
-            .par_iter()
-            .with_min_len(1024)
-            .map(|s| Vec2::from_angle(s.angle))
-            .collect_into_vec(&mut out.rotations);
-        let rotations = &out.rotations;
+        // One sine and cosine per body, not per contact; none at all at the current states,
+        // whose rotations the last detection computed.
+        let at_current_states = self.placements_are_current
+            && std::ptr::eq(states.as_ptr(), self.states.as_ptr())
+            && states.len() == self.placements.len();
+        if at_current_states {
+            out.rotations.clear();
+        } else {
+            states
+                .par_iter()
+                .with_min_len(1024)
+                .map(|s| Vec2::from_angle(s.angle))
+                .collect_into_vec(&mut out.rotations);
+        }
+        let (rotations, placements) = (&out.rotations, &self.placements);
+        let rotation_of = |b: u32| {
+            if at_current_states {
+                placements[b as usize].rotation
+            } else {
+                rotations[b as usize]
+            }
+        };
         let rot = |e: &ballast_contact::ContactElement| {
-            (
-                rotations[e.key.vertex_body as usize],
-                rotations[e.key.edge_body as usize],
-            )
+            (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body))
         };
         match columns {
             None => {
@@ -695,6 +718,8 @@ impl World {
         self.elements.commit(forces);
         self.states.copy_from_slice(states);
         self.time = time;
+        // By contract the last detection was given these states.
+        self.placements_are_current = true;
         self.synchronize_elements()
     }
 

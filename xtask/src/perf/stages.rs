@@ -352,28 +352,40 @@ impl Run {
         }
     }
 
-    /// Takes `steps` timed steps (to be called inside the run's thread pool).
+    /// Takes one untimed step, then `steps` timed steps (to be called inside the run's thread
+    /// pool). The untimed step brings the run's own data back into the caches after the other
+    /// runs of the interleaving have evicted it, as in a simulation that steps one world; every
+    /// run gets one, so runs of the same method stay in step.
     pub fn block(&mut self, steps: usize) -> anyhow::Result<()> {
         let (mut wall, mut cpu) = (0.0, 0.0);
-        for _ in 0..steps {
+        let mut untimed = StageTimes::default();
+        for k in 0..=steps {
+            let timed = k > 0;
             let clock = Instant::now();
             let cpu_clock = CpuClock::start();
-            match &mut self.stepper {
+            let stages = if timed { &mut self.stages } else { &mut untimed };
+            let (newton, evaluations, retries) = match &mut self.stepper {
                 Stepper::Integrator(integrator) => {
                     let report = integrator.step(&mut self.world, self.h)?;
-                    self.counts.newton += report.newton_iterations;
-                    self.counts.evaluations += report.force_evaluations;
-                    self.counts.retries += report.retries;
+                    (report.newton_iterations, report.force_evaluations, report.retries)
                 }
                 Stepper::StagedExplicit(staged) => {
-                    staged.step(&mut self.world, self.h, &mut self.stages)?;
-                    self.counts.evaluations += 1;
+                    staged.step(&mut self.world, self.h, stages)?;
+                    (0, 1, 0)
                 }
-                Stepper::Rapier(peer) => peer.step(),
+                Stepper::Rapier(peer) => {
+                    peer.step();
+                    (0, 0, 0)
+                }
+            };
+            if timed {
+                cpu += cpu_clock.seconds();
+                wall += clock.elapsed().as_secs_f64();
+                self.counts.steps += 1;
+                self.counts.newton += newton;
+                self.counts.evaluations += evaluations;
+                self.counts.retries += retries;
             }
-            cpu += cpu_clock.seconds();
-            wall += clock.elapsed().as_secs_f64();
-            self.counts.steps += 1;
         }
         let steps_f = steps.max(1) as f64;
         self.block_seconds.push(wall / steps_f);
