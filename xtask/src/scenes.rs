@@ -421,6 +421,12 @@ pub fn stone_bed(
 /// current states (`buffer` is reused; `h` is the step over which friction springs would
 /// accumulate, which only matters with friction).
 pub fn mechanical_energy(world: &World, h: f64, buffer: &mut Evaluation) -> f64 {
-    world.evaluate(world.states(), world.time(), h, None, buffer);
+    world.evaluate(
+        world.states(),
+        world.time(),
+        h,
+        ballast_integrate::Jacobians::ForcesOnly,
+        buffer,
+    );
     world.kinetic_energy() + world.potential_energy() + world.elastic_energy(buffer)
 }

@@ -831,9 +831,13 @@ fn body_force_magnitudes(built: &Built, evaluation: &Evaluation) -> Vec<f64> {
 /// The contact forces of the current elements at the current states.
 fn current_evaluation(built: &Built, h: f64) -> Evaluation {
     let mut evaluation = Evaluation::default();
-    built
-        .world
-        .evaluate(built.world.states(), built.world.time(), h, None, &mut evaluation);
+    built.world.evaluate(
+        built.world.states(),
+        built.world.time(),
+        h,
+        ballast_integrate::Jacobians::ForcesOnly,
+        &mut evaluation,
+    );
     evaluation
 }
 

@@ -243,6 +243,55 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
     }
 }
 
+/// Each body's own 3x3 block of `K = dF/dq + alpha dF/dv` for one contact: the rows and columns
+/// of the vertex body (`vertex`) and of the edge body (`edge`). This is all the block-diagonal
+/// Newton iteration of the Park method needs (its matrix is `alpha^2 M - K`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OwnBlocks {
+    /// `K` of the vertex body's generalised force against its own coordinates.
+    pub vertex: [[f64; 3]; 3],
+    /// `K` of the edge body's generalised force against its own coordinates.
+    pub edge: [[f64; 3]; 3],
+}
+
+/// The force and each body's own block of `dF/dq + alpha dF/dv`. The directional derivative is
+/// linear in its seed, so a position seed and `alpha` times the velocity seed of the same
+/// coordinate are propagated together: six passes of three rows each, instead of twelve passes
+/// of six rows and a 6x6 pair stored per contact.
+#[allow(clippy::too_many_arguments)]
+pub fn contact_force_and_own_blocks(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+    rotations: Rotations,
+    alpha: f64,
+) -> (ContactForce, OwnBlocks) {
+    let k = kinematics(geometry, vertex, edge, rotations);
+    let f = force_from_kinematics(law, &k, spring, h);
+    let mut blocks = OwnBlocks::default();
+    if f.normal_force <= 0.0 {
+        return (f, blocks);
+    }
+    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
+    for col in 0..6 {
+        let mut seed = position_seeds[col];
+        seed.dv_rel += alpha * velocity_seeds[col];
+        let d = directional(law, &k, &f, h, &seed);
+        let (block, rows) = if col < 3 {
+            (&mut blocks.vertex, &d[0..3])
+        } else {
+            (&mut blocks.edge, &d[3..6])
+        };
+        for (r, value) in rows.iter().enumerate() {
+            block[r][col % 3] = *value;
+        }
+    }
+    (f, blocks)
+}
+
 /// Derivatives of the intermediate quantities along one coordinate.
 #[derive(Default, Clone, Copy)]
 struct Seed {
@@ -295,6 +344,33 @@ pub fn contact_force_and_jacobian_rotated(
         // A clipped (separating) contact exerts nothing, whatever the coordinates nearby.
         return (f, jac);
     }
+    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
+    let wanted = |row_body: usize, col: usize| match columns {
+        JacobianColumns::All => true,
+        JacobianColumns::OwnBlocks => col / 3 == row_body,
+    };
+    for col in 0..6 {
+        let position = position_seeds[col];
+        let d_pos = directional(law, &k, &f, h, &position);
+        let velocity = Seed {
+            dv_rel: velocity_seeds[col],
+            ..Default::default()
+        };
+        let d_vel = directional(law, &k, &f, h, &velocity);
+        for row in 0..6 {
+            if wanted(row / 3, col) {
+                jac.dq[row][col] = d_pos[row];
+                jac.dv[row][col] = d_vel[row];
+            }
+        }
+    }
+    (f, jac)
+}
+
+/// The seeds of the six coordinates `(x_V, y_V, theta_V, x_E, y_E, theta_E)`: how each
+/// intermediate moves with a unit change of the coordinate (position seeds) and how `v_rel`
+/// moves with a unit change of its rate (velocity seeds: only `v_rel` depends on velocities).
+fn seeds(k: &Kinematics, vertex: &BodyState, edge: &BodyState) -> ([Seed; 6], [Vec2; 6]) {
     let (w_v, w_e) = (vertex.angular_velocity, edge.angular_velocity);
     let ex = Vec2::X;
     let ey = Vec2::Y;
@@ -339,26 +415,7 @@ pub fn contact_force_and_jacobian_rotated(
     ];
     // Velocity seeds (v_V.x, v_V.y, w_V, v_E.x, v_E.y, w_E): only v_rel moves.
     let velocity_seeds = [ex, ey, perp(k.r_v), -ex, -ey, -perp(k.r_e)];
-    let wanted = |row_body: usize, col: usize| match columns {
-        JacobianColumns::All => true,
-        JacobianColumns::OwnBlocks => col / 3 == row_body,
-    };
-    for col in 0..6 {
-        let position = position_seeds[col];
-        let d_pos = directional(law, &k, &f, h, &position);
-        let velocity = Seed {
-            dv_rel: velocity_seeds[col],
-            ..Default::default()
-        };
-        let d_vel = directional(law, &k, &f, h, &velocity);
-        for row in 0..6 {
-            if wanted(row / 3, col) {
-                jac.dq[row][col] = d_pos[row];
-                jac.dv[row][col] = d_vel[row];
-            }
-        }
-    }
-    (f, jac)
+    (position_seeds, velocity_seeds)
 }
 
 /// Forward derivative of the six generalised forces along one seed.
@@ -532,6 +589,42 @@ mod tests {
             for col in 0..6 {
                 let expected = if row / 3 == col / 3 { all.dq[row][col] } else { 0.0 };
                 assert_eq!(own.dq[row][col], expected);
+            }
+        }
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn combined_own_blocks_are_dq_plus_alpha_dv_of_all() {
+        let (vertex, edge) = states();
+        for (friction, spring) in [(0.0, 0.0), (0.8, 1e-4), (0.3, 5e-3)] {
+            let (law, g, h, alpha) = (law(friction), geometry(), 1e-4, 1.7e4);
+            let (f_all, all) =
+                contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+            let (f, own) = contact_force_and_own_blocks(
+                &law,
+                &g,
+                spring,
+                h,
+                &vertex,
+                &edge,
+                rotations_of(&vertex, &edge),
+                alpha,
+            );
+            assert_eq!(f, f_all);
+            for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        let expected =
+                            all.dq[offset + r][offset + c] + alpha * all.dv[offset + r][offset + c];
+                        let scale = expected.abs().max(1.0);
+                        assert!(
+                            (block[r][c] - expected).abs() <= 1e-12 * scale,
+                            "friction {friction}: block {offset} [{r}][{c}] {} against {expected}",
+                            block[r][c]
+                        );
+                    }
+                }
             }
         }
     }

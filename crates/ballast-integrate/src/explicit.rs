@@ -13,7 +13,7 @@
 
 use crate::error::StepError;
 use crate::newton::DofData;
-use crate::world::{Evaluation, World};
+use crate::world::{Evaluation, Jacobians, World};
 use ballast_contact::BodyState;
 use rayon::prelude::*;
 
@@ -31,7 +31,7 @@ impl Explicit {
     /// must be current for the world's states.
     pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<(), StepError> {
         let t = world.time();
-        world.evaluate(world.states(), t, h, None, &mut self.evaluation);
+        world.evaluate(world.states(), t, h, Jacobians::ForcesOnly, &mut self.evaluation);
         self.next.clear();
         self.next.extend_from_slice(world.states());
         // Each body's update is independent: parallel over bodies, the same arithmetic in any

@@ -22,9 +22,9 @@ pub use body::{Body, BodyKind};
 pub use error::StepError;
 pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
-pub use newton::{JacobianMode, NewtonSettings, solve3};
+pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
 pub use world::{
     BodyDef, DEFAULT_SKIN_FRACTION, DetectionReport, DetectionSettings, DetectionTimings, Evaluation,
-    Material, World, WorldError,
+    Jacobians, Material, World, WorldError,
 };

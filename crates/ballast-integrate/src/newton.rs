@@ -15,8 +15,8 @@
 //! body's radius) are below their tolerances.
 
 use crate::error::StepError;
-use crate::world::{Evaluation, World};
-use ballast_contact::{BodyState, JacobianColumns};
+use crate::world::{Evaluation, Jacobians, World};
+use ballast_contact::BodyState;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use rayon::prelude::*;
@@ -92,8 +92,73 @@ pub(crate) struct NewtonSolver {
     q: Vec<f64>,
     residual: Vec<f64>,
     increment: Vec<f64>,
-    blocks: Vec<[[f64; 3]; 3]>,
+    blocks: BlockDiagonal,
     sparse: SparseCache,
+}
+
+/// The block-diagonal Newton matrix of the paper's simplified Jacobian: per dynamic body
+/// `B_k = alpha^2 M_k - K_k`, with `K_k` the sum over its contacts of their own blocks of
+/// `dF/dq + alpha dF/dv` ([`Jacobians::OwnBlocks`]), and its solve, body by body.
+#[derive(Debug, Clone, Default)]
+pub struct BlockDiagonal {
+    blocks: Vec<[[f64; 3]; 3]>,
+}
+
+impl BlockDiagonal {
+    /// Assembles the blocks from an evaluation with [`Jacobians::OwnBlocks`] at `alpha`.
+    /// `masses` is `(m, m, I)` per dynamic body, flattened; `slot[b]` is body `b`'s index among
+    /// the dynamic bodies (`u32::MAX` for the others). Contacts are added in element order, so
+    /// the sums do not depend on the thread count.
+    // Row and column indices mirror the block notation.
+    #[allow(clippy::needless_range_loop)]
+    pub fn assemble(
+        &mut self,
+        world: &World,
+        evaluation: &Evaluation,
+        masses: &[f64],
+        slot: &[u32],
+        alpha: f64,
+    ) {
+        let a2 = alpha * alpha;
+        self.blocks.clear();
+        self.blocks.extend(masses.chunks(3).map(|m| {
+            [
+                [a2 * m[0], 0.0, 0.0],
+                [0.0, a2 * m[1], 0.0],
+                [0.0, 0.0, a2 * m[2]],
+            ]
+        }));
+        for (e, own) in world.elements().as_slice().iter().zip(&evaluation.own_blocks) {
+            for (body, k) in [(e.key.vertex_body, &own.vertex), (e.key.edge_body, &own.edge)] {
+                let slot = slot[body as usize];
+                if slot == u32::MAX {
+                    continue;
+                }
+                let block = &mut self.blocks[slot as usize];
+                for r in 0..3 {
+                    for c in 0..3 {
+                        block[r][c] -= k[r][c];
+                    }
+                }
+            }
+        }
+    }
+
+    /// `increment = -B^{-1} residual`, body by body (in parallel).
+    pub fn solve(&self, residual: &[f64], increment: &mut [f64]) {
+        increment
+            .par_chunks_mut(3)
+            .zip(self.blocks.par_iter())
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(k, (dq, block))| {
+                let g = [residual[3 * k], residual[3 * k + 1], residual[3 * k + 2]];
+                let x = solve3(block, g);
+                dq[0] = -x[0];
+                dq[1] = -x[1];
+                dq[2] = -x[2];
+            });
+    }
 }
 
 impl std::fmt::Debug for NewtonSolver {
@@ -165,7 +230,7 @@ impl NewtonSolver {
             q: Vec::new(),
             residual: Vec::new(),
             increment: Vec::new(),
-            blocks: Vec::new(),
+            blocks: BlockDiagonal::default(),
             sparse: SparseCache::default(),
         }
     }
@@ -195,10 +260,10 @@ impl NewtonSolver {
         self.residual.resize(n, 0.0);
         self.increment.resize(n, 0.0);
         let alpha = form.alpha;
-        let columns = match self.mode {
-            JacobianMode::None => None,
-            JacobianMode::Block => Some(JacobianColumns::OwnBlocks),
-            JacobianMode::Full => Some(JacobianColumns::All),
+        let jacobians = match self.mode {
+            JacobianMode::None => Jacobians::ForcesOnly,
+            JacobianMode::Block => Jacobians::OwnBlocks { alpha },
+            JacobianMode::Full => Jacobians::All,
         };
         let mut last_increment = f64::INFINITY;
         let mut residual_norm = f64::INFINITY;
@@ -214,7 +279,7 @@ impl NewtonSolver {
                 s.velocity.y = alpha * self.q[i + 1] + form.b_v[i + 1];
                 s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
             }
-            world.evaluate(&self.trial, t_new, h, columns, &mut self.evaluation);
+            world.evaluate(&self.trial, t_new, h, jacobians, &mut self.evaluation);
             // G = M a - F, a = alpha v + b_a.
             residual_norm = 0.0;
             for (k, &b) in dofs.bodies.iter().enumerate() {
@@ -287,42 +352,9 @@ impl NewtonSolver {
                 }
             }
             JacobianMode::Block => {
-                self.blocks.clear();
-                self.blocks.extend(dofs.mass.chunks(3).map(|m| {
-                    [
-                        [a2 * m[0], 0.0, 0.0],
-                        [0.0, a2 * m[1], 0.0],
-                        [0.0, 0.0, a2 * m[2]],
-                    ]
-                }));
-                for (e, jac) in world.elements().as_slice().iter().zip(&self.evaluation.jacobians) {
-                    for (body, offset) in [(e.key.vertex_body, 0), (e.key.edge_body, 3)] {
-                        let slot = dofs.slot[body as usize];
-                        if slot == u32::MAX {
-                            continue;
-                        }
-                        let block = &mut self.blocks[slot as usize];
-                        for r in 0..3 {
-                            for c in 0..3 {
-                                block[r][c] -=
-                                    jac.dq[offset + r][offset + c] + alpha * jac.dv[offset + r][offset + c];
-                            }
-                        }
-                    }
-                }
-                let residual = &self.residual;
-                self.increment
-                    .par_chunks_mut(3)
-                    .zip(self.blocks.par_iter())
-                    .enumerate()
-                    .with_min_len(256)
-                    .for_each(|(k, (dq, block))| {
-                        let g = [residual[3 * k], residual[3 * k + 1], residual[3 * k + 2]];
-                        let x = solve3(block, g);
-                        dq[0] = -x[0];
-                        dq[1] = -x[1];
-                        dq[2] = -x[2];
-                    });
+                self.blocks
+                    .assemble(world, &self.evaluation, &dofs.mass, &dofs.slot, alpha);
+                self.blocks.solve(&self.residual, &mut self.increment);
             }
             JacobianMode::Full => self.sparse_solve(world, dofs, alpha)?,
         }

@@ -98,7 +98,13 @@ impl Park {
             self.h = h;
             gather(world.states(), dofs, true, &mut self.q_hist[0]);
             gather(world.states(), dofs, false, &mut self.v_hist[0]);
-            world.evaluate(world.states(), world.time(), h, None, &mut self.solver.evaluation);
+            world.evaluate(
+                world.states(),
+                world.time(),
+                h,
+                crate::world::Jacobians::ForcesOnly,
+                &mut self.solver.evaluation,
+            );
             self.a_now.clear();
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let f = self.solver.evaluation.body_forces[b as usize];

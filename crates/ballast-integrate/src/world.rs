@@ -19,8 +19,8 @@ use crate::motion::Vibration;
 use ballast_contact::{
     BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactLaw,
     ContactMaterial, ElementChanges, ElementKey, JacobianColumns, ListInputs, NeighbourList, NeighbourStats,
-    PairLaw, Placement, VertexEdgeContact, VertexOwner, contact_force_and_jacobian_rotated,
-    contact_force_rotated, detect_candidates,
+    OwnBlocks, PairLaw, Placement, VertexEdgeContact, VertexOwner, contact_force_and_jacobian_rotated,
+    contact_force_and_own_blocks, contact_force_rotated, detect_candidates,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -163,13 +163,30 @@ pub struct DetectionReport {
     pub deep_pair: Option<(u32, u32)>,
 }
 
+/// Which derivatives an evaluation computes besides the forces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Jacobians {
+    /// Forces only.
+    ForcesOnly,
+    /// Each body's own 3x3 blocks of `dF/dq + alpha dF/dv` (the block-diagonal Jacobian of the
+    /// Park method, whose Newton matrix is `alpha^2 M - K`), in [`Evaluation::own_blocks`].
+    OwnBlocks {
+        /// `alpha` of the implicit formula (`v = alpha q + b_v`), 1/s.
+        alpha: f64,
+    },
+    /// The full 6x6 `dF/dq` and `dF/dv` of every contact, in [`Evaluation::jacobians`].
+    All,
+}
+
 /// Forces of one evaluation, reused between evaluations.
 #[derive(Debug, Clone, Default)]
 pub struct Evaluation {
     /// Per element, in element order.
     pub contact_forces: Vec<ContactForce>,
-    /// Per element, when a Jacobian was asked for.
+    /// Per element, with [`Jacobians::All`].
     pub jacobians: Vec<ContactJacobian>,
+    /// Per element, with [`Jacobians::OwnBlocks`].
+    pub own_blocks: Vec<OwnBlocks>,
     /// Generalised force `(F_x, F_y, torque)` on every body: contacts, plus gravity and applied
     /// loads on dynamic bodies.
     pub body_forces: Vec<[f64; 3]>,
@@ -601,17 +618,10 @@ impl World {
         changes
     }
 
-    /// Evaluates all contact forces (and, if `columns` is given, their Jacobians) for `states`
+    /// Evaluates all contact forces (and the derivatives `jacobians` asks for) for `states`
     /// at time `t`, with `h` the step over which the friction springs accumulate, and sums the
     /// generalised forces per body (adding gravity and applied loads to dynamic bodies).
-    pub fn evaluate(
-        &self,
-        states: &[BodyState],
-        t: f64,
-        h: f64,
-        columns: Option<JacobianColumns>,
-        out: &mut Evaluation,
-    ) {
+    pub fn evaluate(&self, states: &[BodyState], t: f64, h: f64, jacobians: Jacobians, out: &mut Evaluation) {
         let elements = self.elements.as_slice();
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact; none at all at the current states,
@@ -639,9 +649,11 @@ impl World {
         let rot = |e: &ballast_contact::ContactElement| {
             (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body))
         };
-        match columns {
-            None => {
+        let state = |b: u32| &states[b as usize];
+        match jacobians {
+            Jacobians::ForcesOnly => {
                 out.jacobians.clear();
+                out.own_blocks.clear();
                 out.contact_forces
                     .par_iter_mut()
                     .zip(elements.par_iter())
@@ -652,13 +664,35 @@ impl World {
                             &e.geometry,
                             e.spring,
                             h,
-                            &states[e.key.vertex_body as usize],
-                            &states[e.key.edge_body as usize],
+                            state(e.key.vertex_body),
+                            state(e.key.edge_body),
                             rot(e),
                         );
                     });
             }
-            Some(columns) => {
+            Jacobians::OwnBlocks { alpha } => {
+                out.jacobians.clear();
+                out.own_blocks.resize(elements.len(), OwnBlocks::default());
+                out.contact_forces
+                    .par_iter_mut()
+                    .zip(out.own_blocks.par_iter_mut())
+                    .zip(elements.par_iter())
+                    .with_min_len(256)
+                    .for_each(|((f, blocks), e)| {
+                        (*f, *blocks) = contact_force_and_own_blocks(
+                            &e.law,
+                            &e.geometry,
+                            e.spring,
+                            h,
+                            state(e.key.vertex_body),
+                            state(e.key.edge_body),
+                            rot(e),
+                            alpha,
+                        );
+                    });
+            }
+            Jacobians::All => {
+                out.own_blocks.clear();
                 out.jacobians.resize(elements.len(), ContactJacobian::default());
                 out.contact_forces
                     .par_iter_mut()
@@ -671,10 +705,10 @@ impl World {
                             &e.geometry,
                             e.spring,
                             h,
-                            &states[e.key.vertex_body as usize],
-                            &states[e.key.edge_body as usize],
+                            state(e.key.vertex_body),
+                            state(e.key.edge_body),
                             rot(e),
-                            columns,
+                            JacobianColumns::All,
                         );
                     });
             }

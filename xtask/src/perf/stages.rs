@@ -24,8 +24,8 @@ use std::time::Instant;
 
 use crate::perf::sys::CpuClock;
 
-use ballast_contact::{BodyState, JacobianColumns};
-use ballast_integrate::{Evaluation, Integrator, StepError, World};
+use ballast_contact::BodyState;
+use ballast_integrate::{BlockDiagonal, Evaluation, Integrator, Jacobians, StepError, World};
 
 /// Seconds spent in each stage, summed over the steps taken.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -90,7 +90,7 @@ impl StagedExplicit {
         }
         let t = world.time();
         let clock = CpuClock::start();
-        world.evaluate(world.states(), t, h, None, &mut self.evaluation);
+        world.evaluate(world.states(), t, h, Jacobians::ForcesOnly, &mut self.evaluation);
         let forces = clock.seconds();
 
         // Symplectic Euler, exactly as `ballast_integrate::explicit`: v += h F / m, q += h v.
@@ -192,11 +192,14 @@ pub fn probe(world: &mut World, h: f64, reps: usize) -> Probe {
         world.find_contacts(&states);
     });
     let mut evaluation = Evaluation::default();
-    let forces = time_median(reps, || world.evaluate(&states, t, h, None, &mut evaluation));
-    let forces_blocks = time_median(reps, || {
-        world.evaluate(&states, t, h, Some(JacobianColumns::OwnBlocks), &mut evaluation)
+    let forces = time_median(reps, || {
+        world.evaluate(&states, t, h, Jacobians::ForcesOnly, &mut evaluation)
     });
+    // alpha of Park's formula at a constant step.
     let alpha = 10.0 / (6.0 * h);
+    let forces_blocks = time_median(reps, || {
+        world.evaluate(&states, t, h, Jacobians::OwnBlocks { alpha }, &mut evaluation)
+    });
     let mut solver = BlockSolve::new(world);
     let block_solve = time_median(reps, || solver.block(world, &evaluation, alpha));
     let diagonal_solve = time_median(reps, || solver.diagonal(&evaluation, alpha));
@@ -210,15 +213,19 @@ pub fn probe(world: &mut World, h: f64, reps: usize) -> Probe {
     }
 }
 
-/// A replica of the Newton linear solves of `ballast_integrate::newton` (block-diagonal and
-/// mass-only), for timing: assemble `alpha^2 M - dF/dq - alpha dF/dv` body by body from the
-/// elements' own blocks and solve each 3x3 system with partial pivoting.
+/// The Newton linear solves of `ballast_integrate::newton`, for timing: the block-diagonal one
+/// is the simulator's own [`BlockDiagonal`] (assembly of `alpha^2 M - K` from the elements' own
+/// blocks and a 3x3 solve per body); the mass-only solve of Park-none is one division per DOF,
+/// replicated here.
 struct BlockSolve {
     slot: Vec<u32>,
-    mass: Vec<[f64; 3]>,
+    /// `(m, m, I)` per dynamic body, flattened.
+    mass: Vec<f64>,
     bodies: Vec<usize>,
-    blocks: Vec<[[f64; 3]; 3]>,
-    increment: Vec<[f64; 3]>,
+    /// The residual stand-in: the generalised forces of the dynamic bodies, flattened.
+    residual: Vec<f64>,
+    blocks: BlockDiagonal,
+    increment: Vec<f64>,
 }
 
 impl BlockSolve {
@@ -229,64 +236,42 @@ impl BlockSolve {
         for (k, &b) in world.dof_bodies().iter().enumerate() {
             slot[b as usize] = k as u32;
             let body = &world.bodies()[b as usize];
-            mass.push([body.mass, body.mass, body.inertia]);
+            mass.extend([body.mass, body.mass, body.inertia]);
             bodies.push(b as usize);
         }
         Self {
             slot,
-            blocks: Vec::with_capacity(mass.len()),
-            increment: vec![[0.0; 3]; mass.len()],
+            residual: vec![0.0; mass.len()],
+            increment: vec![0.0; mass.len()],
+            blocks: BlockDiagonal::default(),
             mass,
             bodies,
         }
     }
 
-    #[allow(clippy::needless_range_loop)]
-    fn block(&mut self, world: &World, evaluation: &Evaluation, alpha: f64) {
-        let a2 = alpha * alpha;
-        self.blocks.clear();
-        self.blocks.extend(self.mass.iter().map(|m| {
-            [
-                [a2 * m[0], 0.0, 0.0],
-                [0.0, a2 * m[1], 0.0],
-                [0.0, 0.0, a2 * m[2]],
-            ]
-        }));
-        for (e, jac) in world.elements().as_slice().iter().zip(&evaluation.jacobians) {
-            for (body, offset) in [(e.key.vertex_body, 0), (e.key.edge_body, 3)] {
-                let slot = self.slot[body as usize];
-                if slot == u32::MAX {
-                    continue;
-                }
-                let block = &mut self.blocks[slot as usize];
-                for r in 0..3 {
-                    for c in 0..3 {
-                        block[r][c] -=
-                            jac.dq[offset + r][offset + c] + alpha * jac.dv[offset + r][offset + c];
-                    }
-                }
-            }
-        }
+    fn gather_residual(&mut self, evaluation: &Evaluation) {
         for (k, &b) in self.bodies.iter().enumerate() {
-            let g = evaluation.body_forces[b];
-            self.increment[k] = solve3(&self.blocks[k], g);
+            self.residual[3 * k..3 * k + 3].copy_from_slice(&evaluation.body_forces[b]);
         }
+    }
+
+    fn block(&mut self, world: &World, evaluation: &Evaluation, alpha: f64) {
+        self.gather_residual(evaluation);
+        self.blocks
+            .assemble(world, evaluation, &self.mass, &self.slot, alpha);
+        self.blocks.solve(&self.residual, &mut self.increment);
         std::hint::black_box(&self.increment);
     }
 
     fn diagonal(&mut self, evaluation: &Evaluation, alpha: f64) {
+        self.gather_residual(evaluation);
         let a2 = alpha * alpha;
-        for (k, &b) in self.bodies.iter().enumerate() {
-            let g = evaluation.body_forces[b];
-            let m = self.mass[k];
-            self.increment[k] = [-g[0] / (a2 * m[0]), -g[1] / (a2 * m[1]), -g[2] / (a2 * m[2])];
+        for (i, (g, m)) in self.residual.iter().zip(&self.mass).enumerate() {
+            self.increment[i] = -g / (a2 * m);
         }
         std::hint::black_box(&self.increment);
     }
 }
-
-/// The simulator's own 3x3 block solve, timed as it is.
-use ballast_integrate::solve3;
 
 /// One way of stepping a world.
 pub enum Stepper {
@@ -490,16 +475,5 @@ mod tests {
         assert_eq!(a.states(), b.states());
         assert_eq!(a.elements().len(), b.elements().len());
         assert!(times.forces > 0.0 && times.detection > 0.0);
-    }
-
-    #[test]
-    fn block_solve_replica_inverts_each_block() {
-        let m = [[4.0, 1.0, -2.0], [0.5, 3.0, 1.0], [2.0, -1.0, 5.0]];
-        let x = [1.0, -2.0, 0.5];
-        let b = [0, 1, 2].map(|r| m[r][0] * x[0] + m[r][1] * x[1] + m[r][2] * x[2]);
-        let y = solve3(&m, b);
-        for k in 0..3 {
-            assert!((x[k] - y[k]).abs() < 1e-14);
-        }
     }
 }
