@@ -418,7 +418,7 @@ fn memory(world: &World, h_e: f64, h_p: f64, stones: usize) -> anyhow::Result<Me
             velocity: state.velocity,
             angular_velocity: state.angular_velocity,
             applied_force: body.applied_force,
-            exciter: body.exciter,
+            exciter: body.exciter.as_deref().copied(),
         })?;
     }
     let bodies = alloc::live_bytes().saturating_sub(base);

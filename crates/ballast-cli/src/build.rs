@@ -163,7 +163,7 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
                 shape = Polygon::try_new(vs).expect("stretching a rectangle keeps it valid");
             }
             let kind = match &container.vibration {
-                Some(v) => BodyKind::Driven(PrescribedMotion::vibrating(vibration_of(v))),
+                Some(v) => BodyKind::Driven(Box::new(PrescribedMotion::vibrating(vibration_of(v)))),
                 None => BodyKind::Fixed,
             };
             let id = world.add_body(def(shape, container.material, kind))?;
@@ -177,7 +177,7 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
         let kind = match &body.drive {
             Drive::Free { .. } => BodyKind::Dynamic,
             Drive::Fixed => BodyKind::Fixed,
-            Drive::Prescribed(m) => BodyKind::Driven(motion_of(m)),
+            Drive::Prescribed(m) => BodyKind::Driven(Box::new(motion_of(m))),
         };
         let mut d = def(
             body.shape.transformed(&Pose::new(body.position, 0.0)),
@@ -381,7 +381,7 @@ pub fn place_sleepers(scene: &Scene, built: &mut Built) -> Result<(), BuildError
                 d.applied_force = Vec2::new(0.0, -load);
                 d.exciter = exciter.as_ref().map(vibration_of);
             }
-            SleeperDrive::Prescribed(m) => d.kind = BodyKind::Driven(motion_of(m)),
+            SleeperDrive::Prescribed(m) => d.kind = BodyKind::Driven(Box::new(motion_of(m))),
         }
         built.world.add_body(d)?;
         built.ids.push(Some(sleeper.id as u32), Role::Sleeper);

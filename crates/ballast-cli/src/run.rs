@@ -630,6 +630,7 @@ fn advance(
         if b.is_dynamic() {
             let excitation = b
                 .exciter
+                .as_ref()
                 .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(world.time()).2);
             power += (b.applied_force + excitation).dot(s.velocity);
         }

@@ -89,10 +89,6 @@ pub struct ContactForce {
     pub spring: f64,
     /// Friction mode of this iterate.
     pub mode: FrictionMode,
-    /// World position of the contact point (the vertex), m.
-    pub point: Vec2,
-    /// World outward normal of the edge.
-    pub normal: Vec2,
 }
 
 /// Derivatives of the six generalised forces `(F_V.x, F_V.y, tau_V, F_E.x, F_E.y, tau_E)` with
@@ -238,8 +234,6 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
         sliding_velocity,
         spring: new_spring,
         mode,
-        point: k.p,
-        normal: k.n,
     }
 }
 
@@ -642,7 +636,8 @@ mod tests {
             + cross(edge.position, -f.force);
         assert!(tau_total.abs() < 1e-12, "{tau_total}");
         // Pulling apart fast: the damping term would pull, the force clips at zero.
-        vertex.velocity = 10.0 * f.normal;
+        let t = Vec2::from_angle(edge.angle).rotate(g.edge_direction_local);
+        vertex.velocity = 10.0 * Vec2::new(t.y, -t.x);
         let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
         assert_eq!(f.normal_force, 0.0);
         assert_eq!(f.tangential_force, 0.0);

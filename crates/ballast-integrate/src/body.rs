@@ -17,7 +17,7 @@ pub enum BodyKind {
     /// Never moves (walls, floors, inclines).
     Fixed,
     /// Follows a prescribed trajectory (a vibrating box, a driven sleeper).
-    Driven(PrescribedMotion),
+    Driven(Box<PrescribedMotion>),
 }
 
 /// A body of the world.
@@ -36,7 +36,7 @@ pub struct Body {
     /// Constant applied force on the centroid (besides gravity), N.
     pub applied_force: Vec2,
     /// Unbalanced-mass vibrator: adds `mass * a(t)` of this vibration.
-    pub exciter: Option<crate::motion::Vibration>,
+    pub exciter: Option<Box<crate::motion::Vibration>>,
 }
 
 impl Body {

@@ -338,7 +338,7 @@ impl World {
             inertia,
             kind,
             applied_force: def.applied_force,
-            exciter: def.exciter,
+            exciter: def.exciter.map(Box::new),
         });
         self.states.push(state);
         self.detected_once = false;
@@ -719,7 +719,10 @@ impl World {
             .with_min_len(1024)
             .map(|b| {
                 if b.is_dynamic() {
-                    let excitation = b.exciter.map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
+                    let excitation = b
+                        .exciter
+                        .as_ref()
+                        .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
                     let w = b.mass * gravity + b.applied_force + excitation;
                     [w.x, w.y, 0.0]
                 } else {

@@ -263,7 +263,7 @@ pub fn build(options: &BedOptions) -> anyhow::Result<Bed> {
     )
     .context("world")?;
     let kind = match options.vibration {
-        Some(v) => BodyKind::Driven(PrescribedMotion::vibrating(v)),
+        Some(v) => BodyKind::Driven(Box::new(PrescribedMotion::vibrating(v))),
         None => BodyKind::Fixed,
     };
     for wall in walls(width, wall_height)? {
@@ -733,7 +733,7 @@ pub fn rebox(bed: &Bed, vibration: Option<Vibration>) -> anyhow::Result<Bed> {
         DetectionSettings::default(),
     )?;
     let kind = match vibration {
-        Some(v) => BodyKind::Driven(PrescribedMotion::vibrating(v)),
+        Some(v) => BodyKind::Driven(Box::new(PrescribedMotion::vibrating(v))),
         None => BodyKind::Fixed,
     };
     for wall in walls(bed.width, bed.wall_height)? {
