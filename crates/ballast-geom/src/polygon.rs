@@ -24,8 +24,6 @@ pub struct Polygon {
     /// allocation: the near level reads all three for every tested point, so they share cache
     /// lines and one stream instead of three.
     points: Vec<Vec2>,
-    edge_lengths: Vec<f64>,
-    reflex: Vec<bool>,
     area: f64,
     centroid: Vec2,
     second_moment: f64,
@@ -110,26 +108,23 @@ impl Polygon {
     fn from_ccw_unchecked(vertices: Vec<Vec2>) -> Self {
         let n = vertices.len();
         let mut edge_directions = Vec::with_capacity(n);
-        let mut edge_lengths = Vec::with_capacity(n);
         for j in 0..n {
             let d = vertices[(j + 1) % n] - vertices[j];
-            let length = d.length();
-            edge_lengths.push(length);
-            edge_directions.push(d / length);
+            edge_directions.push(d / d.length());
         }
         let mut bisectors = Vec::with_capacity(n);
-        let mut reflex = Vec::with_capacity(n);
+        let mut convex = true;
         for j in 0..n {
             let incoming = edge_directions[(j + n - 1) % n];
             let outgoing = edge_directions[j];
             // The sum of the two inward normals bisects the interior angle, convex or reflex;
             // it only vanishes for a 360-degree spike, which simplicity excludes.
             bisectors.push((perp(incoming) + perp(outgoing)).normalize());
-            reflex.push(cross(incoming, outgoing) < 0.0);
+            // Reflex flags are not stored: `is_reflex` recomputes this from the directions.
+            convex &= cross(incoming, outgoing) >= 0.0;
         }
         let (area, centroid, second_moment) = mass_properties(&vertices);
         let bounding_radius = vertices.iter().map(|v| v.distance(centroid)).fold(0.0, f64::max);
-        let convex = !reflex.iter().any(|r| *r);
         let bounds = Aabb::from_points(&vertices);
         let mut points = vertices;
         points.reserve_exact(2 * n);
@@ -137,8 +132,6 @@ impl Polygon {
         points.extend_from_slice(&bisectors);
         Self {
             points,
-            edge_lengths,
-            reflex,
             area,
             centroid,
             second_moment,
@@ -190,7 +183,7 @@ impl Polygon {
     /// Number of vertices (and of edges).
     #[inline]
     pub fn len(&self) -> usize {
-        self.reflex.len()
+        self.points.len() / 3
     }
 
     /// Always false: a valid polygon has at least three vertices.
@@ -224,10 +217,10 @@ impl Polygon {
         &self.points[n..2 * n]
     }
 
-    /// Length of edge `j`, m.
+    /// Length of edge `j`, m (computed: polygons keep only what the step reads).
     #[inline]
     pub fn edge_length(&self, j: usize) -> f64 {
-        self.edge_lengths[j]
+        (self.vertex(j + 1) - self.vertex(j)).length()
     }
 
     /// Outward unit normal of edge `j`: `e_j` rotated by -90 degrees.
@@ -253,16 +246,14 @@ impl Polygon {
     /// Whether vertex `j` is reflex (interior angle above 180 degrees).
     #[inline]
     pub fn is_reflex(&self, j: usize) -> bool {
-        self.reflex[j]
+        let directions = self.edge_directions();
+        let n = directions.len();
+        cross(directions[(j + n - 1) % n], directions[j]) < 0.0
     }
 
     /// Indices of the reflex vertices.
     pub fn reflex_vertices(&self) -> impl Iterator<Item = usize> + '_ {
-        self.reflex
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| **r)
-            .map(|(j, _)| j)
+        (0..self.len()).filter(|&j| self.is_reflex(j))
     }
 
     /// Whether the polygon is convex (no reflex vertex).
