@@ -70,8 +70,6 @@ pub struct ContactElement {
     pub spring: f64,
     /// Committed friction mode.
     pub mode: FrictionMode,
-    /// Accepted steps this element has lived.
-    pub age: u32,
 }
 
 /// What one synchronisation did.
@@ -138,17 +136,24 @@ impl ContactElements {
         let mut changes = ElementChanges::default();
         let old = &self.previous;
         let mut cursor = 0;
-        for key in detected {
+        let mut next = 0;
+        while next < detected.len() {
+            let key = &detected[next];
             while cursor < old.len() && old[cursor].key < *key {
                 cursor += 1;
             }
             if cursor < old.len() && old[cursor].key == *key {
-                let mut e = old[cursor];
-                e.age += 1;
-                self.elements.push(e);
-                changes.kept += 1;
+                // A run of continuing elements is copied as a block, history and all.
+                let run_start = cursor;
+                while next < detected.len() && cursor < old.len() && old[cursor].key == detected[next] {
+                    next += 1;
+                    cursor += 1;
+                }
+                self.elements.extend_from_slice(&old[run_start..cursor]);
+                changes.kept += cursor - run_start;
                 continue;
             }
+            next += 1;
             let (geometry, law) = describe(key);
             let mut element = ContactElement {
                 key: *key,
@@ -156,7 +161,6 @@ impl ContactElements {
                 law,
                 spring: 0.0,
                 mode: FrictionMode::Sticking,
-                age: 0,
             };
             // A vertex that has slid onto another edge of the same body: an old element with the
             // same (vertex body, vertex, edge body) whose own key is no longer detected.
@@ -242,7 +246,6 @@ mod tests {
         let c = set.synchronize(&[a], |_| panic!("a continuing element is not described again"));
         assert_eq!((c.created, c.kept, c.destroyed), (0, 1, 1));
         assert_eq!(set.as_slice()[0].spring, 1e-4);
-        assert_eq!(set.as_slice()[0].age, 1);
     }
 
     #[test]

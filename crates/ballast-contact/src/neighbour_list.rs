@@ -121,15 +121,16 @@ impl NeighbourList {
     }
 
     /// Whether the list built for the reference placements still holds for `placements`.
-    fn holds_for(&self, placements: &[Placement], radius: impl Fn(usize) -> f64, margin: f64) -> bool {
+    fn holds_for(&self, placements: &[Placement], radius: impl Fn(usize) -> f64 + Sync, margin: f64) -> bool {
         if !self.built || self.reference.len() != placements.len() {
             return false;
         }
         let limit = REBUILD_SHARE * self.skin;
         self.reference
-            .iter()
-            .zip(placements)
+            .par_iter()
+            .zip(placements.par_iter())
             .enumerate()
+            .with_min_len(4096)
             .all(|(i, (old, now))| {
                 let moved = (now.position - old.position).length()
                     + (radius(i) + margin) * (now.rotation - old.rotation).length();
