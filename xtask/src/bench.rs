@@ -143,6 +143,8 @@ struct SizeResult {
     runs: Vec<RunSummary>,
     /// Stage breakdown of the staged explicit run (1 thread), on-CPU seconds per step.
     explicit_stages: crate::perf::stages::StageTimes,
+    /// The same on 2 threads, wall-clock seconds per step.
+    explicit_stages_two_threads: crate::perf::stages::StageTimes,
     /// Probe medians on the Park-block run (1 thread).
     park_probe: Probe,
     staged_matches: bool,
@@ -525,6 +527,13 @@ fn bench_bed(
                 park_world.clone(),
                 Stepper::Integrator(Box::new(integrator(park))),
             ),
+            Run::new(
+                STAGED,
+                2,
+                h_e,
+                explicit_world.clone(),
+                Stepper::StagedExplicit(StagedExplicit::new(&explicit_world).timed_by_wall_clock()),
+            ),
         ];
         if with_peer {
             let peer = Peer::of(bed, RAPIER_DT, bed.mean_size, None)?;
@@ -551,16 +560,22 @@ fn bench_bed(
             run.absorb(repeat);
         }
     }
-    let staged_matches = runs[0].world.states() == runs[1].world.states();
+    let staged_matches =
+        runs[0].world.states() == runs[1].world.states() && runs[0].world.states() == runs[5].world.states();
     let staged = &runs[1];
-    let per_step = 1.0 / staged.counts.steps.max(1) as f64;
-    let mut stages = staged.stages;
-    stages.forces *= per_step;
-    stages.update *= per_step;
-    stages.detection *= per_step;
-    stages.elements *= per_step;
-    stages.list *= per_step;
-    stages.list_builds *= per_step;
+    let per_step_stages = |run: &Run| {
+        let per_step = 1.0 / run.counts.steps.max(1) as f64;
+        let mut stages = run.stages;
+        stages.forces *= per_step;
+        stages.update *= per_step;
+        stages.detection *= per_step;
+        stages.elements *= per_step;
+        stages.list *= per_step;
+        stages.list_builds *= per_step;
+        stages
+    };
+    let stages = per_step_stages(staged);
+    let stages_two_threads = per_step_stages(&runs[5]);
     let heap_pairs = staged.world.detection_timings().list.pairs;
     Ok(SizeResult {
         stones: n,
@@ -573,6 +588,7 @@ fn bench_bed(
         memory,
         runs: runs.iter().map(RunSummary::of).collect(),
         explicit_stages: stages,
+        explicit_stages_two_threads: stages_two_threads,
         park_probe: runs[2].probe_median(),
         staged_matches,
     })
@@ -616,9 +632,9 @@ fn bench_vibrated(
             bed.auto_dt.explicit,
         ),
         (
-            "ballast explicit, dt = h_crit / 2".to_string(),
+            "ballast explicit, dt = 0.9 h_crit".to_string(),
             Some(Method::Explicit),
-            0.5 * bed.auto_dt.critical,
+            0.9 * bed.auto_dt.critical,
         ),
         (
             "ballast park-block, dt auto".to_string(),
@@ -822,11 +838,13 @@ fn bed_label(s: &SizeResult) -> String {
 }
 
 /// The stage split of the explicit step: (serial, parallel) on-CPU seconds per step. The
-/// neighbour list's placements and far level, the update and the elements run on one thread;
-/// the near level and the forces are rayon loops.
+/// element synchronisation runs on one thread (a merge in key order), and so do the force
+/// scatter and the far level's sort when the neighbour list is rebuilt; the placements, the
+/// near level, the contact forces and the update are rayon loops. The serial part is counted as
+/// the elements stage plus a fifth of the forces (the scatter's share on one thread).
 fn serial_parallel(st: &crate::perf::stages::StageTimes) -> (f64, f64) {
-    let serial = st.list + st.update + st.elements;
-    let parallel = (st.detection - st.list).max(0.0) + st.forces;
+    let serial = st.elements + 0.2 * st.forces;
+    let parallel = st.detection + 0.8 * st.forces + st.update;
     (serial, parallel)
 }
 
@@ -895,7 +913,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Threads.** Measured speed-up next to the bound the explicit step's own stage split allows (Amdahl: `total / (serial + parallel / 2)`, serial = neighbour list + update + elements):\n"
+        "\n**Threads.** Measured speed-ups (wall time on 1 thread / on 2 threads), and per stage of the explicit step: the staged replica's on-CPU time on 1 thread over its wall time on 2 threads (both replicas stay bitwise equal to `Integrator::step`). A stage at 1.0x runs serially; the last column is the bound the stage split allows (Amdahl, with the serial stages at 1x and the others at 2x):\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
@@ -903,12 +921,19 @@ fn scaling_tables(results: &Results, context: &str) -> String {
         .filter_map(|s| {
             let e = s.run(EXPLICIT, 1)?.seconds / s.run(EXPLICIT, 2)?.seconds;
             let p = s.run(PARK_BLOCK, 1)?.seconds / s.run(PARK_BLOCK, 2)?.seconds;
-            let (serial, parallel) = serial_parallel(&s.explicit_stages);
+            let (one, two) = (&s.explicit_stages, &s.explicit_stages_two_threads);
+            let ratio = |a: f64, b: f64| format!("{:.2}x", a / b.max(f64::MIN_POSITIVE));
+            let near = |st: &crate::perf::stages::StageTimes| (st.detection - st.list).max(0.0);
+            let (serial, parallel) = serial_parallel(one);
             Some(vec![
                 bed_label(s),
                 format!("{e:.2}x"),
                 format!("{p:.2}x"),
-                format!("{:.0} %", 100.0 * serial / (serial + parallel)),
+                ratio(one.list, two.list),
+                ratio(near(one), near(two)),
+                ratio(one.forces, two.forces),
+                ratio(one.update, two.update),
+                ratio(one.elements, two.elements),
                 format!("{:.2}x", (serial + parallel) / (serial + 0.5 * parallel)),
             ])
         })
@@ -918,7 +943,11 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             "stones",
             "explicit 2 threads",
             "park-block 2 threads",
-            "serial share of the explicit step",
+            "neighbour list",
+            "near level",
+            "forces",
+            "update",
+            "elements",
             "Amdahl bound, explicit",
         ],
         &rows,

@@ -59,6 +59,9 @@ impl std::ops::AddAssign for StageTimes {
 /// The explicit step from the world's public stages (module docs).
 #[derive(Debug, Default)]
 pub struct StagedExplicit {
+    /// Time the stages by the wall clock instead of the stepping thread's CPU time (for runs on
+    /// more than one thread, whose other threads the CPU clock does not see).
+    wall_clock: bool,
     evaluation: Evaluation,
     next: Vec<BodyState>,
     /// Per DOF body: `(id, m, I)`.
@@ -77,9 +80,24 @@ impl StagedExplicit {
             })
             .collect();
         Self {
+            wall_clock: false,
             evaluation: Evaluation::default(),
             next: Vec::new(),
             mass,
+        }
+    }
+
+    /// The same, timed by the wall clock (for runs on more than one thread).
+    pub fn timed_by_wall_clock(mut self) -> Self {
+        self.wall_clock = true;
+        self
+    }
+
+    fn seconds(&self, clock: &CpuClock) -> f64 {
+        if self.wall_clock {
+            clock.wall_seconds()
+        } else {
+            clock.seconds()
         }
     }
 
@@ -91,7 +109,7 @@ impl StagedExplicit {
         let t = world.time();
         let clock = CpuClock::start();
         world.evaluate(world.states(), t, h, Jacobians::ForcesOnly, &mut self.evaluation);
-        let forces = clock.seconds();
+        let forces = self.seconds(&clock);
 
         // Symplectic Euler, exactly as `ballast_integrate::explicit`: v += h F / m, q += h v.
         let clock = CpuClock::start();
@@ -113,12 +131,12 @@ impl StagedExplicit {
             }
         }
         world.apply_prescribed(&mut self.next, t + h);
-        let update = clock.seconds();
+        let update = self.seconds(&clock);
 
         let before = world.detection_timings();
         let clock = CpuClock::start();
         let detection_report = world.find_contacts(&self.next);
-        let detection = clock.seconds();
+        let detection = self.seconds(&clock);
         let after = world.detection_timings();
         let list_wall = (after.neighbour_list - before.neighbour_list).as_secs_f64();
         let near_wall = (after.near_level - before.near_level).as_secs_f64();
@@ -134,7 +152,7 @@ impl StagedExplicit {
         }
         let clock = CpuClock::start();
         world.accept_step(&self.next, t + h, &self.evaluation.contact_forces);
-        let elements = clock.seconds();
+        let elements = self.seconds(&clock);
         *times += StageTimes {
             forces,
             update,

@@ -105,6 +105,12 @@ impl CpuClock {
         }
     }
 
+    /// Wall-clock seconds since the start.
+    #[inline]
+    pub fn wall_seconds(&self) -> f64 {
+        self.wall.elapsed().as_secs_f64()
+    }
+
     /// Seconds on the CPU since the start.
     #[inline]
     pub fn seconds(&self) -> f64 {
