@@ -632,6 +632,11 @@ fn bench_vibrated(
             bed.auto_dt.explicit,
         ),
         (
+            "ballast explicit, dt = 0.5 h_crit".to_string(),
+            Some(Method::Explicit),
+            0.5 * bed.auto_dt.critical,
+        ),
+        (
             "ballast explicit, dt = 0.9 h_crit".to_string(),
             Some(Method::Explicit),
             0.9 * bed.auto_dt.critical,

@@ -125,62 +125,51 @@ impl ContactElements {
     /// continuing element keeps its own, which depend on the key alone (the vertex and edge in
     /// their body frames, the pair's materials and masses). Uses internal buffers: no allocation
     /// in steady state.
+    ///
+    /// Every detected key gives exactly one element, so element `i` of the new set comes from
+    /// key `i`: the keys are merged with the old set in chunks, in parallel, each chunk writing
+    /// its own slice of the result. The outcome does not depend on the thread count.
     pub fn synchronize(
         &mut self,
         detected: &[ElementKey],
-        mut describe: impl FnMut(&ElementKey) -> (ContactGeometry, ContactLaw),
+        describe: impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw) + Sync,
     ) -> ElementChanges {
         debug_assert!(detected.windows(2).all(|w| w[0] < w[1]));
         std::mem::swap(&mut self.elements, &mut self.previous);
-        self.elements.clear();
-        let mut changes = ElementChanges::default();
-        let old = &self.previous;
-        let mut cursor = 0;
-        let mut next = 0;
-        while next < detected.len() {
-            let key = &detected[next];
-            while cursor < old.len() && old[cursor].key < *key {
-                cursor += 1;
-            }
-            if cursor < old.len() && old[cursor].key == *key {
-                // A run of continuing elements is copied as a block, history and all.
-                let run_start = cursor;
-                while next < detected.len() && cursor < old.len() && old[cursor].key == detected[next] {
-                    next += 1;
-                    cursor += 1;
-                }
-                self.elements.extend_from_slice(&old[run_start..cursor]);
-                changes.kept += cursor - run_start;
-                continue;
-            }
-            next += 1;
-            let (geometry, law) = describe(key);
-            let mut element = ContactElement {
-                key: *key,
-                geometry,
-                law,
+        // Reuse the buffer of two steps ago as it is: every slot is overwritten below.
+        let n = detected.len();
+        self.elements.truncate(n);
+        if self.elements.len() < n {
+            let filler = ContactElement {
+                key: ElementKey {
+                    vertex_body: 0,
+                    vertex: 0,
+                    edge_body: 0,
+                    edge: 0,
+                },
+                geometry: ContactGeometry {
+                    vertex_local: Default::default(),
+                    edge_start_local: Default::default(),
+                    edge_direction_local: Default::default(),
+                },
+                law: ContactLaw::default(),
                 spring: 0.0,
                 mode: FrictionMode::Sticking,
             };
-            // A vertex that has slid onto another edge of the same body: an old element with the
-            // same (vertex body, vertex, edge body) whose own key is no longer detected.
-            let start = old.partition_point(|e| e.key.prefix() < key.prefix());
-            let end = old.partition_point(|e| e.key.prefix() <= key.prefix());
-            if let Some(source) = old[start..end]
-                .iter()
-                .find(|e| detected.binary_search(&e.key).is_err())
-            {
-                let projection = source
-                    .geometry
-                    .edge_direction_local
-                    .dot(element.geometry.edge_direction_local);
-                element.spring = source.spring * projection;
-                element.mode = source.mode;
-                changes.transferred += 1;
-            }
-            self.elements.push(element);
-            changes.created += 1;
+            self.elements.resize(n, filler);
         }
+        let old = &self.previous;
+        let mut changes = self
+            .elements
+            .par_chunks_mut(SYNCHRONIZE_CHUNK)
+            .zip(detected.par_chunks(SYNCHRONIZE_CHUNK))
+            .map(|(out, keys)| merge_chunk(old, detected, keys, out, &describe))
+            .reduce(ElementChanges::default, |a, b| ElementChanges {
+                kept: a.kept + b.kept,
+                created: a.created + b.created,
+                transferred: a.transferred + b.transferred,
+                destroyed: 0,
+            });
         changes.destroyed = old.len() - changes.kept;
         changes
     }
@@ -199,6 +188,72 @@ impl ContactElements {
     }
 }
 
+/// Detected keys per chunk of a parallel synchronisation.
+const SYNCHRONIZE_CHUNK: usize = 4096;
+
+/// Merges one chunk of the sorted detected keys with the old elements, writing element `i` of
+/// `out` for `keys[i]`; `detected` is the whole list (a corner transfer needs to know whether an
+/// old element's key is still detected anywhere).
+fn merge_chunk(
+    old: &[ContactElement],
+    detected: &[ElementKey],
+    keys: &[ElementKey],
+    out: &mut [ContactElement],
+    describe: &impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw),
+) -> ElementChanges {
+    let mut changes = ElementChanges::default();
+    let Some(first) = keys.first() else {
+        return changes;
+    };
+    let mut cursor = old.partition_point(|e| e.key < *first);
+    let mut next = 0;
+    while next < keys.len() {
+        let key = &keys[next];
+        while cursor < old.len() && old[cursor].key < *key {
+            cursor += 1;
+        }
+        if cursor < old.len() && old[cursor].key == *key {
+            // A run of continuing elements is copied as a block, history and all.
+            let (run_start, out_start) = (cursor, next);
+            while next < keys.len() && cursor < old.len() && old[cursor].key == keys[next] {
+                next += 1;
+                cursor += 1;
+            }
+            out[out_start..next].copy_from_slice(&old[run_start..cursor]);
+            changes.kept += cursor - run_start;
+            continue;
+        }
+        let (geometry, law) = describe(key);
+        let mut element = ContactElement {
+            key: *key,
+            geometry,
+            law,
+            spring: 0.0,
+            mode: FrictionMode::Sticking,
+        };
+        // A vertex that has slid onto another edge of the same body: an old element with the
+        // same (vertex body, vertex, edge body) whose own key is no longer detected.
+        let start = old.partition_point(|e| e.key.prefix() < key.prefix());
+        let end = old.partition_point(|e| e.key.prefix() <= key.prefix());
+        if let Some(source) = old[start..end]
+            .iter()
+            .find(|e| detected.binary_search(&e.key).is_err())
+        {
+            let projection = source
+                .geometry
+                .edge_direction_local
+                .dot(element.geometry.edge_direction_local);
+            element.spring = source.spring * projection;
+            element.mode = source.mode;
+            changes.transferred += 1;
+        }
+        out[next] = element;
+        next += 1;
+        changes.created += 1;
+    }
+    changes
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,7 +269,7 @@ mod tests {
     }
 
     /// Gives every new element the edge direction `direction`.
-    fn along(direction: Vec2) -> impl FnMut(&ElementKey) -> (ContactGeometry, ContactLaw) {
+    fn along(direction: Vec2) -> impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw) + Sync {
         move |_| {
             (
                 ContactGeometry {
