@@ -69,6 +69,9 @@ pub struct Args {
     /// (default: the simulator's).
     #[arg(long)]
     skin: Option<f64>,
+    /// With `--profile`: vibrate the box at the paper's 7 mm, 45 Hz.
+    #[arg(long)]
+    vibrate: bool,
     /// The Markdown file whose generated sections are replaced.
     #[arg(long, default_value = "docs/performance.md")]
     doc: PathBuf,
@@ -280,7 +283,7 @@ fn integrator(method: Method) -> Integrator {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let plan = Plan::of(&args);
     if let Some(method) = &args.profile {
-        return profile(method, &plan, args.seed, args.skin);
+        return profile(method, &plan, args.seed, args.skin, args.vibrate);
     }
     let started = Instant::now();
     let load_before = sys::load_average();
@@ -338,7 +341,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Steps one deposited bed with one method for the budget (for profilers), and prints the rate.
-fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>) -> anyhow::Result<()> {
+fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: bool) -> anyhow::Result<()> {
     let method = match method {
         "explicit" => Method::Explicit,
         "park-none" => Method::Park(JacobianMode::None),
@@ -347,7 +350,10 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>) -> anyhow::R
         other => anyhow::bail!("unknown method `{other}` (explicit, park-none, park-block, park-full)"),
     };
     let n = plan.sizes.first().copied().unwrap_or(16_000);
-    let bed = bed::build(&BedOptions::resting(n, seed ^ n as u64))?;
+    let bed = bed::build(&BedOptions {
+        vibration: vibrate.then(bed::paper_vibration),
+        ..BedOptions::resting(n, seed ^ n as u64)
+    })?;
     let h = if method == Method::Explicit {
         bed.auto_dt.explicit
     } else {
@@ -377,10 +383,11 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>) -> anyhow::R
         let timings = world.detection_timings();
         let list = timings.list;
         println!(
-            "  neighbour list: {} builds in {} detections; {:.2} listed pairs and {:.2} candidate vertices per stone; \
+            "  neighbour list: {} builds in {} detections ({:.0} ns per stone and build); {:.2} listed pairs and {:.2} candidate vertices per stone; \
              wall s: list {:.2}, near level {:.2}, elements {:.2}",
             list.builds,
             list.refreshes,
+            list.build_time.as_secs_f64() * 1e9 / (list.builds.max(1) * n as u64) as f64,
             list.pairs as f64 / n as f64,
             list.candidates as f64 / n as f64,
             timings.neighbour_list.as_secs_f64(),
@@ -1323,36 +1330,35 @@ fn target_table(results: &Results) -> String {
             ))
         })
         .collect();
-    let best_speedup = speedups
+    // Met only if every bed of 16 000 stones or more reaches it with both methods (on the
+    // small beds a step is too short for two threads to pay).
+    let large: Vec<&(String, f64, f64)> = speedups
         .iter()
-        .map(|s| s.1.max(s.2))
-        .reduce(f64::max)
-        .unwrap_or(0.0);
+        .filter(|s| s.0.parse::<usize>().is_ok_and(|n| n >= 16_000))
+        .collect();
+    let all_large_meet = !large.is_empty() && large.iter().all(|s| s.1.min(s.2) >= 1.7);
     rows.push(vec![
-        "speed-up on 2 threads (explicit / park-block)".into(),
+        "speed-up on 2 threads (explicit / park-block), every bed >= 16k".into(),
         ">= 1.7x".into(),
         speedups
             .iter()
             .map(|(n, e, p)| format!("{e:.2}/{p:.2} ({n})"))
             .collect::<Vec<_>>()
             .join(", "),
-        verdict(best_speedup >= 1.7),
+        verdict(all_large_meet),
     ]);
-    let worst_bytes = deposits
-        .iter()
-        .map(|s| s.memory.total(true).max(s.memory.total(false)))
-        .reduce(f64::max)
-        .unwrap_or(0.0);
-    let explicit_bytes = deposits
-        .iter()
-        .map(|s| s.memory.total(false))
-        .reduce(f64::max)
-        .unwrap_or(0.0);
-    rows.push(vec![
-        "heap per stone (world + integrator)".into(),
-        "<= 2 KiB".into(),
-        format!("{explicit_bytes:.0} B explicit, {worst_bytes:.0} B park-block (largest over the beds)"),
-        verdict(worst_bytes <= 2048.0),
-    ]);
+    for (park, name) in [(false, "explicit"), (true, "park-block")] {
+        let largest = deposits
+            .iter()
+            .map(|s| s.memory.total(park))
+            .reduce(f64::max)
+            .unwrap_or(0.0);
+        rows.push(vec![
+            format!("heap per stone (world + integrator), {name}"),
+            "<= 2 KiB".into(),
+            format!("{largest:.0} B (largest over the deposited beds)"),
+            verdict(largest <= 2048.0),
+        ]);
+    }
     table(&["target", "goal", "measured", "verdict"], &rows)
 }

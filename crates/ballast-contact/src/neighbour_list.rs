@@ -46,6 +46,8 @@ pub struct NeighbourStats {
     pub pairs: usize,
     /// Candidate vertices.
     pub candidates: usize,
+    /// Wall-clock time spent building the list (hulls, far level, candidates).
+    pub build_time: std::time::Duration,
 }
 
 /// What a rebuild needs to know about the world.
@@ -147,6 +149,7 @@ impl NeighbourList {
         C: Fn(u32, u32) -> CellParams + Sync,
     {
         self.stats.refreshes += 1;
+        let clock = std::time::Instant::now();
         let ListInputs {
             placements,
             shape,
@@ -240,6 +243,7 @@ impl NeighbourList {
         self.stats.heap_pairs = self.heap.len();
         self.stats.pairs = self.pairs.len();
         self.stats.candidates = self.candidates.len();
+        self.stats.build_time += clock.elapsed();
         true
     }
 }

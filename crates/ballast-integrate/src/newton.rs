@@ -451,10 +451,38 @@ impl NewtonSolver {
     }
 }
 
-/// Solves a 3x3 system by Gaussian elimination with partial pivoting (the blocks are not
-/// symmetric once friction couples the directions).
-#[allow(clippy::needless_range_loop)]
+/// Solves a 3x3 system (the blocks are not symmetric once friction couples the directions).
+/// A Park block `alpha^2 M - K` is strictly diagonally dominant by rows at the steps ballast
+/// uses (`alpha^2 m` is far above the contact stiffness), and then Gaussian elimination needs no
+/// pivoting to be stable (Golub & Van Loan, section 3.4.10): a branch-free elimination. Other
+/// matrices take partial pivoting.
 pub fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
+    let dominant = (0..3).all(|i| {
+        let off: f64 = (0..3).filter(|&j| j != i).map(|j| m[i][j].abs()).sum();
+        m[i][i].abs() > off
+    });
+    if !dominant {
+        return solve3_pivoted(m, b);
+    }
+    let l10 = m[1][0] / m[0][0];
+    let l20 = m[2][0] / m[0][0];
+    let u11 = m[1][1] - l10 * m[0][1];
+    let u12 = m[1][2] - l10 * m[0][2];
+    let y1 = b[1] - l10 * b[0];
+    let v21 = m[2][1] - l20 * m[0][1];
+    let v22 = m[2][2] - l20 * m[0][2];
+    let l21 = v21 / u11;
+    let u22 = v22 - l21 * u12;
+    let y2 = b[2] - l20 * b[0] - l21 * y1;
+    let x2 = y2 / u22;
+    let x1 = (y1 - u12 * x2) / u11;
+    let x0 = (b[0] - m[0][1] * x1 - m[0][2] * x2) / m[0][0];
+    [x0, x1, x2]
+}
+
+/// Gaussian elimination with partial pivoting.
+#[allow(clippy::needless_range_loop)]
+fn solve3_pivoted(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let mut a = [
         [m[0][0], m[0][1], m[0][2], b[0]],
         [m[1][0], m[1][1], m[1][2], b[1]],
@@ -494,6 +522,18 @@ fn first_non_finite(values: &[f64], dofs: &DofData) -> Option<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn solve3_pivots_when_the_block_is_not_diagonally_dominant() {
+        // A zero in the first pivot position: elimination without pivoting would divide by 0.
+        let m = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+        let x = [0.5, -1.0, 2.0];
+        let b = [0, 1, 2].map(|r| m[r][0] * x[0] + m[r][1] * x[1] + m[r][2] * x[2]);
+        let y = solve3(&m, b);
+        for k in 0..3 {
+            assert!((x[k] - y[k]).abs() < 1e-14, "{y:?}");
+        }
+    }
 
     #[test]
     fn solve3_inverts_a_non_symmetric_block() {
