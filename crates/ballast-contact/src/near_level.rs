@@ -475,34 +475,37 @@ pub fn detect_candidates(
     let mut counts = NearLevelCounts::default();
     let split = candidates.partition_point(|c| c.owner() == VertexOwner::First);
     let (of_first, of_second) = candidates.split_at(split);
-    if !of_first.is_empty() {
-        let frame = RelativeFrame::new(first_place, second_place);
-        for c in of_first {
-            test_vertex(
-                c.vertex() as usize,
-                first,
-                first_place,
-                second,
-                second_place,
-                &frame,
-                VertexOwner::First,
-                cell,
-                &mut counts,
-                out,
-            );
+    for (listed, vertex_polygon, vertex_place, edge_polygon, edge_place, owner) in [
+        (
+            of_first,
+            first,
+            first_place,
+            second,
+            second_place,
+            VertexOwner::First,
+        ),
+        (
+            of_second,
+            second,
+            second_place,
+            first,
+            first_place,
+            VertexOwner::Second,
+        ),
+    ] {
+        if listed.is_empty() {
+            continue;
         }
-    }
-    if !of_second.is_empty() {
-        let frame = RelativeFrame::new(second_place, first_place);
-        for c in of_second {
+        let frame = RelativeFrame::new(vertex_place, edge_place);
+        for c in listed {
             test_vertex(
                 c.vertex() as usize,
-                second,
-                second_place,
-                first,
-                first_place,
+                vertex_polygon,
+                vertex_place,
+                edge_polygon,
+                edge_place,
                 &frame,
-                VertexOwner::Second,
+                owner,
                 cell,
                 &mut counts,
                 out,
