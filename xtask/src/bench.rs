@@ -812,7 +812,7 @@ fn scaling_stage_chart(results: &Results, path: &std::path::Path) -> anyhow::Res
     type Stage = fn(&crate::perf::stages::StageTimes) -> f64;
     let stages: [(&str, Stage); 5] = [
         ("neighbour list", |st| st.list),
-        ("near level", |st| (st.detection - st.list).max(0.0)),
+        ("near level", |st| st.near_level()),
         ("forces", |st| st.forces),
         ("update", |st| st.update),
         ("elements", |st| st.elements),
@@ -847,17 +847,6 @@ fn bed_label(s: &SizeResult) -> String {
     } else {
         format!("{} ({})", s.stones, s.kind)
     }
-}
-
-/// The stage split of the explicit step: (serial, parallel) on-CPU seconds per step. The
-/// element synchronisation runs on one thread (a merge in key order), and so do the force
-/// scatter and the far level's sort when the neighbour list is rebuilt; the placements, the
-/// near level, the contact forces and the update are rayon loops. The serial part is counted as
-/// the elements stage plus a fifth of the forces (the scatter's share on one thread).
-fn serial_parallel(st: &crate::perf::stages::StageTimes) -> (f64, f64) {
-    let serial = st.elements + 0.2 * st.forces;
-    let parallel = st.detection + 0.8 * st.forces + st.update;
-    (serial, parallel)
 }
 
 fn scaling_tables(results: &Results, context: &str) -> String {
@@ -925,7 +914,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Threads.** Measured speed-ups (wall time on 1 thread / on 2 threads), and per stage of the explicit step: the staged replica's on-CPU time on 1 thread over its wall time on 2 threads (both replicas stay bitwise equal to `Integrator::step`). A stage at 1.0x runs serially; the last column is the bound the stage split allows (Amdahl, with the serial stages at 1x and the others at 2x):\n"
+        "\n**Threads.** Measured speed-ups (wall time on 1 thread / on 2 threads), and per stage of the explicit step: the staged replica's on-CPU time on 1 thread over its wall time on 2 threads (both replicas stay bitwise equal to `Integrator::step`). A stage at 1.0x runs serially:\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
@@ -935,18 +924,15 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             let p = s.run(PARK_BLOCK, 1)?.seconds / s.run(PARK_BLOCK, 2)?.seconds;
             let (one, two) = (&s.explicit_stages, &s.explicit_stages_two_threads);
             let ratio = |a: f64, b: f64| format!("{:.2}x", a / b.max(f64::MIN_POSITIVE));
-            let near = |st: &crate::perf::stages::StageTimes| (st.detection - st.list).max(0.0);
-            let (serial, parallel) = serial_parallel(one);
             Some(vec![
                 bed_label(s),
                 format!("{e:.2}x"),
                 format!("{p:.2}x"),
                 ratio(one.list, two.list),
-                ratio(near(one), near(two)),
+                ratio(one.near_level(), two.near_level()),
                 ratio(one.forces, two.forces),
                 ratio(one.update, two.update),
                 ratio(one.elements, two.elements),
-                format!("{:.2}x", (serial + parallel) / (serial + 0.5 * parallel)),
             ])
         })
         .collect();
@@ -960,7 +946,6 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             "forces",
             "update",
             "elements",
-            "Amdahl bound, explicit",
         ],
         &rows,
     ));
@@ -1026,7 +1011,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
                 bed_label(s),
                 format!("{:.1}", st.list_builds * 100.0),
                 per(st.list),
-                per((st.detection - st.list).max(0.0)),
+                per(st.near_level()),
                 per(st.forces),
                 per(st.update),
                 per(st.elements),

@@ -103,16 +103,7 @@ pub fn setups(quick: bool) -> anyhow::Result<Vec<Setup>> {
         start_h_omega: 0.025,
     });
     // (b) The stack of case 7 of the validation suite.
-    let stack_contact = ContactParams {
-        normal_stiffness: 1e6,
-        normal_damping: NormalDamping::Restitution(0.5),
-        friction: 0.5,
-        tangential_stiffness: 5e5,
-        tangential_damping: 0.0,
-        sensitivity_depth: 0.01,
-        margin_fraction: 0.0,
-    };
-    let stack = scenes::stack(&stack_contact, 10, 0.1, 0.05, 0.5, 0.05)?;
+    let (stack, stack_contact) = crate::validate::stack_scene()?;
     out.push(Setup {
         name: "stack of 10".into(),
         omega: (stack_contact.normal_stiffness / stack.smallest_effective_mass).sqrt(),

@@ -571,6 +571,17 @@ pub fn picture_geometry(view: &FrameView, kind: PictureKind) -> Result<PictureGe
     })
 }
 
+/// Strokes `path` in one colour.
+fn stroke_solid(pixmap: &mut Pixmap, path: &tiny_skia::Path, rgb: [u8; 3], alpha: u8, stroke: &Stroke) {
+    pixmap.stroke_path(
+        path,
+        &solid_paint(rgb, alpha),
+        stroke,
+        Transform::identity(),
+        None,
+    );
+}
+
 fn solid_paint(rgb: [u8; 3], alpha: u8) -> Paint<'static> {
     let mut paint = Paint::default();
     paint.set_color_rgba8(rgb[0], rgb[1], rgb[2], alpha);
@@ -659,13 +670,7 @@ fn draw_body(
             line_cap: LineCap::Round,
             ..Stroke::default()
         };
-        pixmap.stroke_path(
-            &path,
-            &solid_paint(fill_rgb, 255),
-            &stroke,
-            Transform::identity(),
-            None,
-        );
+        stroke_solid(pixmap, &path, fill_rgb, 255, &stroke);
         return;
     }
     pixmap.fill_path(
@@ -681,13 +686,7 @@ fn draw_body(
             line_join: LineJoin::Round,
             ..Stroke::default()
         };
-        pixmap.stroke_path(
-            &path,
-            &solid_paint(rgb, alpha),
-            &stroke,
-            Transform::identity(),
-            None,
-        );
+        stroke_solid(pixmap, &path, rgb, alpha, &stroke);
     }
 }
 
@@ -795,13 +794,7 @@ fn draw_colour_bar(
             width: outline_width,
             ..Stroke::default()
         };
-        pixmap.stroke_path(
-            &path,
-            &solid_paint(TEXT_RGB, 255),
-            &stroke,
-            Transform::identity(),
-            None,
-        );
+        stroke_solid(pixmap, &path, TEXT_RGB, 255, &stroke);
     }
     // Room for a label of about five characters per tick.
     let max_ticks = (((bar_right - bar_left) / (font * 4.5)) as usize).clamp(2, 8);
@@ -817,13 +810,7 @@ fn draw_colour_bar(
                 width: outline_width,
                 ..Stroke::default()
             };
-            pixmap.stroke_path(
-                &path,
-                &solid_paint(TEXT_RGB, 255),
-                &stroke,
-                Transform::identity(),
-                None,
-            );
+            stroke_solid(pixmap, &path, TEXT_RGB, 255, &stroke);
         }
         text.draw(
             pixmap,

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 /// Keys are ordered pair first, `(lower body, higher body, which of the two owns the vertex,
 /// vertex, edge)`, which is exactly the order in which the near level reports contacts when it
 /// walks the sorted collision heap: the detected list needs no sorting.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub struct ElementKey {
     /// Body owning the vertex.
     pub vertex_body: u32,
@@ -58,7 +58,7 @@ impl PartialOrd for ElementKey {
 }
 
 /// A live contact force element with its committed state.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct ContactElement {
     /// Its key.
     pub key: ElementKey,
@@ -139,25 +139,7 @@ impl ContactElements {
         // Reuse the buffer of two steps ago as it is: every slot is overwritten below.
         let n = detected.len();
         self.elements.truncate(n);
-        if self.elements.len() < n {
-            let filler = ContactElement {
-                key: ElementKey {
-                    vertex_body: 0,
-                    vertex: 0,
-                    edge_body: 0,
-                    edge: 0,
-                },
-                geometry: ContactGeometry {
-                    vertex_local: Default::default(),
-                    edge_start_local: Default::default(),
-                    edge_direction_local: Default::default(),
-                },
-                law: ContactLaw::default(),
-                spring: 0.0,
-                mode: FrictionMode::Sticking,
-            };
-            self.elements.resize(n, filler);
-        }
+        self.elements.resize(n, ContactElement::default());
         let old = &self.previous;
         let mut changes = self
             .elements

@@ -48,7 +48,7 @@ pub struct BodyState {
 }
 
 /// Where the contact sits on each body, in the body frames (fixed for the element's lifetime).
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct ContactGeometry {
     /// The vertex, in the vertex body's frame, m.
     pub vertex_local: Vec2,
@@ -100,16 +100,6 @@ pub struct ContactJacobian {
     pub dq: [[f64; 6]; 6],
     /// `d(generalised force) / d(velocity)`.
     pub dv: [[f64; 6]; 6],
-}
-
-/// Which columns of the Jacobian to compute.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum JacobianColumns {
-    /// Only each body's own 3x3 blocks (rows of V against columns of V, E against E): the
-    /// block-diagonal simplification of the paper.
-    OwnBlocks,
-    /// All 6x6 (the coupling blocks too), for the full sparse Jacobian.
-    All,
 }
 
 /// Unit rotations `(cos theta, sin theta)` of the vertex and edge bodies, precomputed once per
@@ -263,13 +253,11 @@ pub fn contact_force_and_own_blocks(
     rotations: Rotations,
     alpha: f64,
 ) -> (ContactForce, OwnBlocks) {
-    let k = kinematics(geometry, vertex, edge, rotations);
-    let f = force_from_kinematics(law, &k, spring, h);
     let mut blocks = OwnBlocks::default();
-    if f.normal_force <= 0.0 {
+    let (f, derivatives) = force_and_seeds(law, geometry, spring, h, vertex, edge, rotations);
+    let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, blocks);
-    }
-    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
+    };
     for col in 0..6 {
         let mut seed = position_seeds[col];
         seed.dv_rel += alpha * velocity_seeds[col];
@@ -297,7 +285,33 @@ struct Seed {
     dv_rel: Vec2,
 }
 
-/// Evaluates the force and its Jacobian columns.
+/// What the derivatives of one contact start from: its kinematics, the position seeds of the six
+/// coordinates and the velocity seeds of their rates.
+type DerivativeStart = (Kinematics, [Seed; 6], [Vec2; 6]);
+
+/// The force, and unless the contact is clipped (a separating contact exerts nothing,
+/// whatever the coordinates nearby, so its derivatives are zero) the kinematics and the seeds
+/// its derivatives start from.
+#[allow(clippy::too_many_arguments)]
+fn force_and_seeds(
+    law: &ContactLaw,
+    geometry: &ContactGeometry,
+    spring: f64,
+    h: f64,
+    vertex: &BodyState,
+    edge: &BodyState,
+    rotations: Rotations,
+) -> (ContactForce, Option<DerivativeStart>) {
+    let k = kinematics(geometry, vertex, edge, rotations);
+    let f = force_from_kinematics(law, &k, spring, h);
+    if f.normal_force <= 0.0 {
+        return (f, None);
+    }
+    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
+    (f, Some((k, position_seeds, velocity_seeds)))
+}
+
+/// Evaluates the force and its full Jacobian (all 6x6 of `dF/dq` and `dF/dv`).
 pub fn contact_force_and_jacobian(
     law: &ContactLaw,
     geometry: &ContactGeometry,
@@ -305,22 +319,11 @@ pub fn contact_force_and_jacobian(
     h: f64,
     vertex: &BodyState,
     edge: &BodyState,
-    columns: JacobianColumns,
 ) -> (ContactForce, ContactJacobian) {
-    contact_force_and_jacobian_rotated(
-        law,
-        geometry,
-        spring,
-        h,
-        vertex,
-        edge,
-        rotations_of(vertex, edge),
-        columns,
-    )
+    contact_force_and_jacobian_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge))
 }
 
 /// [`contact_force_and_jacobian`] with the bodies' rotations given.
-#[allow(clippy::too_many_arguments)]
 pub fn contact_force_and_jacobian_rotated(
     law: &ContactLaw,
     geometry: &ContactGeometry,
@@ -329,19 +332,11 @@ pub fn contact_force_and_jacobian_rotated(
     vertex: &BodyState,
     edge: &BodyState,
     rotations: Rotations,
-    columns: JacobianColumns,
 ) -> (ContactForce, ContactJacobian) {
-    let k = kinematics(geometry, vertex, edge, rotations);
-    let f = force_from_kinematics(law, &k, spring, h);
     let mut jac = ContactJacobian::default();
-    if f.normal_force <= 0.0 {
-        // A clipped (separating) contact exerts nothing, whatever the coordinates nearby.
+    let (f, derivatives) = force_and_seeds(law, geometry, spring, h, vertex, edge, rotations);
+    let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, jac);
-    }
-    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
-    let wanted = |row_body: usize, col: usize| match columns {
-        JacobianColumns::All => true,
-        JacobianColumns::OwnBlocks => col / 3 == row_body,
     };
     for col in 0..6 {
         let position = position_seeds[col];
@@ -352,10 +347,8 @@ pub fn contact_force_and_jacobian_rotated(
         };
         let d_vel = directional(law, &k, &f, h, &velocity);
         for row in 0..6 {
-            if wanted(row / 3, col) {
-                jac.dq[row][col] = d_pos[row];
-                jac.dv[row][col] = d_vel[row];
-            }
+            jac.dq[row][col] = d_pos[row];
+            jac.dv[row][col] = d_vel[row];
         }
     }
     (f, jac)
@@ -516,7 +509,7 @@ mod tests {
     fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
         let (law, g, h) = (law(friction), geometry(), 1e-4);
-        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge);
         assert_eq!(f.mode, expect);
         assert!(f.normal_force > 0.0);
         for velocity in [false, true] {
@@ -559,30 +552,27 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn own_blocks_are_the_diagonal_of_all() {
+        // At alpha = 0 the own blocks are exactly the diagonal blocks of dF/dq.
         let (vertex, edge) = states();
-        let (_, all) = contact_force_and_jacobian(
-            &law(0.5),
-            &geometry(),
+        let (law, g) = (law(0.5), geometry());
+        let (_, all) = contact_force_and_jacobian(&law, &g, 0.0, 1e-4, &vertex, &edge);
+        let (_, own) = contact_force_and_own_blocks(
+            &law,
+            &g,
             0.0,
             1e-4,
             &vertex,
             &edge,
-            JacobianColumns::All,
-        );
-        let (_, own) = contact_force_and_jacobian(
-            &law(0.5),
-            &geometry(),
+            rotations_of(&vertex, &edge),
             0.0,
-            1e-4,
-            &vertex,
-            &edge,
-            JacobianColumns::OwnBlocks,
         );
-        for row in 0..6 {
-            for col in 0..6 {
-                let expected = if row / 3 == col / 3 { all.dq[row][col] } else { 0.0 };
-                assert_eq!(own.dq[row][col], expected);
+        for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
+            for r in 0..3 {
+                for c in 0..3 {
+                    assert_eq!(block[r][c], all.dq[offset + r][offset + c]);
+                }
             }
         }
     }
@@ -593,8 +583,7 @@ mod tests {
         let (vertex, edge) = states();
         for (friction, spring) in [(0.0, 0.0), (0.8, 1e-4), (0.3, 5e-3)] {
             let (law, g, h, alpha) = (law(friction), geometry(), 1e-4, 1.7e4);
-            let (f_all, all) =
-                contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge, JacobianColumns::All);
+            let (f_all, all) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge);
             let (f, own) = contact_force_and_own_blocks(
                 &law,
                 &g,

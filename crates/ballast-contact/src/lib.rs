@@ -25,8 +25,8 @@ pub mod neighbour_list;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
 pub use force_law::{
-    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, JacobianColumns, OwnBlocks,
-    Rotations, contact_force, contact_force_and_jacobian, contact_force_and_jacobian_rotated,
+    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, OwnBlocks, Rotations,
+    contact_force, contact_force_and_jacobian, contact_force_and_jacobian_rotated,
     contact_force_and_own_blocks, contact_force_rotated, rotations_of,
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};

@@ -255,25 +255,53 @@ pub fn detect_pair_placed(
     cell: CellParams,
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
-    let mut counts = one_direction(
-        first,
-        first_place,
-        second,
-        second_place,
-        VertexOwner::First,
-        cell,
-        out,
-    );
-    counts += one_direction(
-        second,
-        second_place,
-        first,
-        first_place,
-        VertexOwner::Second,
-        cell,
-        out,
-    );
+    let mut counts = NearLevelCounts::default();
+    for direction in both_directions(first, first_place, second, second_place) {
+        test_vertices(
+            0..direction.vertex_polygon.len(),
+            &direction,
+            cell,
+            &mut counts,
+            out,
+        );
+    }
     counts
+}
+
+/// One direction of a pair: the vertices of one body against the cells of the other.
+#[derive(Clone, Copy)]
+struct Direction<'a> {
+    vertex_polygon: &'a Polygon,
+    vertex_place: &'a Placement,
+    edge_polygon: &'a Polygon,
+    edge_place: &'a Placement,
+    owner: VertexOwner,
+}
+
+/// The two directions of a pair, in the near level's order: the first body's vertices, then
+/// the second's.
+fn both_directions<'a>(
+    first: &'a Polygon,
+    first_place: &'a Placement,
+    second: &'a Polygon,
+    second_place: &'a Placement,
+) -> [Direction<'a>; 2] {
+    [
+        Direction {
+            vertex_polygon: first,
+            vertex_place: first_place,
+            edge_polygon: second,
+            edge_place: second_place,
+            owner: VertexOwner::First,
+        },
+        Direction {
+            vertex_polygon: second,
+            vertex_place: second_place,
+            edge_polygon: first,
+            edge_place: first_place,
+            owner: VertexOwner::Second,
+        },
+    ]
 }
 
 /// The rigid transform from a vertex body's frame into an edge body's frame, computed once per
@@ -301,80 +329,54 @@ impl RelativeFrame {
     }
 }
 
-/// Tests vertex `i` of `vertex_polygon` against the cells of `edge_polygon` and records the
-/// outcome: a contact in `out`, a deep vertex in `counts`.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn test_vertex(
-    i: usize,
-    vertex_polygon: &Polygon,
-    vertex_place: &Placement,
-    edge_polygon: &Polygon,
-    edge_place: &Placement,
-    frame: &RelativeFrame,
-    owner: VertexOwner,
+/// The vertices `indices` of the direction's vertex polygon against the cells of its edge
+/// polygon, through one relative frame: a contact goes to `out`, a deep vertex to `counts`.
+fn test_vertices(
+    indices: impl IntoIterator<Item = usize>,
+    direction: &Direction<'_>,
     cell: CellParams,
     counts: &mut NearLevelCounts,
     out: &mut Vec<VertexEdgeContact>,
 ) {
-    let v = vertex_polygon.vertex(i);
-    let local = frame.apply(v);
-    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
-    let bounds = edge_polygon.local_bounds();
-    if local.x < bounds.min.x - cell.margin
-        || local.x > bounds.max.x + cell.margin
-        || local.y < bounds.min.y - cell.margin
-        || local.y > bounds.max.y + cell.margin
-    {
-        return;
-    }
-    match classify_point(edge_polygon, local, cell) {
-        CellHit::Cell { edge, depth } => {
-            counts.contacts += 1;
-            out.push(VertexEdgeContact {
-                owner,
-                vertex: i as u32,
-                edge: edge as u32,
-                depth,
-                normal: edge_place.rotation.rotate(edge_polygon.edge_normal(edge)),
-                position: vertex_place.position + vertex_place.rotation.rotate(v),
-            });
-        }
-        CellHit::Deep => {
-            counts.deep_vertices += 1;
-            counts.first_deep_owner.get_or_insert(owner);
-        }
-        CellHit::Outside => {}
-    }
-}
-
-/// Vertices of `vertex_polygon` against the cells of `edge_polygon`.
-fn one_direction(
-    vertex_polygon: &Polygon,
-    vertex_place: &Placement,
-    edge_polygon: &Polygon,
-    edge_place: &Placement,
-    owner: VertexOwner,
-    cell: CellParams,
-    out: &mut Vec<VertexEdgeContact>,
-) -> NearLevelCounts {
-    let mut counts = NearLevelCounts::default();
+    let Direction {
+        vertex_polygon,
+        vertex_place,
+        edge_polygon,
+        edge_place,
+        owner,
+    } = *direction;
     let frame = RelativeFrame::new(vertex_place, edge_place);
-    for i in 0..vertex_polygon.len() {
-        test_vertex(
-            i,
-            vertex_polygon,
-            vertex_place,
-            edge_polygon,
-            edge_place,
-            &frame,
-            owner,
-            cell,
-            &mut counts,
-            out,
-        );
+    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
+    let bounds = edge_polygon.local_bounds().expanded(cell.margin);
+    for i in indices {
+        let v = vertex_polygon.vertex(i);
+        let local = frame.apply(v);
+        if local.x < bounds.min.x
+            || local.x > bounds.max.x
+            || local.y < bounds.min.y
+            || local.y > bounds.max.y
+        {
+            continue;
+        }
+        match classify_point(edge_polygon, local, cell) {
+            CellHit::Cell { edge, depth } => {
+                counts.contacts += 1;
+                out.push(VertexEdgeContact {
+                    owner,
+                    vertex: i as u32,
+                    edge: edge as u32,
+                    depth,
+                    normal: edge_place.rotation.rotate(edge_polygon.edge_normal(edge)),
+                    position: vertex_place.position + vertex_place.rotation.rotate(v),
+                });
+            }
+            CellHit::Deep => {
+                counts.deep_vertices += 1;
+                counts.first_deep_owner.get_or_insert(owner);
+            }
+            CellHit::Outside => {}
+        }
     }
-    counts
 }
 
 /// A vertex of a pair that may come into a cell of the other body before the pair's
@@ -446,14 +448,11 @@ pub fn pair_candidates(
     out: &mut Vec<CandidateVertex>,
 ) -> usize {
     let before = out.len();
-    for (vertex_polygon, vertex_place, edge_polygon, edge_place, owner) in [
-        (first, first_place, second, second_place, VertexOwner::First),
-        (second, second_place, first, first_place, VertexOwner::Second),
-    ] {
-        let frame = RelativeFrame::new(vertex_place, edge_place);
-        for (i, v) in vertex_polygon.vertices().iter().enumerate() {
-            if may_reach_a_cell(edge_polygon, frame.apply(*v), cell.margin, reach) {
-                out.push(CandidateVertex::new(owner, i as u32));
+    for d in both_directions(first, first_place, second, second_place) {
+        let frame = RelativeFrame::new(d.vertex_place, d.edge_place);
+        for (i, v) in d.vertex_polygon.vertices().iter().enumerate() {
+            if may_reach_a_cell(d.edge_polygon, frame.apply(*v), cell.margin, reach) {
+                out.push(CandidateVertex::new(d.owner, i as u32));
             }
         }
     }
@@ -475,41 +474,14 @@ pub fn detect_candidates(
     let mut counts = NearLevelCounts::default();
     let split = candidates.partition_point(|c| c.owner() == VertexOwner::First);
     let (of_first, of_second) = candidates.split_at(split);
-    for (listed, vertex_polygon, vertex_place, edge_polygon, edge_place, owner) in [
-        (
-            of_first,
-            first,
-            first_place,
-            second,
-            second_place,
-            VertexOwner::First,
-        ),
-        (
-            of_second,
-            second,
-            second_place,
-            first,
-            first_place,
-            VertexOwner::Second,
-        ),
-    ] {
-        if listed.is_empty() {
-            continue;
-        }
-        let frame = RelativeFrame::new(vertex_place, edge_place);
-        for c in listed {
-            test_vertex(
-                c.vertex() as usize,
-                vertex_polygon,
-                vertex_place,
-                edge_polygon,
-                edge_place,
-                &frame,
-                owner,
-                cell,
-                &mut counts,
-                out,
-            );
+    for (listed, direction) in
+        [of_first, of_second]
+            .into_iter()
+            .zip(both_directions(first, first_place, second, second_place))
+    {
+        if !listed.is_empty() {
+            let indices = listed.iter().map(|c| c.vertex() as usize);
+            test_vertices(indices, &direction, cell, &mut counts, out);
         }
     }
     counts

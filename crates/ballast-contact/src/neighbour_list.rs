@@ -76,6 +76,8 @@ pub struct NeighbourList {
     heap: Vec<BodyPair>,
     /// Placements at the last build.
     reference: Vec<Placement>,
+    /// Per body, `R_i + m`: how far from its centroid a point that matters can be.
+    reach: Vec<f64>,
     /// Pairs with candidates, sorted.
     pairs: Vec<BodyPair>,
     /// `candidates[offsets[k]..offsets[k + 1]]` belong to `pairs[k]`.
@@ -123,19 +125,19 @@ impl NeighbourList {
     }
 
     /// Whether the list built for the reference placements still holds for `placements`.
-    fn holds_for(&self, placements: &[Placement], radius: impl Fn(usize) -> f64 + Sync, margin: f64) -> bool {
+    fn holds_for(&self, placements: &[Placement]) -> bool {
         if !self.built || self.reference.len() != placements.len() {
             return false;
         }
         let limit = REBUILD_SHARE * self.skin;
         self.reference
             .par_iter()
+            .zip(&self.reach)
             .zip(placements.par_iter())
-            .enumerate()
             .with_min_len(4096)
-            .all(|(i, (old, now))| {
-                let moved = (now.position - old.position).length()
-                    + (radius(i) + margin) * (now.rotation - old.rotation).length();
+            .all(|((old, reach), now)| {
+                let moved =
+                    (now.position - old.position).length() + reach * (now.rotation - old.rotation).length();
                 moved <= limit
             })
     }
@@ -158,7 +160,7 @@ impl NeighbourList {
             keep_pair,
             cell,
         } = inputs;
-        if self.holds_for(placements, |i| shape(i).bounding_radius(), margin) {
+        if self.holds_for(placements) {
             return false;
         }
         // 1. Square and circle hulls grown by the margin and half the skin.
@@ -238,6 +240,9 @@ impl NeighbourList {
         }
         self.reference.clear();
         self.reference.extend_from_slice(placements);
+        self.reach.clear();
+        self.reach
+            .extend((0..placements.len()).map(|i| shape(i).bounding_radius() + margin));
         self.built = true;
         self.stats.builds += 1;
         self.stats.heap_pairs = self.heap.len();

@@ -17,8 +17,8 @@
 use crate::body::{Body, BodyKind};
 use crate::motion::Vibration;
 use ballast_contact::{
-    BodyState, CellParams, ContactElements, ContactForce, ContactGeometry, ContactJacobian, ContactLaw,
-    ContactMaterial, ElementChanges, ElementKey, JacobianColumns, ListInputs, NeighbourList, NeighbourStats,
+    BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactJacobian,
+    ContactLaw, ContactMaterial, ElementChanges, ElementKey, ListInputs, NeighbourList, NeighbourStats,
     OwnBlocks, PairLaw, Placement, VertexEdgeContact, VertexOwner, contact_force_and_jacobian_rotated,
     contact_force_and_own_blocks, contact_force_rotated, detect_candidates,
 };
@@ -192,6 +192,23 @@ pub struct Evaluation {
     pub body_forces: Vec<[f64; 3]>,
     /// Unit rotation of every body at the evaluated states (scratch).
     rotations: Vec<Vec2>,
+}
+
+/// Evaluates every element's force and one derivative record (`derivatives`, one per element)
+/// in parallel, in element order.
+fn evaluate_with<D: Send + Copy + Default>(
+    elements: &[ContactElement],
+    forces: &mut [ContactForce],
+    derivatives: &mut Vec<D>,
+    evaluate: impl Fn(&ContactElement) -> (ContactForce, D) + Sync,
+) {
+    derivatives.resize(elements.len(), D::default());
+    forces
+        .par_iter_mut()
+        .zip(derivatives.par_iter_mut())
+        .zip(elements.par_iter())
+        .with_min_len(128)
+        .for_each(|((f, d), e)| (*f, *d) = evaluate(e));
 }
 
 /// Sensitivity cell of a pair of bodies: the smaller depth of their two materials.
@@ -646,71 +663,37 @@ impl World {
                 rotations[b as usize]
             }
         };
-        let rot = |e: &ballast_contact::ContactElement| {
-            (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body))
+        let rot = |e: &ContactElement| (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body));
+        let vertex_edge = |e: &ContactElement| {
+            (
+                &states[e.key.vertex_body as usize],
+                &states[e.key.edge_body as usize],
+            )
         };
-        let state = |b: u32| &states[b as usize];
+        out.jacobians.clear();
+        out.own_blocks.clear();
         match jacobians {
             Jacobians::ForcesOnly => {
-                out.jacobians.clear();
-                out.own_blocks.clear();
                 out.contact_forces
                     .par_iter_mut()
                     .zip(elements.par_iter())
                     .with_min_len(256)
                     .for_each(|(f, e)| {
-                        *f = contact_force_rotated(
-                            &e.law,
-                            &e.geometry,
-                            e.spring,
-                            h,
-                            state(e.key.vertex_body),
-                            state(e.key.edge_body),
-                            rot(e),
-                        );
+                        let (v, w) = vertex_edge(e);
+                        *f = contact_force_rotated(&e.law, &e.geometry, e.spring, h, v, w, rot(e));
                     });
             }
             Jacobians::OwnBlocks { alpha } => {
-                out.jacobians.clear();
-                out.own_blocks.resize(elements.len(), OwnBlocks::default());
-                out.contact_forces
-                    .par_iter_mut()
-                    .zip(out.own_blocks.par_iter_mut())
-                    .zip(elements.par_iter())
-                    .with_min_len(256)
-                    .for_each(|((f, blocks), e)| {
-                        (*f, *blocks) = contact_force_and_own_blocks(
-                            &e.law,
-                            &e.geometry,
-                            e.spring,
-                            h,
-                            state(e.key.vertex_body),
-                            state(e.key.edge_body),
-                            rot(e),
-                            alpha,
-                        );
-                    });
+                evaluate_with(elements, &mut out.contact_forces, &mut out.own_blocks, |e| {
+                    let (v, w) = vertex_edge(e);
+                    contact_force_and_own_blocks(&e.law, &e.geometry, e.spring, h, v, w, rot(e), alpha)
+                });
             }
             Jacobians::All => {
-                out.own_blocks.clear();
-                out.jacobians.resize(elements.len(), ContactJacobian::default());
-                out.contact_forces
-                    .par_iter_mut()
-                    .zip(out.jacobians.par_iter_mut())
-                    .zip(elements.par_iter())
-                    .with_min_len(128)
-                    .for_each(|((f, j), e)| {
-                        (*f, *j) = contact_force_and_jacobian_rotated(
-                            &e.law,
-                            &e.geometry,
-                            e.spring,
-                            h,
-                            state(e.key.vertex_body),
-                            state(e.key.edge_body),
-                            rot(e),
-                            JacobianColumns::All,
-                        );
-                    });
+                evaluate_with(elements, &mut out.contact_forces, &mut out.jacobians, |e| {
+                    let (v, w) = vertex_edge(e);
+                    contact_force_and_jacobian_rotated(&e.law, &e.geometry, e.spring, h, v, w, rot(e))
+                });
             }
         }
         let gravity = self.gravity;

@@ -45,6 +45,13 @@ pub struct StageTimes {
     pub list_builds: f64,
 }
 
+impl StageTimes {
+    /// The near level: `find_contacts` without its neighbour list.
+    pub fn near_level(&self) -> f64 {
+        (self.detection - self.list).max(0.0)
+    }
+}
+
 impl std::ops::AddAssign for StageTimes {
     fn add_assign(&mut self, o: Self) {
         self.forces += o.forces;

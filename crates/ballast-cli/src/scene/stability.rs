@@ -85,28 +85,38 @@ struct Immovable {
 
 fn moving_bodies(scene: &Scene) -> Vec<Moving> {
     let mut out = Vec::new();
+    // A free rigid body: a contact at its farthest vertex sees the largest inverse mass,
+    // 1 / m + r^2 / I.
+    let free = |material: usize, mass: f64, inertia: f64, radius: f64, description: String| Moving {
+        material,
+        inverse_mass: 1.0 / mass + radius * radius / inertia,
+        inverse_translational_mass: 1.0 / mass,
+        many: false,
+        description,
+    };
     for body in &scene.bodies {
         if let Drive::Free { .. } = body.drive {
             let r = body.shape.bounding_radius();
-            out.push(Moving {
-                material: body.material,
-                inverse_mass: 1.0 / body.mass + r * r / body.inertia,
-                inverse_translational_mass: 1.0 / body.mass,
-                many: false,
-                description: format!("body {}", body.id),
-            });
+            out.push(free(
+                body.material,
+                body.mass,
+                body.inertia,
+                r,
+                format!("body {}", body.id),
+            ));
         }
     }
     for sleeper in &scene.sleepers {
         if let SleeperDrive::Free { .. } = sleeper.drive {
             let r = sleeper.shape.bounding_radius();
-            out.push(Moving {
-                material: sleeper.material,
-                inverse_mass: 1.0 / sleeper.mass + r * r / sleeper.inertia,
-                inverse_translational_mass: 1.0 / sleeper.mass,
-                many: false,
-                description: format!("sleeper {}", sleeper.id),
-            });
+            let description = format!("sleeper {}", sleeper.id);
+            out.push(free(
+                sleeper.material,
+                sleeper.mass,
+                sleeper.inertia,
+                r,
+                description,
+            ));
         }
     }
     if let Some(fill) = &scene.fill {
