@@ -27,13 +27,13 @@ use anyhow::Context;
 use ballast_cli::chart::{ChartSpec, LegendCorner, Series, SeriesStyle, line_chart};
 use ballast_geom::Pose;
 use ballast_integrate::{
-    BodyDef, DetectionSettings, Integrator, JacobianMode, Method, NewtonSettings, World,
+    BodyDef, DetectionSettings, Integrator, JacobianMode, Method, NewtonSettings, Stage, StepProfile, World,
 };
 
 use crate::perf::bed::{self, Bed, BedOptions};
 use crate::perf::doc::{replace_section, table};
 use crate::perf::peer::{self, Peer};
-use crate::perf::stages::{Probe, Run, StagedExplicit, Stepper, interleave};
+use crate::perf::stages::{Run, Stepper, interleave};
 use crate::perf::{alloc, sys};
 
 /// Options of `cargo xtask bench`.
@@ -139,18 +139,35 @@ struct SizeResult {
     build_seconds: f64,
     /// Contact elements at the start and at the end of the explicit run.
     contacts: (usize, usize),
-    heap_pairs: usize,
+    listed_pairs: usize,
     h_explicit: f64,
     h_park: f64,
     memory: Memory,
     runs: Vec<RunSummary>,
-    /// Stage breakdown of the staged explicit run (1 thread), on-CPU seconds per step.
-    explicit_stages: crate::perf::stages::StageTimes,
-    /// The same on 2 threads, wall-clock seconds per step.
-    explicit_stages_two_threads: crate::perf::stages::StageTimes,
-    /// Probe medians on the Park-block run (1 thread).
-    park_probe: Probe,
-    staged_matches: bool,
+    /// The library's step profile of the explicit run on 1 thread, summed over its timed steps.
+    explicit_profile: StepProfile,
+    /// The same on 2 threads.
+    explicit_profile_two_threads: StepProfile,
+    /// The step profile of the Park-block run on 1 thread.
+    park_profile: StepProfile,
+}
+
+/// Wall seconds per step of `stage` in a profile.
+fn per_step(profile: &StepProfile, stage: Stage) -> f64 {
+    profile.time(stage).as_secs_f64() / profile.steps.max(1) as f64
+}
+
+/// One Park-block Newton iteration (a force evaluation with the Jacobian blocks, the blocks'
+/// assembly, the linear solve and the iteration's update) over one plain force evaluation of
+/// the explicit run on the same bed, both from the library's step profile.
+fn iteration_ratio(s: &SizeResult) -> f64 {
+    let (p, e) = (&s.park_profile, &s.explicit_profile);
+    let seconds = |stage| p.time(stage).as_secs_f64();
+    let iteration = seconds(Stage::Forces) / p.force_evaluations.max(1) as f64
+        + (seconds(Stage::Jacobian) + seconds(Stage::LinearSolve) + seconds(Stage::Update))
+            / p.newton_iterations.max(1) as f64;
+    let evaluation = e.time(Stage::Forces).as_secs_f64() / e.force_evaluations.max(1) as f64;
+    iteration / evaluation.max(f64::MIN_POSITIVE)
 }
 
 /// Heap bytes per stone.
@@ -179,7 +196,6 @@ struct RunSummary {
     seconds: f64,
     cpu: f64,
     newton: f64,
-    evaluations: f64,
     steps: usize,
     retries: usize,
 }
@@ -193,7 +209,6 @@ impl RunSummary {
             seconds: run.seconds_per_step(),
             cpu: run.cpu_per_step(),
             newton: run.counts.newton as f64 / steps,
-            evaluations: run.counts.evaluations as f64 / steps,
             steps: run.counts.steps,
             retries: run.counts.retries,
         }
@@ -252,7 +267,6 @@ struct ClaimOutcome {
 }
 
 const EXPLICIT: &str = "explicit";
-const STAGED: &str = "explicit-staged";
 /// Rapier's step in the comparison, s.
 const RAPIER_DT: f64 = 1.0 / 900.0;
 const PARK_BLOCK: &str = "park-block";
@@ -369,6 +383,7 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: boo
             });
         }
         let mut integrator = integrator(method);
+        integrator.set_profiling(true);
         let clock = sys::CpuClock::start();
         let mut steps = 0usize;
         while clock.seconds() < plan.budget {
@@ -380,20 +395,21 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: boo
             "{method}: {n} stones, {steps} steps of {h:.2e} s, {:.0} CPU ns per body-step",
             seconds * 1e9 / (steps * n) as f64
         );
-        let timings = world.detection_timings();
-        let list = timings.list;
+        let list = world.neighbour_stats();
         println!(
-            "  neighbour list: {} builds in {} detections ({:.0} ns per stone and build); {:.2} listed pairs and {:.2} candidate vertices per stone; \
-             wall s: list {:.2}, near level {:.2}, elements {:.2}",
+            "  neighbour list: {} builds in {} detections ({:.0} ns per stone and build); {:.2} listed pairs and {:.2} candidate vertices per stone",
             list.builds,
             list.refreshes,
             list.build_time.as_secs_f64() * 1e9 / (list.builds.max(1) * n as u64) as f64,
             list.pairs as f64 / n as f64,
             list.candidates as f64 / n as f64,
-            timings.neighbour_list.as_secs_f64(),
-            timings.near_level.as_secs_f64(),
-            timings.elements.as_secs_f64(),
         );
+        let profile = integrator.profile();
+        let stages: Vec<String> = Stage::ALL
+            .iter()
+            .map(|&stage| format!("{} {:.0}", stage.name(), per_step(profile, stage) * 1e9 / n as f64))
+            .collect();
+        println!("  wall ns per body-step by stage: {}", stages.join(", "));
         Ok(())
     })
 }
@@ -469,8 +485,8 @@ fn bench_size(
     bench_bed(&bed, "deposit", build_seconds, plan, pools, with_peer)
 }
 
-/// Times one bed: explicit and Park-block at 1 and 2 threads, the staged explicit replica, and
-/// Rapier if asked, interleaved block by block.
+/// Times one bed: explicit and Park-block at 1 and 2 threads, and Rapier if asked, interleaved
+/// block by block.
 fn bench_bed(
     bed: &Bed,
     kind: &'static str,
@@ -513,13 +529,6 @@ fn bench_bed(
         let mut runs = vec![
             Run::new(EXPLICIT, 1, h_e, explicit_world.clone(), explicit()),
             Run::new(
-                STAGED,
-                1,
-                h_e,
-                explicit_world.clone(),
-                Stepper::StagedExplicit(StagedExplicit::new(&explicit_world)),
-            ),
-            Run::new(
                 PARK_BLOCK,
                 1,
                 h_p,
@@ -533,13 +542,6 @@ fn bench_bed(
                 h_p,
                 park_world.clone(),
                 Stepper::Integrator(Box::new(integrator(park))),
-            ),
-            Run::new(
-                STAGED,
-                2,
-                h_e,
-                explicit_world.clone(),
-                Stepper::StagedExplicit(StagedExplicit::new(&explicit_world).timed_by_wall_clock()),
             ),
         ];
         if with_peer {
@@ -559,45 +561,28 @@ fn bench_bed(
         calibration * 1e3
     );
     let mut runs = make_runs()?;
-    interleave(&mut runs, pools, steps, block, 2)?;
+    interleave(&mut runs, pools, steps, block)?;
     for _ in 1..rounds {
         let mut again = make_runs()?;
-        interleave(&mut again, pools, steps, block, 2)?;
+        interleave(&mut again, pools, steps, block)?;
         for (run, repeat) in runs.iter_mut().zip(again) {
             run.absorb(repeat);
         }
     }
-    let staged_matches =
-        runs[0].world.states() == runs[1].world.states() && runs[0].world.states() == runs[5].world.states();
-    let staged = &runs[1];
-    let per_step_stages = |run: &Run| {
-        let per_step = 1.0 / run.counts.steps.max(1) as f64;
-        let mut stages = run.stages;
-        stages.forces *= per_step;
-        stages.update *= per_step;
-        stages.detection *= per_step;
-        stages.elements *= per_step;
-        stages.list *= per_step;
-        stages.list_builds *= per_step;
-        stages
-    };
-    let stages = per_step_stages(staged);
-    let stages_two_threads = per_step_stages(&runs[5]);
-    let heap_pairs = staged.world.detection_timings().list.pairs;
+    let listed_pairs = runs[0].world.neighbour_stats().pairs;
     Ok(SizeResult {
         stones: n,
         kind,
         build_seconds,
         contacts: (contacts_start, runs[0].world.elements().len()),
-        heap_pairs,
+        listed_pairs,
         h_explicit: h_e,
         h_park: h_p,
         memory,
         runs: runs.iter().map(RunSummary::of).collect(),
-        explicit_stages: stages,
-        explicit_stages_two_threads: stages_two_threads,
-        park_probe: runs[2].probe_median(),
-        staged_matches,
+        explicit_profile: runs[0].profile,
+        explicit_profile_two_threads: runs[2].profile,
+        park_profile: runs[1].profile,
     })
 }
 
@@ -804,25 +789,28 @@ fn scaling_stage_chart(results: &Results, path: &std::path::Path) -> anyhow::Res
     let mut spec = ChartSpec::new(
         "Explicit step by stage (1 thread)",
         "stones",
-        "CPU ns per body-step",
+        "wall ns per body-step",
     );
     spec.log_x = true;
     spec.legend_at = LegendCorner::UpperLeft;
     let deposits: Vec<&SizeResult> = results.scaling.iter().filter(|s| s.kind == "deposit").collect();
-    type Stage = fn(&crate::perf::stages::StageTimes) -> f64;
-    let stages: [(&str, Stage); 5] = [
-        ("neighbour list", |st| st.list),
-        ("near level", |st| st.near_level()),
-        ("forces", |st| st.forces),
-        ("update", |st| st.update),
-        ("elements", |st| st.elements),
+    let stages = [
+        Stage::NeighbourList,
+        Stage::NearLevel,
+        Stage::Elements,
+        Stage::Forces,
+        Stage::Update,
+        Stage::Accept,
     ];
-    for (name, stage) in stages {
+    for stage in stages {
         spec.series.push(Series {
-            name: name.into(),
+            name: stage.name().into(),
             points: deposits
                 .iter()
-                .map(|s| (s.stones as f64, stage(&s.explicit_stages) * 1e9 / s.stones as f64))
+                .map(|s| {
+                    let ns = per_step(&s.explicit_profile, stage) * 1e9 / s.stones as f64;
+                    (s.stones as f64, ns)
+                })
                 .collect(),
             style: SeriesStyle::LineAndMarkers,
             color: None,
@@ -914,7 +902,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Threads.** Measured speed-ups (wall time on 1 thread / on 2 threads), and per stage of the explicit step: the staged replica's on-CPU time on 1 thread over its wall time on 2 threads (both replicas stay bitwise equal to `Integrator::step`). A stage at 1.0x runs serially:\n"
+        "\n**Threads.** Measured speed-ups (wall time on 1 thread / on 2 threads), and per stage of the explicit step from the library's step profile (wall time per step on 1 thread over that on 2 threads). A stage at 1.0x runs serially:\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
@@ -922,17 +910,20 @@ fn scaling_tables(results: &Results, context: &str) -> String {
         .filter_map(|s| {
             let e = s.run(EXPLICIT, 1)?.seconds / s.run(EXPLICIT, 2)?.seconds;
             let p = s.run(PARK_BLOCK, 1)?.seconds / s.run(PARK_BLOCK, 2)?.seconds;
-            let (one, two) = (&s.explicit_stages, &s.explicit_stages_two_threads);
-            let ratio = |a: f64, b: f64| format!("{:.2}x", a / b.max(f64::MIN_POSITIVE));
+            let (one, two) = (&s.explicit_profile, &s.explicit_profile_two_threads);
+            let ratio = |stage| {
+                let (a, b) = (per_step(one, stage), per_step(two, stage));
+                format!("{:.2}x", a / b.max(f64::MIN_POSITIVE))
+            };
             Some(vec![
                 bed_label(s),
                 format!("{e:.2}x"),
                 format!("{p:.2}x"),
-                ratio(one.list, two.list),
-                ratio(one.near_level(), two.near_level()),
-                ratio(one.forces, two.forces),
-                ratio(one.update, two.update),
-                ratio(one.elements, two.elements),
+                ratio(Stage::NeighbourList),
+                ratio(Stage::NearLevel),
+                ratio(Stage::Forces),
+                ratio(Stage::Update),
+                ratio(Stage::Elements),
             ])
         })
         .collect();
@@ -966,7 +957,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
                     s.contacts.0 as f64 / s.stones as f64,
                     s.contacts.1 as f64 / s.stones as f64
                 ),
-                format!("{:.2}", s.heap_pairs as f64 / s.stones as f64),
+                format!("{:.2}", s.listed_pairs as f64 / s.stones as f64),
                 format!("{:.0}", m.bodies),
                 format!("{:.0}", m.detection),
                 format!("{:.0}", m.explicit),
@@ -993,94 +984,59 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Explicit step by stage** (1 thread, CPU ns per body-step, from the staged replica of the step, which matched `Integrator::step` bitwise: {}):\n",
-        if results.scaling.iter().all(|s| s.staged_matches) {
-            "yes"
-        } else {
-            "NO"
-        }
+        "\n**Explicit step by stage** (1 thread, wall ns per body-step, from the library's step profile, `Integrator::profile`):\n"
+    );
+    let stage_columns = |profile: &StepProfile, stones: usize| -> Vec<String> {
+        let per = |x: f64| format!("{:.0}", x * 1e9 / stones as f64);
+        let mut row: Vec<String> = Stage::ALL
+            .iter()
+            .map(|&stage| per(per_step(profile, stage)))
+            .collect();
+        row.push(per(profile.total().as_secs_f64() / profile.steps.max(1) as f64));
+        row
+    };
+    let mut stage_headers = vec!["stones", "list rebuilds per 100 steps"];
+    stage_headers.extend(Stage::ALL.iter().map(|stage| stage.name()));
+    stage_headers.push("total");
+    let rows: Vec<Vec<String>> = results
+        .scaling
+        .iter()
+        .map(|s| {
+            let p = &s.explicit_profile;
+            let mut row = vec![
+                bed_label(s),
+                format!("{:.1}", 100.0 * p.list_rebuilds as f64 / p.steps.max(1) as f64),
+            ];
+            row.extend(stage_columns(p, s.stones));
+            row
+        })
+        .collect();
+    out.push_str(&table(&stage_headers, &rows));
+    let _ = writeln!(
+        out,
+        "\n**Park-block step by stage** (1 thread, wall ns per body-step, from the library's step profile; the last columns are the force evaluations and Newton iterations per step, and one Newton iteration (an evaluation with the Jacobian blocks, their assembly, the solve and the update) over one plain force evaluation of the explicit run):\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
         .iter()
         .map(|s| {
-            let st = &s.explicit_stages;
-            let per = |x: f64| format!("{:.0}", x * 1e9 / s.stones as f64);
-            let total = st.forces + st.update + st.detection + st.elements;
-            vec![
+            let p = &s.park_profile;
+            let mut row = vec![
                 bed_label(s),
-                format!("{:.1}", st.list_builds * 100.0),
-                per(st.list),
-                per(st.near_level()),
-                per(st.forces),
-                per(st.update),
-                per(st.elements),
-                per(total),
-            ]
+                format!("{:.1}", 100.0 * p.list_rebuilds as f64 / p.steps.max(1) as f64),
+            ];
+            row.extend(stage_columns(p, s.stones));
+            let steps = p.steps.max(1) as f64;
+            row.push(format!("{:.2}", p.force_evaluations as f64 / steps));
+            row.push(format!("{:.2}", p.newton_iterations as f64 / steps));
+            row.push(format!("{:.2}", iteration_ratio(s)));
+            row
         })
         .collect();
-    out.push_str(&table(
-        &[
-            "stones",
-            "list rebuilds per 100 steps",
-            "neighbour list",
-            "near level",
-            "forces",
-            "update",
-            "elements (accept_step)",
-            "total",
-        ],
-        &rows,
-    ));
-    let _ = writeln!(
-        out,
-        "\n**Park-block step by stage** (1 thread, CPU ns per body-step: primitives timed on the run's states, times the counts per step; the last column is one Newton iteration, forces with Jacobian blocks plus the block solve, over one plain force evaluation):\n"
-    );
-    let rows: Vec<Vec<String>> = results
-        .scaling
-        .iter()
-        .filter_map(|s| {
-            let r = s.run(PARK_BLOCK, 1)?;
-            let p = &s.park_probe;
-            let per = |x: f64| format!("{:.0}", x * 1e9 / s.stones as f64);
-            let forces = r.evaluations * p.forces;
-            let jacobian = r.evaluations * (p.forces_blocks - p.forces);
-            let solve = r.newton * p.block_solve;
-            let rest = r.cpu - p.detection - forces - jacobian - solve;
-            Some(vec![
-                bed_label(s),
-                per(p.detection),
-                per(forces),
-                per(jacobian),
-                per(solve),
-                per(rest),
-                per(r.cpu),
-                format!("{:.2}", r.evaluations),
-                format!("{:.2}", iteration_ratio(p)),
-            ])
-        })
-        .collect();
-    out.push_str(&table(
-        &[
-            "stones",
-            "detection",
-            "forces",
-            "Jacobian blocks (extra)",
-            "linear solve",
-            "update, elements, Newton bookkeeping",
-            "total",
-            "evaluations/step",
-            "iteration / evaluation",
-        ],
-        &rows,
-    ));
+    let mut park_headers = stage_headers.clone();
+    park_headers.extend(["evaluations/step", "Newton it./step", "iteration / evaluation"]);
+    out.push_str(&table(&park_headers, &rows));
     out
-}
-
-/// One Park-block Newton iteration (forces with own blocks + block solve) over one force
-/// evaluation.
-fn iteration_ratio(p: &Probe) -> f64 {
-    (p.forces_blocks + p.block_solve) / p.forces
 }
 
 fn peer_tables(results: &Results) -> String {
@@ -1273,7 +1229,7 @@ fn target_table(results: &Results) -> String {
     let iteration: Vec<(String, f64)> = results
         .scaling
         .iter()
-        .map(|s| (bed_label(s), iteration_ratio(&s.park_probe)))
+        .map(|s| (bed_label(s), iteration_ratio(s)))
         .collect();
     if let Some(worst) = iteration.iter().map(|r| r.1).reduce(f64::max) {
         rows.push(vec![

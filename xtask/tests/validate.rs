@@ -7,7 +7,7 @@
 //! element at the end of the step, `#[ignore]`d and run with `-- --ignored`.
 
 use ballast_contact::material::{ContactLaw, restitution_no_tension};
-use ballast_contact::{BodyState, ContactGeometry, NormalDamping, contact_force};
+use ballast_contact::{BodyState, ContactGeometry, ContactInput, NormalDamping, contact_force};
 use ballast_geom::Vec2;
 use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, StepError};
 use xtask::scenes::{self, ContactParams};
@@ -149,7 +149,7 @@ fn known_dashpot_pushes_a_vertex_that_has_not_touched() {
     };
     // 0.1 mm outside, approaching at 1 m/s: k delta + c delta' = -100 + 1000 = 900 N.
     let (geometry, vertex, edge) = approaching(1e-4, 1.0);
-    let f = contact_force(&law, &geometry, 0.0, 1e-4, &vertex, &edge);
+    let f = contact_force(&ContactInput::new(&law, &geometry, 0.0, 1e-4, &vertex, &edge));
     assert!(f.depth < 0.0, "the vertex is outside: depth {}", f.depth);
     assert_eq!(f.normal_force, 0.0, "no force before touching");
 }
@@ -175,7 +175,7 @@ fn known_spring_reset_ignores_the_tangential_dashpot() {
     // 1 mm deep (F_n = 1000 N, cap 500 N), sliding along the edge at 0.5 m/s.
     let (geometry, mut vertex, edge) = approaching(-1e-3, 0.0);
     vertex.velocity = Vec2::new(-0.5, 0.0);
-    let f = contact_force(&law, &geometry, 0.0, 1e-3, &vertex, &edge);
+    let f = contact_force(&ContactInput::new(&law, &geometry, 0.0, 1e-3, &vertex, &edge));
     assert_eq!(f.mode, ballast_contact::FrictionMode::Sliding);
     let reproduced = -law.tangential_stiffness * f.spring - law.tangential_damping * f.sliding_velocity;
     assert!(

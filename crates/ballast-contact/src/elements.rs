@@ -104,11 +104,6 @@ impl ContactElements {
         &self.elements
     }
 
-    /// Mutable access, for restoring a checkpoint.
-    pub fn as_mut_vec(&mut self) -> &mut Vec<ContactElement> {
-        &mut self.elements
-    }
-
     /// Number of live elements.
     pub fn len(&self) -> usize {
         self.elements.len()

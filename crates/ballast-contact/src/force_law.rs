@@ -102,14 +102,48 @@ pub struct ContactJacobian {
     pub dv: [[f64; 6]; 6],
 }
 
-/// Unit rotations `(cos theta, sin theta)` of the vertex and edge bodies, precomputed once per
-/// body per evaluation (a sine and cosine per contact would cost more than the force law).
-pub type Rotations = (Vec2, Vec2);
+/// Everything one evaluation of an element's force law reads: its law and geometry, its
+/// committed tangential spring `xi_n`, the step `h` over which `v_t` accumulates into it, and the
+/// states of its two bodies with their unit rotations `(cos theta, sin theta)` (computed once
+/// per body per evaluation: a sine and cosine per contact would cost more than the force law).
+#[derive(Debug, Clone, Copy)]
+pub struct ContactInput<'a> {
+    /// The force-law parameters.
+    pub law: &'a ContactLaw,
+    /// Where the contact sits on its bodies.
+    pub geometry: &'a ContactGeometry,
+    /// The committed tangential spring displacement `xi_n`, m.
+    pub spring: f64,
+    /// The step over which the sliding velocity accumulates into the spring, s.
+    pub h: f64,
+    /// State of the vertex body.
+    pub vertex: &'a BodyState,
+    /// State of the edge body.
+    pub edge: &'a BodyState,
+    /// Unit rotations of the vertex and edge bodies.
+    pub rotations: (Vec2, Vec2),
+}
 
-/// The rotations of two states.
-#[inline]
-pub fn rotations_of(vertex: &BodyState, edge: &BodyState) -> Rotations {
-    (Vec2::from_angle(vertex.angle), Vec2::from_angle(edge.angle))
+impl<'a> ContactInput<'a> {
+    /// The input with the rotations computed from the states' angles.
+    pub fn new(
+        law: &'a ContactLaw,
+        geometry: &'a ContactGeometry,
+        spring: f64,
+        h: f64,
+        vertex: &'a BodyState,
+        edge: &'a BodyState,
+    ) -> Self {
+        Self {
+            law,
+            geometry,
+            spring,
+            h,
+            vertex,
+            edge,
+            rotations: (Vec2::from_angle(vertex.angle), Vec2::from_angle(edge.angle)),
+        }
+    }
 }
 
 /// World-frame quantities shared by the force and its derivatives.
@@ -124,13 +158,14 @@ struct Kinematics {
     v_rel: Vec2,
 }
 
-fn kinematics(
-    geometry: &ContactGeometry,
-    vertex: &BodyState,
-    edge: &BodyState,
-    rotations: Rotations,
-) -> Kinematics {
-    let (rot_v, rot_e) = rotations;
+fn kinematics(input: &ContactInput<'_>) -> Kinematics {
+    let ContactInput {
+        geometry,
+        vertex,
+        edge,
+        rotations: (rot_v, rot_e),
+        ..
+    } = *input;
     let r_v = rot_v.rotate(geometry.vertex_local);
     let p = vertex.position + r_v;
     let r_a = rot_e.rotate(geometry.edge_start_local);
@@ -153,32 +188,10 @@ fn kinematics(
     }
 }
 
-/// Evaluates the contact force for the current states. `spring` is the committed tangential
-/// displacement `xi_n` and `h` the step over which `v_t` accumulates into it.
-pub fn contact_force(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-) -> ContactForce {
-    contact_force_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge))
-}
-
-/// [`contact_force`] with the bodies' rotations given.
+/// Evaluates the contact force.
 #[inline]
-pub fn contact_force_rotated(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-    rotations: Rotations,
-) -> ContactForce {
-    let k = kinematics(geometry, vertex, edge, rotations);
-    force_from_kinematics(law, &k, spring, h)
+pub fn contact_force(input: &ContactInput<'_>) -> ContactForce {
+    force_from_kinematics(input.law, &kinematics(input), input.spring, input.h)
 }
 
 fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) -> ContactForce {
@@ -242,19 +255,10 @@ pub struct OwnBlocks {
 /// linear in its seed, so a position seed and `alpha` times the velocity seed of the same
 /// coordinate are propagated together: six passes of three rows each, instead of twelve passes
 /// of six rows and a 6x6 pair stored per contact.
-#[allow(clippy::too_many_arguments)]
-pub fn contact_force_and_own_blocks(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-    rotations: Rotations,
-    alpha: f64,
-) -> (ContactForce, OwnBlocks) {
+pub fn contact_force_and_own_blocks(input: &ContactInput<'_>, alpha: f64) -> (ContactForce, OwnBlocks) {
+    let (law, h) = (input.law, input.h);
     let mut blocks = OwnBlocks::default();
-    let (f, derivatives) = force_and_seeds(law, geometry, spring, h, vertex, edge, rotations);
+    let (f, derivatives) = force_and_seeds(input);
     let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, blocks);
     };
@@ -292,49 +296,21 @@ type DerivativeStart = (Kinematics, [Seed; 6], [Vec2; 6]);
 /// The force, and unless the contact is clipped (a separating contact exerts nothing,
 /// whatever the coordinates nearby, so its derivatives are zero) the kinematics and the seeds
 /// its derivatives start from.
-#[allow(clippy::too_many_arguments)]
-fn force_and_seeds(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-    rotations: Rotations,
-) -> (ContactForce, Option<DerivativeStart>) {
-    let k = kinematics(geometry, vertex, edge, rotations);
-    let f = force_from_kinematics(law, &k, spring, h);
+fn force_and_seeds(input: &ContactInput<'_>) -> (ContactForce, Option<DerivativeStart>) {
+    let k = kinematics(input);
+    let f = force_from_kinematics(input.law, &k, input.spring, input.h);
     if f.normal_force <= 0.0 {
         return (f, None);
     }
-    let (position_seeds, velocity_seeds) = seeds(&k, vertex, edge);
+    let (position_seeds, velocity_seeds) = seeds(&k, input.vertex, input.edge);
     (f, Some((k, position_seeds, velocity_seeds)))
 }
 
 /// Evaluates the force and its full Jacobian (all 6x6 of `dF/dq` and `dF/dv`).
-pub fn contact_force_and_jacobian(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-) -> (ContactForce, ContactJacobian) {
-    contact_force_and_jacobian_rotated(law, geometry, spring, h, vertex, edge, rotations_of(vertex, edge))
-}
-
-/// [`contact_force_and_jacobian`] with the bodies' rotations given.
-pub fn contact_force_and_jacobian_rotated(
-    law: &ContactLaw,
-    geometry: &ContactGeometry,
-    spring: f64,
-    h: f64,
-    vertex: &BodyState,
-    edge: &BodyState,
-    rotations: Rotations,
-) -> (ContactForce, ContactJacobian) {
+pub fn contact_force_and_jacobian(input: &ContactInput<'_>) -> (ContactForce, ContactJacobian) {
+    let (law, h) = (input.law, input.h);
     let mut jac = ContactJacobian::default();
-    let (f, derivatives) = force_and_seeds(law, geometry, spring, h, vertex, edge, rotations);
+    let (f, derivatives) = force_and_seeds(input);
     let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, jac);
     };
@@ -509,7 +485,7 @@ mod tests {
     fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
         let (law, g, h) = (law(friction), geometry(), 1e-4);
-        let (f, jac) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge);
+        let (f, jac) = contact_force_and_jacobian(&ContactInput::new(&law, &g, spring, h, &vertex, &edge));
         assert_eq!(f.mode, expect);
         assert!(f.normal_force > 0.0);
         for velocity in [false, true] {
@@ -517,8 +493,8 @@ mod tests {
                 let eps = if velocity { 1e-6 } else { 1e-8 };
                 let (vp, ep) = perturbed(&vertex, &edge, col, eps, velocity);
                 let (vm, em) = perturbed(&vertex, &edge, col, -eps, velocity);
-                let fp = generalised(&contact_force(&law, &g, spring, h, &vp, &ep));
-                let fm = generalised(&contact_force(&law, &g, spring, h, &vm, &em));
+                let fp = generalised(&contact_force(&ContactInput::new(&law, &g, spring, h, &vp, &ep)));
+                let fm = generalised(&contact_force(&ContactInput::new(&law, &g, spring, h, &vm, &em)));
                 for row in 0..6 {
                     let fd = (fp[row] - fm[row]) / (2.0 * eps);
                     let an = if velocity {
@@ -557,17 +533,9 @@ mod tests {
         // At alpha = 0 the own blocks are exactly the diagonal blocks of dF/dq.
         let (vertex, edge) = states();
         let (law, g) = (law(0.5), geometry());
-        let (_, all) = contact_force_and_jacobian(&law, &g, 0.0, 1e-4, &vertex, &edge);
-        let (_, own) = contact_force_and_own_blocks(
-            &law,
-            &g,
-            0.0,
-            1e-4,
-            &vertex,
-            &edge,
-            rotations_of(&vertex, &edge),
-            0.0,
-        );
+        let input = ContactInput::new(&law, &g, 0.0, 1e-4, &vertex, &edge);
+        let (_, all) = contact_force_and_jacobian(&input);
+        let (_, own) = contact_force_and_own_blocks(&input, 0.0);
         for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
             for r in 0..3 {
                 for c in 0..3 {
@@ -583,17 +551,9 @@ mod tests {
         let (vertex, edge) = states();
         for (friction, spring) in [(0.0, 0.0), (0.8, 1e-4), (0.3, 5e-3)] {
             let (law, g, h, alpha) = (law(friction), geometry(), 1e-4, 1.7e4);
-            let (f_all, all) = contact_force_and_jacobian(&law, &g, spring, h, &vertex, &edge);
-            let (f, own) = contact_force_and_own_blocks(
-                &law,
-                &g,
-                spring,
-                h,
-                &vertex,
-                &edge,
-                rotations_of(&vertex, &edge),
-                alpha,
-            );
+            let input = ContactInput::new(&law, &g, spring, h, &vertex, &edge);
+            let (f_all, all) = contact_force_and_jacobian(&input);
+            let (f, own) = contact_force_and_own_blocks(&input, alpha);
             assert_eq!(f, f_all);
             for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
                 for r in 0..3 {
@@ -616,7 +576,7 @@ mod tests {
     fn force_never_pulls_and_newtons_third_law_holds() {
         let (mut vertex, edge) = states();
         let g = geometry();
-        let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
+        let f = contact_force(&ContactInput::new(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge));
         assert_relative_eq!(f.depth, 0.001, epsilon = 1e-12);
         // Total torque about the origin vanishes: both forces act at the same point.
         let tau_total = f.torque_vertex
@@ -627,7 +587,7 @@ mod tests {
         // Pulling apart fast: the damping term would pull, the force clips at zero.
         let t = Vec2::from_angle(edge.angle).rotate(g.edge_direction_local);
         vertex.velocity = 10.0 * Vec2::new(t.y, -t.x);
-        let f = contact_force(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge);
+        let f = contact_force(&ContactInput::new(&law(0.5), &g, 0.0, 1e-4, &vertex, &edge));
         assert_eq!(f.normal_force, 0.0);
         assert_eq!(f.tangential_force, 0.0);
     }
@@ -636,7 +596,7 @@ mod tests {
     fn sliding_caps_friction_and_resets_the_spring() {
         let (vertex, edge) = states();
         let law = law(0.3);
-        let f = contact_force(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge);
+        let f = contact_force(&ContactInput::new(&law, &geometry(), 5e-3, 1e-4, &vertex, &edge));
         assert_eq!(f.mode, FrictionMode::Sliding);
         assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
         let reproduced = -law.tangential_stiffness * f.spring - law.tangential_damping * f.sliding_velocity;

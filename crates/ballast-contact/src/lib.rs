@@ -9,7 +9,7 @@
 //! - [`neighbour_list`]: the far level and the candidate vertices of each pair, run with a skin
 //!   and reused until some body has moved too far (Verlet lists), without changing any result.
 //! - [`near_level`]: the sensitivity cells of each edge, tested against the other polygon's
-//!   vertices, both ways.
+//!   vertices, both ways; [`near_pass`] runs it over a whole neighbour list.
 //! - [`elements`]: contact force elements created when a vertex enters a cell, kept with their
 //!   friction history while the contact lasts, destroyed when it breaks.
 //! - [`force_law`]: the linear visco-elastic normal force and two-mode dry friction of one
@@ -21,17 +21,18 @@ pub mod far_level;
 pub mod force_law;
 pub mod material;
 pub mod near_level;
+pub mod near_pass;
 pub mod neighbour_list;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
 pub use force_law::{
-    BodyState, ContactForce, ContactGeometry, ContactJacobian, FrictionMode, OwnBlocks, Rotations,
-    contact_force, contact_force_and_jacobian, contact_force_and_jacobian_rotated,
-    contact_force_and_own_blocks, contact_force_rotated, rotations_of,
+    BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, FrictionMode, OwnBlocks,
+    contact_force, contact_force_and_jacobian, contact_force_and_own_blocks,
 };
 pub use material::{ContactLaw, ContactMaterial, NormalDamping, PairLaw};
 pub use near_level::{
     CandidateVertex, CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner,
     detect_candidates, detect_pair, detect_pair_placed, pair_candidates,
 };
+pub use near_pass::{NearPass, NearPassOutcome};
 pub use neighbour_list::{ListInputs, NeighbourList, NeighbourStats};

@@ -13,6 +13,7 @@
 
 use crate::error::StepError;
 use crate::newton::DofData;
+use crate::profile::{Stage, StepProfile};
 use crate::world::{Evaluation, Jacobians, World};
 use ballast_contact::BodyState;
 use rayon::prelude::*;
@@ -29,9 +30,18 @@ pub(crate) struct Explicit {
 impl Explicit {
     /// Proposes one step of length `h` into `self.next`, leaving the world unchanged. Contacts
     /// must be current for the world's states.
-    pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<(), StepError> {
+    pub fn propose(
+        &mut self,
+        world: &World,
+        dofs: &DofData,
+        h: f64,
+        profile: &mut StepProfile,
+    ) -> Result<(), StepError> {
         let t = world.time();
-        world.evaluate(world.states(), t, h, Jacobians::ForcesOnly, &mut self.evaluation);
+        let clock = profile.start();
+        world.evaluate_current(t, h, Jacobians::ForcesOnly, &mut self.evaluation);
+        profile.stop(Stage::Forces, clock);
+        let clock = profile.start();
         self.next.clear();
         self.next.extend_from_slice(world.states());
         // Each body's update is independent: parallel over bodies, the same arithmetic in any
@@ -61,6 +71,7 @@ impl Explicit {
                 (!finite).then_some(b as u32)
             })
             .min();
+        profile.stop(Stage::Update, clock);
         if let Some(b) = first_bad {
             return Err(StepError::NonFinite {
                 time: t + h,

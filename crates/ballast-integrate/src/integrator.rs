@@ -1,14 +1,20 @@
 //! The public stepper: one accepted step = propose with the chosen method, find the contacts at
 //! the proposed end, reject it on a fault, otherwise accept it (commit friction state, states and
-//! contact elements). Faulty steps can be retried with smaller steps.
+//! contact elements). Faulty steps can be retried with smaller steps. [`Integrator::try_step`]
+//! is the list of the stages, in the paper's order; each is timed into a [`StepProfile`].
 
 use crate::error::StepError;
 use crate::explicit::Explicit;
 use crate::newton::{DofData, JacobianMode, NewtonSettings};
 use crate::park::Park;
+use crate::profile::StepProfile;
 use crate::world::{DetectionReport, Evaluation, World};
 use ballast_contact::{BodyState, ElementChanges};
-use rayon::prelude::*;
+
+/// The retry policy a simulation should use unless it has a reason not to: a faulty step
+/// (a vertex deeper than `d`, Newton not converged) is retried as two halves, three times
+/// nested (down to an eighth of the step).
+pub const DEFAULT_MAX_HALVINGS: u32 = 3;
 
 /// The integration method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,7 +60,7 @@ pub struct Integrator {
     dofs: Option<DofData>,
     explicit: Explicit,
     park: Park,
-    end_states: Vec<BodyState>,
+    profile: StepProfile,
     /// Retry a faulty step as two halves, at most this many times nested (0 = no retry).
     pub max_halvings: u32,
 }
@@ -79,7 +85,7 @@ impl Integrator {
             dofs: None,
             explicit: Explicit::default(),
             park: Park::new(mode, newton),
-            end_states: Vec::new(),
+            profile: StepProfile::default(),
             max_halvings: 0,
         }
     }
@@ -104,6 +110,23 @@ impl Integrator {
         self.park.restart();
     }
 
+    /// The step profile: time per stage and work counts since the last reset.
+    pub fn profile(&self) -> &StepProfile {
+        &self.profile
+    }
+
+    /// Switches the timing of the stages on or off (off by default; the counts are kept
+    /// either way) and zeroes the profile.
+    pub fn set_profiling(&mut self, enabled: bool) {
+        self.profile = StepProfile::default();
+        self.profile.set_enabled(enabled);
+    }
+
+    /// Zeroes the profile's sums and counts.
+    pub fn reset_profile(&mut self) {
+        self.profile.reset();
+    }
+
     /// Symbolic factorisations built and reused (full Jacobian mode).
     pub fn symbolic_counts(&self) -> (usize, usize) {
         self.park.solver.symbolic_counts()
@@ -124,6 +147,11 @@ impl Integrator {
     pub fn step(&mut self, world: &mut World, h: f64) -> Result<StepReport, StepError> {
         let mut report = StepReport::default();
         self.step_recursive(world, h, self.max_halvings, &mut report)?;
+        self.profile.steps += 1;
+        self.profile.substeps += report.substeps;
+        self.profile.retries += report.retries;
+        self.profile.newton_iterations += report.newton_iterations;
+        self.profile.force_evaluations += report.force_evaluations;
         Ok(report)
     }
 
@@ -148,69 +176,80 @@ impl Integrator {
         }
     }
 
-    /// One attempt: the world changes only if the step is accepted.
+    /// One attempt, as the stages of the paper's loop: the world changes only if the step is
+    /// accepted.
     fn try_step(&mut self, world: &mut World, h: f64, report: &mut StepReport) -> Result<(), StepError> {
-        let stale = self
+        let profile = &mut self.profile;
+        // Bodies are only ever appended, so the history of the existing dynamic bodies stays
+        // valid; Park restarts by itself when the number of DOFs changes.
+        if self
             .dofs
             .as_ref()
-            .is_none_or(|d| d.slot.len() != world.bodies().len());
-        if stale {
-            // Bodies are only ever appended, so the history of the existing dynamic bodies
-            // stays valid; Park restarts by itself when the number of DOFs changes.
+            .is_none_or(|d| d.slot.len() != world.bodies().len())
+        {
             self.dofs = Some(DofData::of(world));
         }
-        // A state made non-finite from outside (or by a bug) must not be integrated: Park's
-        // history would hide it.
-        if let Some(b) = world.states().par_iter().with_min_len(4096).position_first(|s| {
-            !(s.position.is_finite()
-                && s.velocity.is_finite()
-                && s.angle.is_finite()
-                && s.angular_velocity.is_finite())
-        }) {
-            return Err(StepError::NonFinite {
-                time: world.time(),
-                body: Some(b as u32),
-            });
-        }
-        if !world.contacts_are_current() {
-            world.detect_contacts();
-        }
         let dofs = self.dofs.as_ref().expect("set above");
+        // Stages 1-4 for states set from outside (checked for non-finite values: Park's history
+        // would hide them).
+        world.refresh_contacts(profile)?;
         let t_new = world.time() + h;
-        let (states, forces) = match self.method {
+
+        // Stage 5: integrate — forces of the elements, the method's update (and for Park the
+        // Newton iterations with their Jacobian blocks and linear solves).
+        let (end_states, forces) = match self.method {
             Method::Explicit => {
-                self.explicit.propose(world, dofs, h)?;
+                self.explicit.propose(world, dofs, h, profile)?;
                 report.force_evaluations += 1;
-                (&self.explicit.next, &self.explicit.evaluation.contact_forces)
+                (
+                    std::mem::take(&mut self.explicit.next),
+                    &self.explicit.evaluation.contact_forces,
+                )
             }
             Method::Park(_) => {
-                let iterations = self.park.propose(world, dofs, h)?;
+                let iterations = self.park.propose(world, dofs, h, profile)?;
                 report.newton_iterations += iterations;
                 report.force_evaluations += iterations + 1;
                 (
-                    &self.park.solver.trial,
+                    std::mem::take(&mut self.park.solver.trial),
                     &self.park.solver.evaluation.contact_forces,
                 )
             }
         };
-        self.end_states.clear();
-        self.end_states.extend_from_slice(states);
-        let detection = world.find_contacts(&self.end_states);
-        if detection.deep_vertices > 0 {
-            let (vertex_body, edge_body) = detection.deep_pair.unwrap_or((u32::MAX, u32::MAX));
+
+        // Stages 1-3 at the proposed end: neighbour list (hulls, bound lists, far level,
+        // candidates), near level.
+        let detection = world.find_contacts(end_states, profile);
+        if detection.is_faulty() {
+            let found = detection.report;
+            let (vertex_body, edge_body) = found.deep_pair.unwrap_or((u32::MAX, u32::MAX));
+            self.give_back(detection.into_states());
             return Err(StepError::DeepPenetration {
                 time: t_new,
-                count: detection.deep_vertices,
+                count: found.deep_vertices,
                 vertex_body,
                 edge_body,
             });
         }
-        report.changes = world.accept_step(&self.end_states, t_new, forces);
+        report.detection = detection.report;
+
+        // Accept, and stage 4: commit friction and states, create and destroy elements.
+        let (changes, previous_states) = world.accept_step(detection, t_new, forces, profile);
         if let Method::Park(_) = self.method {
-            self.park.accept(dofs);
+            self.park.accept(dofs, world.states());
         }
-        report.detection = detection;
+        report.changes = changes;
+        report.detection.changes = changes;
+        self.give_back(previous_states);
         report.substeps += 1;
         Ok(())
+    }
+
+    /// Returns a states buffer to the method that proposes into it.
+    fn give_back(&mut self, states: Vec<BodyState>) {
+        match self.method {
+            Method::Explicit => self.explicit.next = states,
+            Method::Park(_) => self.park.solver.trial = states,
+        }
     }
 }

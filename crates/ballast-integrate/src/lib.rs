@@ -5,9 +5,10 @@
 //! [`Integrator`] advances it with Park's stiffly stable method (Newton with no, block-diagonal
 //! or full sparse Jacobian) or with the explicit reference (symplectic Euler).
 //!
-//! Where each stage lives: bound lists, far level, near level and element creation/destruction
-//! in [`World::find_contacts`] / [`World::synchronize_elements`]; forces in [`World::evaluate`]
-//! (calling [`ballast_contact::contact_force`]); the step in [`Integrator::step`].
+//! Where each stage lives: the step is [`Integrator::step`], whose attempt lists the stages in
+//! the paper's order; bound lists, far level and near level in [`World::find_contacts`];
+//! element creation/destruction in [`World::accept_step`]; forces in [`World::evaluate`]
+//! (calling [`ballast_contact::contact_force`]). [`StepProfile`] times each of them.
 
 pub mod body;
 pub mod error;
@@ -16,6 +17,7 @@ pub mod integrator;
 pub mod motion;
 mod newton;
 pub mod park;
+pub mod profile;
 pub mod world;
 
 pub use body::{Body, BodyKind};
@@ -24,7 +26,8 @@ pub use integrator::{Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
 pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
+pub use profile::{Stage, StepProfile};
 pub use world::{
-    BodyDef, DEFAULT_SKIN_FRACTION, DetectionReport, DetectionSettings, DetectionTimings, Evaluation,
-    Jacobians, Material, World, WorldError,
+    BodyDef, DEFAULT_SKIN_FRACTION, Detection, DetectionReport, DetectionSettings, Evaluation, Jacobians,
+    Material, World, WorldError,
 };

@@ -15,6 +15,7 @@
 //! body's radius) are below their tolerances.
 
 use crate::error::StepError;
+use crate::profile::{Stage, StepProfile};
 use crate::world::{Evaluation, Jacobians, World};
 use ballast_contact::BodyState;
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
@@ -250,6 +251,7 @@ impl NewtonSolver {
         t_new: f64,
         form: &ImplicitForm<'_>,
         predictor: &[f64],
+        profile: &mut StepProfile,
     ) -> Result<NewtonOutcome, StepError> {
         let n = dofs.len();
         self.trial.clear();
@@ -268,6 +270,7 @@ impl NewtonSolver {
         let mut last_increment = f64::INFINITY;
         let mut residual_norm = f64::INFINITY;
         for iteration in 0..=self.settings.max_iterations {
+            let clock = profile.start();
             // States of the iterate: v = alpha q + b_v.
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let s = &mut self.trial[b as usize];
@@ -279,7 +282,11 @@ impl NewtonSolver {
                 s.velocity.y = alpha * self.q[i + 1] + form.b_v[i + 1];
                 s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
             }
+            profile.stop(Stage::Update, clock);
+            let clock = profile.start();
             world.evaluate(&self.trial, t_new, h, jacobians, &mut self.evaluation);
+            profile.stop(Stage::Forces, clock);
+            let clock = profile.start();
             // G = M a - F, a = alpha v + b_a.
             residual_norm = 0.0;
             for (k, &b) in dofs.bodies.iter().enumerate() {
@@ -303,6 +310,7 @@ impl NewtonSolver {
                     body: first_non_finite(&self.residual, dofs),
                 });
             }
+            profile.stop(Stage::Update, clock);
             let converged_increment = last_increment <= self.settings.increment_tolerance;
             if residual_norm <= self.settings.residual_tolerance && converged_increment {
                 return Ok(NewtonOutcome {
@@ -312,12 +320,14 @@ impl NewtonSolver {
             if iteration == self.settings.max_iterations {
                 break;
             }
-            self.linear_solve(world, dofs, alpha)?;
+            self.linear_solve(world, dofs, alpha, profile)?;
+            let clock = profile.start();
             last_increment = 0.0;
             for i in 0..n {
                 self.q[i] += self.increment[i];
                 last_increment = f64::max(last_increment, self.increment[i].abs() * dofs.length_scale[i]);
             }
+            profile.stop(Stage::Update, clock);
             if self.increment.iter().any(|d| !d.is_finite()) {
                 return Err(StepError::NonFinite {
                     time: t_new,
@@ -343,25 +353,48 @@ impl NewtonSolver {
     /// `increment = -J^{-1} G` for the chosen Jacobian mode.
     // Row and column indices mirror the block notation of the derivation.
     #[allow(clippy::needless_range_loop)]
-    fn linear_solve(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
+    fn linear_solve(
+        &mut self,
+        world: &World,
+        dofs: &DofData,
+        alpha: f64,
+        profile: &mut StepProfile,
+    ) -> Result<(), StepError> {
         let a2 = alpha * alpha;
         match self.mode {
             JacobianMode::None => {
+                let clock = profile.start();
                 for i in 0..dofs.len() {
                     self.increment[i] = -self.residual[i] / (a2 * dofs.mass[i]);
                 }
+                profile.stop(Stage::LinearSolve, clock);
             }
             JacobianMode::Block => {
+                let clock = profile.start();
                 self.blocks
                     .assemble(world, &self.evaluation, &dofs.mass, &dofs.slot, alpha);
+                profile.stop(Stage::Jacobian, clock);
+                profile.jacobian_updates += 1;
+                let clock = profile.start();
                 self.blocks.solve(&self.residual, &mut self.increment);
+                profile.stop(Stage::LinearSolve, clock);
             }
-            JacobianMode::Full => self.sparse_solve(world, dofs, alpha)?,
+            JacobianMode::Full => {
+                profile.jacobian_updates += 1;
+                self.sparse_solve(world, dofs, alpha, profile)?
+            }
         }
         Ok(())
     }
 
-    fn sparse_solve(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
+    fn sparse_solve(
+        &mut self,
+        world: &World,
+        dofs: &DofData,
+        alpha: f64,
+        profile: &mut StepProfile,
+    ) -> Result<(), StepError> {
+        let clock = profile.start();
         let n = dofs.len();
         let a2 = alpha * alpha;
         let elements = world.elements().as_slice();
@@ -440,6 +473,8 @@ impl NewtonSolver {
         let (sym, argsort, sym_lu) = cache.pattern.as_ref().expect("pattern built above");
         let matrix = SparseColMat::new_from_argsort(sym.clone(), argsort, &cache.values)
             .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
+        profile.stop(Stage::Jacobian, clock);
+        let clock = profile.start();
         let lu = Lu::try_new_with_symbolic(sym_lu.clone(), matrix.as_ref())
             .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
         let rhs = faer::Col::<f64>::from_fn(n, |i| -self.residual[i]);
@@ -447,6 +482,7 @@ impl NewtonSolver {
         for i in 0..n {
             self.increment[i] = x[i];
         }
+        profile.stop(Stage::LinearSolve, clock);
         Ok(())
     }
 }

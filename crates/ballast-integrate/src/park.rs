@@ -13,7 +13,9 @@
 
 use crate::error::StepError;
 use crate::newton::{DofData, ImplicitForm, JacobianMode, NewtonSettings, NewtonSolver, gather};
+use crate::profile::{Stage, StepProfile};
 use crate::world::World;
+use ballast_contact::BodyState;
 
 /// History and solver of Park's method.
 #[derive(Debug)]
@@ -88,7 +90,13 @@ impl Park {
     /// Proposes one step of length `h` (into `self.solver.trial` and `self.solver.evaluation`),
     /// leaving the world and the history unchanged; returns the Newton iterations. Contacts must
     /// be current. [`Park::accept`] then records it.
-    pub fn propose(&mut self, world: &World, dofs: &DofData, h: f64) -> Result<usize, StepError> {
+    pub fn propose(
+        &mut self,
+        world: &World,
+        dofs: &DofData,
+        h: f64,
+        profile: &mut StepProfile,
+    ) -> Result<usize, StepError> {
         let n = dofs.len();
         if h != self.h || self.q_hist[0].len() != n {
             self.steps_in_history = 0;
@@ -98,13 +106,14 @@ impl Park {
             self.h = h;
             gather(world.states(), dofs, true, &mut self.q_hist[0]);
             gather(world.states(), dofs, false, &mut self.v_hist[0]);
-            world.evaluate(
-                world.states(),
+            let clock = profile.start();
+            world.evaluate_current(
                 world.time(),
                 h,
                 crate::world::Jacobians::ForcesOnly,
                 &mut self.solver.evaluation,
             );
+            profile.stop(Stage::Forces, clock);
             self.a_now.clear();
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let f = self.solver.evaluation.body_forces[b as usize];
@@ -139,18 +148,21 @@ impl Park {
             b_v: &self.b_v,
             b_a: &self.b_a,
         };
-        let outcome = self.solver.solve(world, dofs, h, t_new, &form, &self.predictor)?;
+        let outcome = self
+            .solver
+            .solve(world, dofs, h, t_new, &form, &self.predictor, profile)?;
         self.alpha = alpha;
         Ok(outcome.iterations)
     }
 
-    /// Records the proposed step in the history (the caller accepts it into the world).
-    pub fn accept(&mut self, dofs: &DofData) {
+    /// Records the proposed step, whose end states are `end`, in the history (the caller
+    /// accepts it into the world).
+    pub fn accept(&mut self, dofs: &DofData, end: &[BodyState]) {
         let (n, alpha) = (dofs.len(), self.alpha);
         self.q_hist.rotate_right(1);
         self.v_hist.rotate_right(1);
-        gather(&self.solver.trial, dofs, true, &mut self.q_hist[0]);
-        gather(&self.solver.trial, dofs, false, &mut self.v_hist[0]);
+        gather(end, dofs, true, &mut self.q_hist[0]);
+        gather(end, dofs, false, &mut self.v_hist[0]);
         for i in 0..n {
             self.a_now[i] = alpha * self.v_hist[0][i] + self.b_a[i];
         }

@@ -1,47 +1,35 @@
 //! The world: bodies, their states, materials, and the stages of the paper's loop that come
 //! before integration.
 //!
-//! Each step of Agapov, Pogorelov & Bidulya runs, in this order (all in
-//! [`World::find_contacts`], then [`World::synchronize_elements`]):
+//! Each step of Agapov, Pogorelov & Bidulya runs, in this order (the list is
+//! `crate::Integrator::try_step`):
 //! 1. square hulls and the sorted bound lists, 2. the far level's collision heap (optionally
 //!    shortened by circle hulls) and the candidate vertices of each pair: both in
 //!    [`ballast_contact::NeighbourList::refresh`], which runs them with a skin and only when
 //!    some body has moved far enough to need it (the results are those of running them every
-//!    step);
-//! 3. the near level tests the candidates with sensitivity cells;
+//!    step), called by [`World::find_contacts`];
+//! 3. the near level tests the candidates with sensitivity cells
+//!    ([`ballast_contact::NearPass`], also from [`World::find_contacts`], which returns the
+//!    [`Detection`] of the proposed step's end);
 //! 4. contact force elements are created for new vertex-in-cell events, kept for continuing ones
-//!    and destroyed for broken ones ([`ballast_contact::ContactElements::synchronize`]);
+//!    and destroyed for broken ones ([`ballast_contact::ContactElements::synchronize`], when
+//!    [`World::accept_step`] consumes the detection);
 //! 5. the integrator (`crate::explicit`, `crate::park`) advances the states, evaluating forces
 //!    through [`World::evaluate`], which calls the force law of every element.
 
 use crate::body::{Body, BodyKind};
+use crate::error::StepError;
 use crate::motion::Vibration;
+use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
-    BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactJacobian,
-    ContactLaw, ContactMaterial, ElementChanges, ElementKey, ListInputs, NeighbourList, NeighbourStats,
-    OwnBlocks, PairLaw, Placement, VertexEdgeContact, VertexOwner, contact_force_and_jacobian_rotated,
-    contact_force_and_own_blocks, contact_force_rotated, detect_candidates,
+    BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
+    ContactJacobian, ContactLaw, ContactMaterial, ElementChanges, ElementKey, ListInputs, NearPass,
+    NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement, contact_force, contact_force_and_jacobian,
+    contact_force_and_own_blocks,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
-use std::time::{Duration, Instant};
 use thiserror::Error;
-
-/// Pairs of the neighbour list per parallel chunk of the near level.
-const NEAR_CHUNK: usize = 256;
-
-/// Scratch of one chunk of the near level, reused from step to step.
-#[derive(Debug, Clone, Default)]
-struct NearChunk {
-    /// Keys of the contacts found, in key order.
-    keys: Vec<ElementKey>,
-    /// The contacts of the pair being tested.
-    raw: Vec<VertexEdgeContact>,
-    /// Vertices deeper than the depth of sensitivity.
-    deep: usize,
-    /// One pair `(vertex body, edge body)` with a deep vertex.
-    deep_pair: Option<(u32, u32)>,
-}
 
 /// A material of the world: bulk properties and its contact parameters.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
@@ -134,33 +122,49 @@ impl Default for DetectionSettings {
     }
 }
 
-/// Where contact detection has spent its time, summed over all calls of
-/// [`World::find_contacts`] (wall clock).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct DetectionTimings {
-    /// Placements and the neighbour list (hulls, far level, candidates), when it is rebuilt.
-    pub neighbour_list: Duration,
-    /// The near level over the candidates.
-    pub near_level: Duration,
-    /// Element synchronisation.
-    pub elements: Duration,
-    /// Counts of the neighbour list.
-    pub list: NeighbourStats,
-}
-
 /// What one contact detection found.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DetectionReport {
     /// Pairs of the neighbour list the near level tested (those with candidate vertices).
-    pub heap_pairs: usize,
+    pub pairs_tested: usize,
     /// Whether the neighbour list was rebuilt for this detection.
     pub list_rebuilt: bool,
-    /// Element changes.
+    /// Element changes (after the detection was accepted).
     pub changes: ElementChanges,
     /// Vertices found deeper than the depth of sensitivity (a fault).
     pub deep_vertices: usize,
     /// One pair `(vertex body, edge body)` with a deep vertex, for diagnostics.
     pub deep_pair: Option<(u32, u32)>,
+}
+
+/// The contacts found at the end of a proposed step (stages 1-3), holding the states they were
+/// found for: [`World::accept_step`] consumes it, so a step can only be accepted with the
+/// contacts of its own end; dropping it rejects the step.
+#[derive(Debug)]
+pub struct Detection {
+    states: Vec<BodyState>,
+    placements: Vec<Placement>,
+    keys: Vec<ElementKey>,
+    /// What was found.
+    pub report: DetectionReport,
+}
+
+impl Detection {
+    /// The states the contacts were found for.
+    pub fn states(&self) -> &[BodyState] {
+        &self.states
+    }
+
+    /// Whether a vertex was found deeper than the depth of sensitivity (the step must be
+    /// rejected).
+    pub fn is_faulty(&self) -> bool {
+        self.report.deep_vertices > 0
+    }
+
+    /// Gives the states back (after rejecting the step).
+    pub fn into_states(self) -> Vec<BodyState> {
+        self.states
+    }
 }
 
 /// Which derivatives an evaluation computes besides the forces.
@@ -211,6 +215,25 @@ fn evaluate_with<D: Send + Copy + Default>(
         .for_each(|((f, d), e)| (*f, *d) = evaluate(e));
 }
 
+/// The force law's input for element `e` at `states`.
+#[inline]
+fn element_input<'a>(
+    e: &'a ContactElement,
+    states: &'a [BodyState],
+    h: f64,
+    rotation_of: &impl Fn(u32) -> Vec2,
+) -> ContactInput<'a> {
+    ContactInput {
+        law: &e.law,
+        geometry: &e.geometry,
+        spring: e.spring,
+        h,
+        vertex: &states[e.key.vertex_body as usize],
+        edge: &states[e.key.edge_body as usize],
+        rotations: (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body)),
+    }
+}
+
 /// Sensitivity cell of a pair of bodies: the smaller depth of their two materials.
 fn pair_cell_params(
     materials: &[Material],
@@ -245,20 +268,25 @@ pub struct World {
     #[serde(skip)]
     neighbours: NeighbourList,
     #[serde(skip)]
+    near_pass: NearPass,
+    /// Placements of `states`, from their detection (valid unless `contacts_stale`): evaluations
+    /// at the current states reuse their rotations instead of a second sine and cosine per body.
+    #[serde(skip)]
     placements: Vec<Placement>,
-    /// Whether `placements` are those of `states` (so evaluations at the current states reuse
-    /// their rotations instead of a second sine and cosine per body).
+    /// Buffers of the next detection.
     #[serde(skip)]
-    placements_are_current: bool,
+    spare_placements: Vec<Placement>,
     #[serde(skip)]
-    near_chunks: Vec<NearChunk>,
-    #[serde(skip)]
-    detected: Vec<ElementKey>,
+    spare_keys: Vec<ElementKey>,
     elements: ContactElements,
-    #[serde(skip)]
-    detected_once: bool,
-    #[serde(skip)]
-    timings: DetectionTimings,
+    /// Whether the states changed (bodies added, states set from outside, a checkpoint
+    /// restored) since contacts were last detected for them.
+    #[serde(skip, default = "stale")]
+    contacts_stale: bool,
+}
+
+fn stale() -> bool {
+    true
 }
 
 impl World {
@@ -296,13 +324,12 @@ impl World {
             detection,
             dof_bodies: Vec::new(),
             neighbours: NeighbourList::new(0.0),
+            near_pass: NearPass::new(),
             placements: Vec::new(),
-            placements_are_current: false,
-            near_chunks: Vec::new(),
-            detected: Vec::new(),
+            spare_placements: Vec::new(),
+            spare_keys: Vec::new(),
             elements: ContactElements::new(),
-            detected_once: false,
-            timings: DetectionTimings::default(),
+            contacts_stale: true,
         })
     }
 
@@ -358,9 +385,7 @@ impl World {
             exciter: def.exciter.map(Box::new),
         });
         self.states.push(state);
-        self.detected_once = false;
-        self.placements_are_current = false;
-        self.neighbours.invalidate();
+        self.invalidate_contacts();
         Ok(id as u32)
     }
 
@@ -379,9 +404,10 @@ impl World {
         &self.states
     }
 
-    /// Mutable states (for setting initial conditions and restoring checkpoints).
+    /// Mutable states (for setting initial conditions and restoring checkpoints): contacts are
+    /// detected afresh, and the states checked, before the next step.
     pub fn states_mut(&mut self) -> &mut [BodyState] {
-        self.placements_are_current = false;
+        self.invalidate_contacts();
         &mut self.states
     }
 
@@ -410,11 +436,6 @@ impl World {
         &self.elements
     }
 
-    /// Mutable contact elements (integrators commit friction state; checkpoints restore).
-    pub fn elements_mut(&mut self) -> &mut ContactElements {
-        &mut self.elements
-    }
-
     /// Pose of body `id` now.
     pub fn pose(&self, id: usize) -> Pose {
         Pose::new(self.states[id].position, self.states[id].angle)
@@ -427,22 +448,18 @@ impl World {
 
     /// Whether contacts were detected for the current states.
     pub fn contacts_are_current(&self) -> bool {
-        self.detected_once
+        !self.contacts_stale
     }
 
     /// Marks the detected contacts stale (after states were changed from outside).
     pub fn invalidate_contacts(&mut self) {
-        self.detected_once = false;
-        self.placements_are_current = false;
+        self.contacts_stale = true;
         self.neighbours.invalidate();
     }
 
-    /// Where contact detection has spent its time so far, and the neighbour list's counts.
-    pub fn detection_timings(&self) -> DetectionTimings {
-        DetectionTimings {
-            list: self.neighbours.stats(),
-            ..self.timings
-        }
+    /// The neighbour list's counts (builds, pairs, candidates, build time).
+    pub fn neighbour_stats(&self) -> NeighbourStats {
+        self.neighbours.stats()
     }
 
     /// The detection settings.
@@ -485,24 +502,52 @@ impl World {
         }
     }
 
-    /// Stages 1-4 of the loop for the current states: square hulls and bound lists, far level,
-    /// near level, creation and destruction of contact elements.
-    pub fn detect_contacts(&mut self) -> DetectionReport {
-        let states = std::mem::take(&mut self.states);
-        let mut report = self.find_contacts(&states);
-        self.states = states;
-        self.placements_are_current = true;
-        report.changes = self.synchronize_elements();
-        report
+    /// Stages 1-4 of the loop for the current states (square hulls and bound lists, far level,
+    /// near level, creation and destruction of contact elements), when they are stale: after
+    /// bodies were added or states were changed from outside. Also checks the states that came
+    /// in for non-finite values (the integrators check what they produce themselves).
+    pub fn refresh_contacts(&mut self, profile: &mut StepProfile) -> Result<(), StepError> {
+        if !self.contacts_stale {
+            return Ok(());
+        }
+        if let Some(b) = self.states.par_iter().with_min_len(4096).position_first(|s| {
+            !(s.position.is_finite()
+                && s.velocity.is_finite()
+                && s.angle.is_finite()
+                && s.angular_velocity.is_finite())
+        }) {
+            return Err(StepError::NonFinite {
+                time: self.time,
+                body: Some(b as u32),
+            });
+        }
+        self.detect_contacts_profiled(profile);
+        Ok(())
     }
 
-    /// Stages 1-3 for `states` (the current states, or the end of a step not yet accepted): the
-    /// contacts found are kept until [`World::synchronize_elements`], so a step whose end is
-    /// faulty (a vertex deeper than `d`) can be rejected with the world unchanged.
-    pub fn find_contacts(&mut self, states: &[BodyState]) -> DetectionReport {
-        let clock = Instant::now();
-        self.placements_are_current = false;
+    /// Stages 1-4 of the loop for the current states, whether stale or not.
+    pub fn detect_contacts(&mut self) -> DetectionReport {
+        self.detect_contacts_profiled(&mut StepProfile::default())
+    }
+
+    fn detect_contacts_profiled(&mut self, profile: &mut StepProfile) -> DetectionReport {
+        let states = std::mem::take(&mut self.states);
+        let detection = self.find_contacts(states, profile);
+        let report = detection.report;
+        // The previous states were taken above: what comes back is an empty buffer.
+        let (changes, _) = self.install(detection, profile);
+        DetectionReport { changes, ..report }
+    }
+
+    /// Stages 1-3 for `states` (the end of a proposed step): placements, the neighbour list
+    /// (square hulls, bound lists, far level, candidate vertices; rebuilt only when a body has
+    /// moved too far for the last one) and the near level. The world is not changed: the
+    /// [`Detection`] is accepted with [`World::accept_step`] or dropped (a step whose end is
+    /// faulty, a vertex deeper than `d`, is rejected with the world unchanged).
+    pub fn find_contacts(&mut self, states: Vec<BodyState>, profile: &mut StepProfile) -> Detection {
+        let clock = profile.start();
         // One sine and cosine per body per step.
+        let mut placements = std::mem::take(&mut self.spare_placements);
         states
             .par_iter()
             .with_min_len(1024)
@@ -510,10 +555,8 @@ impl World {
                 position: s.position,
                 rotation: Vec2::from_angle(s.angle),
             })
-            .collect_into_vec(&mut self.placements);
-        // 1-2. Square hulls, bound lists, far level and candidate vertices: the neighbour list,
-        // rebuilt only when a body has moved too far for the last one. Hulls are grown by the
-        // cell margin so that a vertex within the margin is still seen.
+            .collect_into_vec(&mut placements);
+        // Hulls are grown by the cell margin so that a vertex within the margin is still seen.
         let max_depth = self
             .materials
             .iter()
@@ -526,84 +569,38 @@ impl World {
         let (bodies, materials, detection) = (&self.bodies, &self.materials, self.detection);
         let cell = |a: usize, b: usize| pair_cell_params(materials, bodies, detection, a, b);
         let list_rebuilt = self.neighbours.refresh(ListInputs {
-            placements: &self.placements,
+            placements: &placements,
             shape: |i: usize| &bodies[i].shape,
             margin: max_depth * detection.margin_fraction,
             circle_filter: detection.circle_filter,
             keep_pair: |a, b| bodies[a as usize].is_dynamic() || bodies[b as usize].is_dynamic(),
             cell: |a, b| cell(a as usize, b as usize),
         });
-        let listed = clock.elapsed();
+        profile.stop(Stage::NeighbourList, clock);
+        profile.list_rebuilds += usize::from(list_rebuilt);
 
-        // 3. Near level over the candidates, in parallel over chunks of the list; chunk results
-        // are concatenated in list order so the outcome does not depend on the thread count.
-        let clock = Instant::now();
-        let pairs = self.neighbours.pairs();
-        let chunks = pairs.len().div_ceil(NEAR_CHUNK);
-        self.near_chunks.resize_with(chunks, NearChunk::default);
-        let (neighbours, placements) = (&self.neighbours, &self.placements);
-        self.near_chunks[..chunks]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                chunk.keys.clear();
-                chunk.deep = 0;
-                chunk.deep_pair = None;
-                let start = c * NEAR_CHUNK;
-                for (k, &(a, b)) in pairs.iter().enumerate().skip(start).take(NEAR_CHUNK) {
-                    let (a, b) = (a as usize, b as usize);
-                    chunk.raw.clear();
-                    let counts = detect_candidates(
-                        &bodies[a].shape,
-                        &placements[a],
-                        &bodies[b].shape,
-                        &placements[b],
-                        cell(a, b),
-                        neighbours.candidates(k),
-                        &mut chunk.raw,
-                    );
-                    if counts.deep_vertices > 0 {
-                        chunk.deep += counts.deep_vertices;
-                        // Named (vertex body, edge body), as DetectionReport::deep_pair says.
-                        let pair = match counts.first_deep_owner {
-                            Some(VertexOwner::Second) => (b as u32, a as u32),
-                            _ => (a as u32, b as u32),
-                        };
-                        chunk.deep_pair.get_or_insert(pair);
-                    }
-                    chunk.keys.extend(chunk.raw.iter().map(|c| {
-                        let (vertex_body, edge_body) = match c.owner {
-                            VertexOwner::First => (a, b),
-                            VertexOwner::Second => (b, a),
-                        };
-                        ElementKey {
-                            vertex_body: vertex_body as u32,
-                            vertex: c.vertex,
-                            edge_body: edge_body as u32,
-                            edge: c.edge,
-                        }
-                    }));
-                }
-            });
-        let mut report = DetectionReport {
-            heap_pairs: pairs.len(),
-            list_rebuilt,
-            ..Default::default()
-        };
-        self.detected.clear();
-        for chunk in &self.near_chunks[..chunks] {
-            self.detected.extend_from_slice(&chunk.keys);
-            report.deep_vertices += chunk.deep;
-            if report.deep_pair.is_none() {
-                report.deep_pair = chunk.deep_pair;
-            }
+        let clock = profile.start();
+        let mut keys = std::mem::take(&mut self.spare_keys);
+        let found = self.near_pass.run(
+            &self.neighbours,
+            &placements,
+            |i: usize| &bodies[i].shape,
+            cell,
+            &mut keys,
+        );
+        profile.stop(Stage::NearLevel, clock);
+        Detection {
+            states,
+            placements,
+            keys,
+            report: DetectionReport {
+                pairs_tested: found.pairs_tested,
+                list_rebuilt,
+                changes: ElementChanges::default(),
+                deep_vertices: found.deep_vertices,
+                deep_pair: found.deep_pair,
+            },
         }
-        // The list is sorted and each pair reports its contacts owner by owner, vertex by
-        // vertex: already in element-key order (see `ElementKey`).
-        debug_assert!(self.detected.windows(2).all(|w| w[0] < w[1]));
-        self.timings.neighbour_list += listed;
-        self.timings.near_level += clock.elapsed();
-        report
     }
 
     /// Where a new contact element sits on its bodies and which force law it follows: both
@@ -623,30 +620,58 @@ impl World {
         (geometry, law)
     }
 
-    /// Stage 4: creates, keeps (with history) and destroys force elements from the contacts of
-    /// the last [`World::find_contacts`], which must have been run on the current states.
-    pub fn synchronize_elements(&mut self) -> ElementChanges {
-        let clock = Instant::now();
-        self.detected_once = true;
+    /// Stage 4 for a detection: creates, keeps (with history) and destroys force elements, and
+    /// makes the detection's states and placements the world's. Returns the changes and the
+    /// world's previous states (a buffer for the caller's next step).
+    fn install(
+        &mut self,
+        detection: Detection,
+        profile: &mut StepProfile,
+    ) -> (ElementChanges, Vec<BodyState>) {
+        let Detection {
+            states,
+            placements,
+            keys,
+            ..
+        } = detection;
+        let clock = profile.start();
         let mut elements = std::mem::take(&mut self.elements);
-        let changes = elements.synchronize(&self.detected, |key| self.describe(key));
+        let changes = elements.synchronize(&keys, |key| self.describe(key));
         self.elements = elements;
-        self.timings.elements += clock.elapsed();
-        changes
+        profile.stop(Stage::Elements, clock);
+        self.spare_keys = keys;
+        self.spare_placements = std::mem::replace(&mut self.placements, placements);
+        self.contacts_stale = false;
+        (changes, std::mem::replace(&mut self.states, states))
     }
 
     /// Evaluates all contact forces (and the derivatives `jacobians` asks for) for `states`
     /// at time `t`, with `h` the step over which the friction springs accumulate, and sums the
     /// generalised forces per body (adding gravity and applied loads to dynamic bodies).
     pub fn evaluate(&self, states: &[BodyState], t: f64, h: f64, jacobians: Jacobians, out: &mut Evaluation) {
+        self.evaluate_at(states, false, t, h, jacobians, out);
+    }
+
+    /// [`World::evaluate`] at the world's current states, reusing the rotations their detection
+    /// computed (no sine or cosine at all).
+    pub fn evaluate_current(&self, t: f64, h: f64, jacobians: Jacobians, out: &mut Evaluation) {
+        self.evaluate_at(&self.states, !self.contacts_stale, t, h, jacobians, out);
+    }
+
+    fn evaluate_at(
+        &self,
+        states: &[BodyState],
+        placements_are_current: bool,
+        t: f64,
+        h: f64,
+        jacobians: Jacobians,
+        out: &mut Evaluation,
+    ) {
         let elements = self.elements.as_slice();
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact; none at all at the current states,
         // whose rotations the last detection computed.
-        let at_current_states = self.placements_are_current
-            && std::ptr::eq(states.as_ptr(), self.states.as_ptr())
-            && states.len() == self.placements.len();
-        if at_current_states {
+        if placements_are_current {
             out.rotations.clear();
         } else {
             states
@@ -657,18 +682,11 @@ impl World {
         }
         let (rotations, placements) = (&out.rotations, &self.placements);
         let rotation_of = |b: u32| {
-            if at_current_states {
+            if placements_are_current {
                 placements[b as usize].rotation
             } else {
                 rotations[b as usize]
             }
-        };
-        let rot = |e: &ContactElement| (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body));
-        let vertex_edge = |e: &ContactElement| {
-            (
-                &states[e.key.vertex_body as usize],
-                &states[e.key.edge_body as usize],
-            )
         };
         out.jacobians.clear();
         out.own_blocks.clear();
@@ -678,21 +696,16 @@ impl World {
                     .par_iter_mut()
                     .zip(elements.par_iter())
                     .with_min_len(256)
-                    .for_each(|(f, e)| {
-                        let (v, w) = vertex_edge(e);
-                        *f = contact_force_rotated(&e.law, &e.geometry, e.spring, h, v, w, rot(e));
-                    });
+                    .for_each(|(f, e)| *f = contact_force(&element_input(e, states, h, &rotation_of)));
             }
             Jacobians::OwnBlocks { alpha } => {
                 evaluate_with(elements, &mut out.contact_forces, &mut out.own_blocks, |e| {
-                    let (v, w) = vertex_edge(e);
-                    contact_force_and_own_blocks(&e.law, &e.geometry, e.spring, h, v, w, rot(e), alpha)
+                    contact_force_and_own_blocks(&element_input(e, states, h, &rotation_of), alpha)
                 });
             }
             Jacobians::All => {
                 evaluate_with(elements, &mut out.contact_forces, &mut out.jacobians, |e| {
-                    let (v, w) = vertex_edge(e);
-                    contact_force_and_jacobian_rotated(&e.law, &e.geometry, e.spring, h, v, w, rot(e))
+                    contact_force_and_jacobian(&element_input(e, states, h, &rotation_of))
                 });
             }
         }
@@ -727,20 +740,21 @@ impl World {
     }
 
     /// Accepts a step: commits the friction state of its final force evaluation (`forces`, in
-    /// element order), replaces the states and the time, and synchronises the elements with the
-    /// contacts found at the new states (which [`World::find_contacts`] must have been given).
+    /// element order), makes the detection's states (the step's end) and `time` the world's,
+    /// and synchronises the elements with the contacts found there (stage 4). Returns the
+    /// element changes and the previous states (a buffer for the caller's next step).
     pub fn accept_step(
         &mut self,
-        states: &[BodyState],
+        detection: Detection,
         time: f64,
         forces: &[ContactForce],
-    ) -> ElementChanges {
+        profile: &mut StepProfile,
+    ) -> (ElementChanges, Vec<BodyState>) {
+        let clock = profile.start();
         self.elements.commit(forces);
-        self.states.copy_from_slice(states);
         self.time = time;
-        // By contract the last detection was given these states.
-        self.placements_are_current = true;
-        self.synchronize_elements()
+        profile.stop(Stage::Accept, clock);
+        self.install(detection, profile)
     }
 
     /// Kinetic energy of the dynamic bodies, J.

@@ -95,7 +95,7 @@ fn the_skin_changes_cost_not_results() {
         contacts > 40,
         "the pile must come into contact ({contacts} contacts at most)"
     );
-    let rebuilt_every_step = reference.detection_timings().list;
+    let rebuilt_every_step = reference.neighbour_stats();
     assert_eq!(rebuilt_every_step.builds, rebuilt_every_step.refreshes);
     for skin_fraction in [0.25, 1.0, 4.0] {
         let (world, _) = run(skin_fraction, steps);
@@ -105,7 +105,7 @@ fn the_skin_changes_cost_not_results() {
             "skin {skin_fraction} d changed the trajectory"
         );
         assert_eq!(world.elements().as_slice(), reference.elements().as_slice());
-        let list = world.detection_timings().list;
+        let list = world.neighbour_stats();
         assert!(
             list.builds * 5 < list.refreshes,
             "skin {skin_fraction} d: {} builds in {} steps",
