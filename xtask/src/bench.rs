@@ -31,10 +31,10 @@ use ballast_integrate::{
 };
 
 use crate::perf::bed::{self, Bed, BedOptions};
-use crate::perf::doc::{replace_section, table};
 use crate::perf::peer::{self, Peer};
 use crate::perf::stages::{Run, Stepper, interleave};
 use crate::perf::{alloc, sys};
+use crate::report::{replace_section, table};
 
 /// Options of `cargo xtask bench`.
 #[derive(clap::Args)]
@@ -410,6 +410,15 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: boo
             .map(|&stage| format!("{} {:.0}", stage.name(), per_step(profile, stage) * 1e9 / n as f64))
             .collect();
         println!("  wall ns per body-step by stage: {}", stages.join(", "));
+        let per = |count: usize| count as f64 / profile.steps.max(1) as f64;
+        println!(
+            "  per step: {:.2} force evaluations, {:.2} Newton iterations, {:.2} Newton matrices formed, {:.3} retries; {:.0} ns per force evaluation and body",
+            per(profile.force_evaluations),
+            per(profile.newton_iterations),
+            per(profile.jacobian_updates),
+            per(profile.retries),
+            profile.time(Stage::Forces).as_secs_f64() * 1e9 / (profile.force_evaluations.max(1) * n) as f64,
+        );
         Ok(())
     })
 }

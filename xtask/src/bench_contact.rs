@@ -197,9 +197,8 @@ fn random_stone(rng: &mut Pcg64Mcg) -> anyhow::Result<Polygon> {
 }
 
 /// Median of the durations (the upper one of the two middle values for an even count).
-fn median(mut times: Vec<Duration>) -> Duration {
-    times.sort_unstable();
-    times.get(times.len() / 2).copied().unwrap_or_default()
+fn median(times: Vec<Duration>) -> Duration {
+    crate::report::median(&times).unwrap_or_default()
 }
 
 /// Runs `f` `reps` times (at least once) and returns the median time and the last result.

@@ -3,11 +3,12 @@
 
 pub mod bench;
 pub mod bench_contact;
-pub mod chart;
 pub mod fuzz;
 pub mod oracle;
 pub mod perf;
+pub mod report;
 pub mod scenes;
 pub mod soak;
 pub mod stability;
 pub mod validate;
+pub mod work_precision;

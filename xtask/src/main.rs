@@ -2,7 +2,7 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench, bench_contact, chart, fuzz, oracle, soak, stability, validate};
+use xtask::{bench, bench_contact, fuzz, oracle, soak, stability, validate, work_precision};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -24,7 +24,7 @@ enum Task {
     /// Scaling, threads, Rapier peer and the Park-block cost claim; tables in docs/performance.md.
     Bench(bench::Args),
     /// Work-precision charts: error against CPU time for each method.
-    Chart(chart::Args),
+    Chart(work_precision::Args),
     /// Runs the cargo-fuzz targets for a while (not in CI).
     Fuzz(fuzz::Args),
     /// Endurance: 1000 stones, 10 s of combined vibration.
@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
         Task::Validate(args) => validate::run(args),
         Task::Stability(args) => stability::run(args),
         Task::Bench(args) => bench::run(args),
-        Task::Chart(args) => chart::run(args),
+        Task::Chart(args) => work_precision::run(args),
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),
     }

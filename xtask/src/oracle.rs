@@ -646,13 +646,7 @@ fn merge_if_convex(v: &[Vec2], first: &[usize], second: &[usize]) -> Option<Vec<
     convex.then_some(merged)
 }
 
-/// Percentile by nearest rank of sorted data.
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
-}
+use crate::report::percentile;
 
 fn sorted(mut values: Vec<f64>) -> Vec<f64> {
     values.sort_by(f64::total_cmp);

@@ -27,7 +27,7 @@
 //!
 //! Outputs: `stability.csv` (every trial), `stability.svg` (the limits), and the Markdown table
 //! printed and, in the full run, written into docs/validation.md between the markers
-//! `<!-- stability-table:begin -->` and `<!-- stability-table:end -->`.
+//! `<!-- BEGIN stability-table -->` and `<!-- END stability-table -->`.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -400,7 +400,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     if !args.quick && !args.no_docs {
         let doc = root.join("docs/validation.md");
-        replace_between_markers(&doc, &table)?;
+        crate::report::replace_section(&doc, "stability-table", &table)?;
         println!("updated {}", doc.display());
     }
     if limits.iter().all(|l| l.stable.is_none()) {
@@ -499,11 +499,7 @@ fn write_chart(path: &Path, limits: &[Limit]) -> anyhow::Result<()> {
 
 /// The limits as a Markdown table, with the command that produced it.
 pub fn table(limits: &[Limit], command: &str) -> String {
-    let mut out = format!(
-        "Produced by `{command}` (largest stable step within a factor 2^(1/8); `omega` of the stiffest contact).\n\n\
-         | scene | method | largest stable h (s) | h omega | Newton it/step there | first failure at h omega | failure |\n\
-         |---|---|---|---|---|---|---|\n"
-    );
+    let mut rows = Vec::new();
     for l in limits {
         let (h, hw, it) = match &l.stable {
             Some(t) => (
@@ -520,29 +516,27 @@ pub fn table(limits: &[Limit], command: &str) -> String {
             Some(t) => (format!("{:.3}", t.h_omega), t.outcome.label().to_string()),
             None => ("-".into(), "none up to the cap (duration / 20)".into()),
         };
-        let _ = writeln!(
-            out,
-            "| {} (omega {:.0} rad/s) | {} | {h} | {hw} | {it} | {fail_hw} | {fail} |",
-            l.scene, l.omega, l.method
-        );
+        rows.push(vec![
+            format!("{} (omega {:.0} rad/s)", l.scene, l.omega),
+            l.method.to_string(),
+            h,
+            hw,
+            it,
+            fail_hw,
+            fail,
+        ]);
     }
-    out
-}
-
-const BEGIN: &str = "<!-- stability-table:begin -->";
-const END: &str = "<!-- stability-table:end -->";
-
-/// Replaces the text between the stability markers of `path` by `table`.
-fn replace_between_markers(path: &Path, table: &str) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let (Some(start), Some(end)) = (text.find(BEGIN), text.find(END)) else {
-        bail!("{} has no {BEGIN} ... {END} markers", path.display());
-    };
-    if end < start {
-        bail!("{}: the stability markers are out of order", path.display());
-    }
-    let updated = format!("{}{BEGIN}\n{table}{}", &text[..start], &text[end..]);
-    ballast_cli::atomic::write_atomic(path, updated.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    let header = [
+        "scene",
+        "method",
+        "largest stable h (s)",
+        "h omega",
+        "Newton it/step there",
+        "first failure at h omega",
+        "failure",
+    ];
+    format!(
+        "Produced by `{command}` (largest stable step within a factor 2^(1/8); `omega` of the stiffest contact).\n\n{}",
+        crate::report::table(&header, &rows)
+    )
 }

@@ -244,19 +244,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The checks as a Markdown table.
 pub fn table(checks: &[Check]) -> String {
-    let mut out = String::from("| case | reference | measured | tolerance | pass |\n|---|---|---|---|---|\n");
-    for c in checks {
-        let _ = writeln!(
-            out,
-            "| {} | {} | {} | {} | {} |",
-            c.case,
-            short(c.reference),
-            short(c.measured),
-            c.tolerance,
-            if c.passes() { "yes" } else { "**NO**" }
-        );
-    }
-    out
+    let rows: Vec<Vec<String>> = checks
+        .iter()
+        .map(|c| {
+            vec![
+                c.case.to_string(),
+                short(c.reference),
+                short(c.measured),
+                c.tolerance.to_string(),
+                if c.passes() { "yes" } else { "**NO**" }.to_string(),
+            ]
+        })
+        .collect();
+    crate::report::table(&["case", "reference", "measured", "tolerance", "pass"], &rows)
 }
 
 /// A number in 5 significant digits without trailing zeros, in exponent form when very small

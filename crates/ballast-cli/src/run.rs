@@ -170,12 +170,14 @@ pub fn method_of(scene: &Scene) -> Method {
     }
 }
 
-/// Newton settings of a scene: the scene's residual tolerance is relative to gravity.
+/// Newton settings of a scene: the scene's residual tolerance is a fraction of each body's load
+/// (for a body carrying only its weight, a fraction of g).
 pub fn newton_of(scene: &Scene) -> NewtonSettings {
     NewtonSettings {
-        residual_tolerance: scene.simulation.newton_tolerance * scene.simulation.gravity.length().max(1.0),
+        residual_tolerance: scene.simulation.newton_tolerance,
         increment_tolerance: scene.simulation.newton_increment_tolerance,
         max_iterations: scene.simulation.max_newton_iterations,
+        ..NewtonSettings::default()
     }
 }
 

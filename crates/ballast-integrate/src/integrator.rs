@@ -207,9 +207,9 @@ impl Integrator {
                 )
             }
             Method::Park(_) => {
-                let iterations = self.park.propose(world, dofs, h, profile)?;
-                report.newton_iterations += iterations;
-                report.force_evaluations += iterations + 1;
+                let outcome = self.park.propose(world, dofs, h, profile)?;
+                report.newton_iterations += outcome.iterations;
+                report.force_evaluations += outcome.iterations + 1 + outcome.extra_evaluations;
                 (
                     std::mem::take(&mut self.park.solver.trial),
                     &self.park.solver.evaluation.contact_forces,

@@ -10,9 +10,25 @@
 //!
 //! (Park 1975; OpenSees `ParkLMS3`: `K + c2 C + c3 M` with `c2 = alpha`, `c3 = alpha^2`). The
 //! Jacobian is simplified in one of three ways ([`JacobianMode`]); the converged answer does not
-//! depend on the choice, only the number of iterations does. Iteration stops when both the
-//! residual (as an acceleration, m/s^2) and the last increment (as a length, m; rotations times the
-//! body's radius) are below their tolerances.
+//! depend on the choice, only the number of iterations does.
+//!
+//! Stopping test (Hairer & Wanner, *Solving ODEs II*, section IV.8): with `Delta_k` the k-th
+//! increment (max norm over the DOFs, rotations times the body's radius) and
+//! `theta_k = |Delta_k| / |Delta_{k-1}|` the observed contraction, the error still to come is
+//! about `theta_k / (1 - theta_k) |Delta_k|`. The iteration has converged when that is below the
+//! increment tolerance (a length, m) *and* every body's residual force (torque over its radius)
+//! is below the residual tolerance times the body's load: the largest of its weight and applied
+//! load and the sum of the contact forces it carries at the predictor (a bottom stone carrying a
+//! hundred times its weight is judged against what it carries, as Abaqus judges residuals
+//! against the time-averaged force). It gives up as soon as the iteration has stopped
+//! contracting (`theta >= 1` twice) instead of running to the cap, so that the step is retried
+//! as halves at once.
+//!
+//! Modified Newton: in block and full modes the Newton matrix is formed at the first iteration
+//! and kept while no contact changes status (closed/open, sticking/sliding) and the iteration
+//! keeps contracting (Project Chrono's penalty contacts and CVODE reuse Jacobians the same way).
+//! A block-Jacobi iteration converges linearly anyway, at a rate set by the coupling it drops, so
+//! a matrix a few iterations old costs almost nothing in rate and saves the derivatives.
 
 use crate::error::StepError;
 use crate::profile::{Stage, StepProfile};
@@ -39,12 +55,15 @@ pub enum JacobianMode {
 /// Newton settings (scene settings with defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NewtonSettings {
-    /// Residual tolerance, as an acceleration, m/s^2.
+    /// Residual tolerance as a fraction of each body's load (dimensionless; module docs).
     pub residual_tolerance: f64,
-    /// Increment tolerance, m (rotations scaled by the body's bounding radius).
+    /// Tolerance of the position error still to come, m (rotations scaled by the body's
+    /// bounding radius), estimated from the contraction of the increments (module docs).
     pub increment_tolerance: f64,
     /// Iterations after which the step is declared not converged.
     pub max_iterations: usize,
+    /// Keep the Newton matrix while no contact changes status (modified Newton; module docs).
+    pub reuse_jacobian: bool,
 }
 
 impl Default for NewtonSettings {
@@ -53,8 +72,27 @@ impl Default for NewtonSettings {
             residual_tolerance: 1e-3,
             increment_tolerance: 1e-9,
             max_iterations: 50,
+            reuse_jacobian: true,
         }
     }
+}
+
+/// Observed contraction above which the iteration counts as not contracting.
+const NOT_CONTRACTING: f64 = 1.0;
+
+/// A fingerprint of the status of every contact (closed or open, sticking or sliding), in
+/// element order: the Newton matrix is refreshed when it changes.
+fn status_signature(forces: &[ballast_contact::ContactForce]) -> u64 {
+    // FNV-1a over (index, status) pairs.
+    forces
+        .iter()
+        .enumerate()
+        .fold(0xcbf2_9ce4_8422_2325, |hash, (i, f)| {
+            let closed = u64::from(f.normal_force > 0.0);
+            let sliding = u64::from(f.mode == ballast_contact::FrictionMode::Sliding);
+            let status = closed | sliding << 1 | (i as u64) << 2;
+            (hash ^ status).wrapping_mul(0x0000_0100_0000_01b3)
+        })
 }
 
 /// The linear form of the new velocity and acceleration in the new positions.
@@ -67,7 +105,11 @@ pub(crate) struct ImplicitForm<'a> {
 /// Outcome of a converged solve.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct NewtonOutcome {
+    /// Linear solves.
     pub iterations: usize,
+    /// Evaluations besides one per iteration and the final one: derivatives evaluated again
+    /// at an iterate where a contact changed status.
+    pub extra_evaluations: usize,
 }
 
 /// The symbolic LU kept while the contact pattern does not change.
@@ -77,6 +119,8 @@ struct SparseCache {
     pattern: Option<(SymbolicSparseColMat<usize>, Argsort<usize>, SymbolicLu<usize>)>,
     indices: Vec<Pair<usize, usize>>,
     values: Vec<f64>,
+    /// The numeric factorisation of the last matrix formed (reused across iterations).
+    numeric: Option<Lu<usize, f64>>,
     symbolic_reuses: usize,
     symbolic_builds: usize,
 }
@@ -93,6 +137,8 @@ pub(crate) struct NewtonSolver {
     q: Vec<f64>,
     residual: Vec<f64>,
     increment: Vec<f64>,
+    /// Per dynamic body, the load its residual is judged against (N), from the predictor.
+    loads: Vec<f64>,
     blocks: BlockDiagonal,
     sparse: SparseCache,
 }
@@ -103,6 +149,8 @@ pub(crate) struct NewtonSolver {
 #[derive(Debug, Clone, Default)]
 pub struct BlockDiagonal {
     blocks: Vec<[[f64; 3]; 3]>,
+    /// The inverse of each block, formed with the blocks (a solve is then a 3x3 product).
+    inverses: Vec<[[f64; 3]; 3]>,
 }
 
 impl BlockDiagonal {
@@ -143,21 +191,29 @@ impl BlockDiagonal {
                 }
             }
         }
+        self.blocks
+            .par_iter()
+            .with_min_len(256)
+            .map(|block| {
+                let columns = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]].map(|e| solve3(block, e));
+                [0, 1, 2].map(|r| [columns[0][r], columns[1][r], columns[2][r]])
+            })
+            .collect_into_vec(&mut self.inverses);
     }
 
-    /// `increment = -B^{-1} residual`, body by body (in parallel).
+    /// `increment = -B^{-1} residual`, body by body (in parallel), with the inverses formed at
+    /// assembly.
     pub fn solve(&self, residual: &[f64], increment: &mut [f64]) {
         increment
             .par_chunks_mut(3)
-            .zip(self.blocks.par_iter())
+            .zip(self.inverses.par_iter())
             .enumerate()
             .with_min_len(256)
-            .for_each(|(k, (dq, block))| {
+            .for_each(|(k, (dq, inverse))| {
                 let g = [residual[3 * k], residual[3 * k + 1], residual[3 * k + 2]];
-                let x = solve3(block, g);
-                dq[0] = -x[0];
-                dq[1] = -x[1];
-                dq[2] = -x[2];
+                for r in 0..3 {
+                    dq[r] = -(inverse[r][0] * g[0] + inverse[r][1] * g[1] + inverse[r][2] * g[2]);
+                }
             });
     }
 }
@@ -231,6 +287,7 @@ impl NewtonSolver {
             q: Vec::new(),
             residual: Vec::new(),
             increment: Vec::new(),
+            loads: Vec::new(),
             blocks: BlockDiagonal::default(),
             sparse: SparseCache::default(),
         }
@@ -262,13 +319,20 @@ impl NewtonSolver {
         self.residual.resize(n, 0.0);
         self.increment.resize(n, 0.0);
         let alpha = form.alpha;
-        let jacobians = match self.mode {
+        let derivatives = match self.mode {
             JacobianMode::None => Jacobians::ForcesOnly,
             JacobianMode::Block => Jacobians::OwnBlocks { alpha },
             JacobianMode::Full => Jacobians::All,
         };
+        let reuse = self.settings.reuse_jacobian && self.mode != JacobianMode::None;
+        // The Newton matrix is formed at the first iteration and whenever `refresh` is set.
+        let mut refresh = true;
+        let mut matrix_status = 0u64;
         let mut last_increment = f64::INFINITY;
+        let mut predicted_error = f64::INFINITY;
         let mut residual_norm = f64::INFINITY;
+        let mut stalls = 0usize;
+        let mut forced_evaluations = 0usize;
         for iteration in 0..=self.settings.max_iterations {
             let clock = profile.start();
             // States of the iterate: v = alpha q + b_v.
@@ -283,26 +347,35 @@ impl NewtonSolver {
                 s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
             }
             profile.stop(Stage::Update, clock);
+            let forming = refresh || !reuse;
             let clock = profile.start();
+            let jacobians = if forming {
+                derivatives
+            } else {
+                Jacobians::ForcesOnly
+            };
             world.evaluate(&self.trial, t_new, h, jacobians, &mut self.evaluation);
             profile.stop(Stage::Forces, clock);
             let clock = profile.start();
-            // G = M a - F, a = alpha v + b_a.
+            if iteration == 0 {
+                self.compute_loads(world, dofs, t_new);
+            }
+            // G = M a - F, a = alpha v + b_a; judged per body against its load.
             residual_norm = 0.0;
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let s = &self.trial[b as usize];
                 let f = self.evaluation.body_forces[b as usize];
                 let v = [s.velocity.x, s.velocity.y, s.angular_velocity];
+                let load = self.loads[k];
                 for c in 0..3 {
                     let i = 3 * k + c;
                     let a = alpha * v[c] + form.b_a[i];
                     self.residual[i] = dofs.mass[i] * a - f[c];
-                    residual_norm = f64::max(
-                        residual_norm,
-                        (self.residual[i] / dofs.mass[i]).abs() * dofs.length_scale[i],
-                    );
+                    let force = self.residual[i] / dofs.length_scale[i];
+                    residual_norm = f64::max(residual_norm, force.abs() / load);
                 }
             }
+            profile.stop(Stage::Update, clock);
             // `f64::max` drops NaN, so look at the residuals themselves.
             if !residual_norm.is_finite() || self.residual.iter().any(|r| !r.is_finite()) {
                 return Err(StepError::NonFinite {
@@ -310,35 +383,80 @@ impl NewtonSolver {
                     body: first_non_finite(&self.residual, dofs),
                 });
             }
-            profile.stop(Stage::Update, clock);
-            let converged_increment = last_increment <= self.settings.increment_tolerance;
-            if residual_norm <= self.settings.residual_tolerance && converged_increment {
+            let residual_converged = residual_norm <= self.settings.residual_tolerance;
+            if residual_converged && predicted_error <= self.settings.increment_tolerance {
                 return Ok(NewtonOutcome {
                     iterations: iteration,
+                    extra_evaluations: forced_evaluations,
                 });
             }
             if iteration == self.settings.max_iterations {
                 break;
             }
-            self.linear_solve(world, dofs, alpha, profile)?;
+            let status = status_signature(&self.evaluation.contact_forces);
+            if !forming && status != matrix_status {
+                // A contact closed, opened or changed friction mode since the matrix was
+                // formed: a matrix without a contact's stiffness can make a stiff step diverge,
+                // so the derivatives are evaluated at this iterate (same forces) and the matrix
+                // formed again before solving.
+                let clock = profile.start();
+                world.evaluate(&self.trial, t_new, h, derivatives, &mut self.evaluation);
+                profile.stop(Stage::Forces, clock);
+                forced_evaluations += 1;
+            }
+            if forming || status != matrix_status {
+                self.form_matrix(world, dofs, alpha, profile)?;
+                matrix_status = status;
+                refresh = false;
+            }
+            self.linear_solve(dofs, alpha, profile)?;
             let clock = profile.start();
-            last_increment = 0.0;
+            let mut increment = 0.0;
             for i in 0..n {
                 self.q[i] += self.increment[i];
-                last_increment = f64::max(last_increment, self.increment[i].abs() * dofs.length_scale[i]);
+                increment = f64::max(increment, self.increment[i].abs() * dofs.length_scale[i]);
             }
-            profile.stop(Stage::Update, clock);
             if self.increment.iter().any(|d| !d.is_finite()) {
                 return Err(StepError::NonFinite {
                     time: t_new,
                     body: first_non_finite(&self.increment, dofs),
                 });
             }
+            // Contraction of this increment against the last; the first increment is its own
+            // estimate.
+            let theta = increment / last_increment;
+            let negligible = increment <= self.settings.increment_tolerance;
+            predicted_error = if iteration == 0 || negligible {
+                // Below the tolerance the ratio of two increments is round-off, not a rate.
+                increment
+            } else if theta < NOT_CONTRACTING {
+                theta / (1.0 - theta) * increment
+            } else {
+                f64::INFINITY
+            };
+            if iteration > 0 && !negligible && theta >= NOT_CONTRACTING {
+                stalls += 1;
+                // Once: a fresh matrix may restore the contraction. Twice: give up now, so the
+                // step is retried as halves instead of iterating to the cap.
+                refresh = true;
+                if stalls >= 2 {
+                    profile.stop(Stage::Update, clock);
+                    return Err(StepError::NewtonFailed {
+                        time: t_new,
+                        iterations: iteration + 1,
+                        residual: residual_norm,
+                        increment,
+                    });
+                }
+            }
+            last_increment = increment;
+            profile.stop(Stage::Update, clock);
             // One more evaluation is needed to know the residual at the new iterate, unless the
             // increment already says it cannot have moved.
-            if last_increment == 0.0 && residual_norm <= self.settings.residual_tolerance {
+            if increment == 0.0 && residual_converged {
                 return Ok(NewtonOutcome {
                     iterations: iteration + 1,
+                    extra_evaluations: forced_evaluations,
                 });
             }
         }
@@ -350,44 +468,34 @@ impl NewtonSolver {
         })
     }
 
-    /// `increment = -J^{-1} G` for the chosen Jacobian mode.
-    // Row and column indices mirror the block notation of the derivation.
-    #[allow(clippy::needless_range_loop)]
-    fn linear_solve(
-        &mut self,
-        world: &World,
-        dofs: &DofData,
-        alpha: f64,
-        profile: &mut StepProfile,
-    ) -> Result<(), StepError> {
-        let a2 = alpha * alpha;
-        match self.mode {
-            JacobianMode::None => {
-                let clock = profile.start();
-                for i in 0..dofs.len() {
-                    self.increment[i] = -self.residual[i] / (a2 * dofs.mass[i]);
+    /// Each dynamic body's load at the first iterate: the largest of its external force (weight,
+    /// applied load, exciter) and the sum of the magnitudes of the contact forces it carries, N;
+    /// never below its weight in 1 m/s^2 (a free body in zero gravity).
+    fn compute_loads(&mut self, world: &World, dofs: &DofData, t: f64) {
+        self.loads.clear();
+        self.loads.resize(dofs.bodies.len(), 0.0);
+        for (e, f) in world
+            .elements()
+            .as_slice()
+            .iter()
+            .zip(&self.evaluation.contact_forces)
+        {
+            let magnitude = f.normal_force.abs() + f.tangential_force.abs();
+            for body in [e.key.vertex_body, e.key.edge_body] {
+                let slot = dofs.slot[body as usize];
+                if slot != u32::MAX {
+                    self.loads[slot as usize] += magnitude;
                 }
-                profile.stop(Stage::LinearSolve, clock);
-            }
-            JacobianMode::Block => {
-                let clock = profile.start();
-                self.blocks
-                    .assemble(world, &self.evaluation, &dofs.mass, &dofs.slot, alpha);
-                profile.stop(Stage::Jacobian, clock);
-                profile.jacobian_updates += 1;
-                let clock = profile.start();
-                self.blocks.solve(&self.residual, &mut self.increment);
-                profile.stop(Stage::LinearSolve, clock);
-            }
-            JacobianMode::Full => {
-                profile.jacobian_updates += 1;
-                self.sparse_solve(world, dofs, alpha, profile)?
             }
         }
-        Ok(())
+        for (k, &b) in dofs.bodies.iter().enumerate() {
+            let external = world.external_force(b as usize, t).length();
+            self.loads[k] = self.loads[k].max(external).max(dofs.mass[3 * k]);
+        }
     }
 
-    fn sparse_solve(
+    /// Forms (and factors) the Newton matrix from the current evaluation's derivatives.
+    fn form_matrix(
         &mut self,
         world: &World,
         dofs: &DofData,
@@ -395,6 +503,58 @@ impl NewtonSolver {
         profile: &mut StepProfile,
     ) -> Result<(), StepError> {
         let clock = profile.start();
+        match self.mode {
+            JacobianMode::None => {}
+            JacobianMode::Block => {
+                self.blocks
+                    .assemble(world, &self.evaluation, &dofs.mass, &dofs.slot, alpha);
+                profile.jacobian_updates += 1;
+            }
+            JacobianMode::Full => {
+                self.sparse_factor(world, dofs, alpha)?;
+                profile.jacobian_updates += 1;
+            }
+        }
+        profile.stop(Stage::Jacobian, clock);
+        Ok(())
+    }
+
+    /// `increment = -J^{-1} G` with the Newton matrix last formed.
+    fn linear_solve(
+        &mut self,
+        dofs: &DofData,
+        alpha: f64,
+        profile: &mut StepProfile,
+    ) -> Result<(), StepError> {
+        let clock = profile.start();
+        match self.mode {
+            JacobianMode::None => {
+                let a2 = alpha * alpha;
+                for i in 0..dofs.len() {
+                    self.increment[i] = -self.residual[i] / (a2 * dofs.mass[i]);
+                }
+            }
+            JacobianMode::Block => self.blocks.solve(&self.residual, &mut self.increment),
+            JacobianMode::Full => {
+                let lu = self
+                    .sparse
+                    .numeric
+                    .as_ref()
+                    .ok_or_else(|| StepError::LinearSolve("no factorisation".into()))?;
+                let rhs = faer::Col::<f64>::from_fn(dofs.len(), |i| -self.residual[i]);
+                let x = faer::prelude::Solve::solve(lu, &rhs);
+                for i in 0..dofs.len() {
+                    self.increment[i] = x[i];
+                }
+            }
+        }
+        profile.stop(Stage::LinearSolve, clock);
+        Ok(())
+    }
+
+    /// Assembles `alpha^2 M - dF/dq - alpha dF/dv` as a sparse matrix and factors it (LU),
+    /// reusing the symbolic factorisation while the contact pattern is unchanged.
+    fn sparse_factor(&mut self, world: &World, dofs: &DofData, alpha: f64) -> Result<(), StepError> {
         let n = dofs.len();
         let a2 = alpha * alpha;
         let elements = world.elements().as_slice();
@@ -473,16 +633,9 @@ impl NewtonSolver {
         let (sym, argsort, sym_lu) = cache.pattern.as_ref().expect("pattern built above");
         let matrix = SparseColMat::new_from_argsort(sym.clone(), argsort, &cache.values)
             .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
-        profile.stop(Stage::Jacobian, clock);
-        let clock = profile.start();
         let lu = Lu::try_new_with_symbolic(sym_lu.clone(), matrix.as_ref())
             .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
-        let rhs = faer::Col::<f64>::from_fn(n, |i| -self.residual[i]);
-        let x = faer::prelude::Solve::solve(&lu, &rhs);
-        for i in 0..n {
-            self.increment[i] = x[i];
-        }
-        profile.stop(Stage::LinearSolve, clock);
+        cache.numeric = Some(lu);
         Ok(())
     }
 }

@@ -12,7 +12,9 @@
 //! start-up is repeated whenever the step size changes (OpenSees `ParkLMS3` does the same).
 
 use crate::error::StepError;
-use crate::newton::{DofData, ImplicitForm, JacobianMode, NewtonSettings, NewtonSolver, gather};
+use crate::newton::{
+    DofData, ImplicitForm, JacobianMode, NewtonOutcome, NewtonSettings, NewtonSolver, gather,
+};
 use crate::profile::{Stage, StepProfile};
 use crate::world::World;
 use ballast_contact::BodyState;
@@ -88,7 +90,7 @@ impl Park {
     }
 
     /// Proposes one step of length `h` (into `self.solver.trial` and `self.solver.evaluation`),
-    /// leaving the world and the history unchanged; returns the Newton iterations. Contacts must
+    /// leaving the world and the history unchanged; returns the Newton outcome. Contacts must
     /// be current. [`Park::accept`] then records it.
     pub fn propose(
         &mut self,
@@ -96,7 +98,7 @@ impl Park {
         dofs: &DofData,
         h: f64,
         profile: &mut StepProfile,
-    ) -> Result<usize, StepError> {
+    ) -> Result<NewtonOutcome, StepError> {
         let n = dofs.len();
         if h != self.h || self.q_hist[0].len() != n {
             self.steps_in_history = 0;
@@ -152,7 +154,7 @@ impl Park {
             .solver
             .solve(world, dofs, h, t_new, &form, &self.predictor, profile)?;
         self.alpha = alpha;
-        Ok(outcome.iterations)
+        Ok(outcome)
     }
 
     /// Records the proposed step, whose end states are `end`, in the history (the caller

@@ -215,6 +215,18 @@ fn evaluate_with<D: Send + Copy + Default>(
         .for_each(|((f, d), e)| (*f, *d) = evaluate(e));
 }
 
+/// The external force on a body (`World::external_force`).
+fn external_force_on(body: &Body, gravity: Vec2, t: f64) -> Vec2 {
+    if !body.is_dynamic() {
+        return Vec2::ZERO;
+    }
+    let excitation = body
+        .exciter
+        .as_ref()
+        .map_or(Vec2::ZERO, |v| body.mass * v.kinematics(t).2);
+    body.mass * gravity + body.applied_force + excitation
+}
+
 /// The force law's input for element `e` at `states`.
 #[inline]
 fn element_input<'a>(
@@ -714,16 +726,8 @@ impl World {
             .par_iter()
             .with_min_len(1024)
             .map(|b| {
-                if b.is_dynamic() {
-                    let excitation = b
-                        .exciter
-                        .as_ref()
-                        .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(t).2);
-                    let w = b.mass * gravity + b.applied_force + excitation;
-                    [w.x, w.y, 0.0]
-                } else {
-                    [0.0; 3]
-                }
+                let w = external_force_on(b, gravity, t);
+                [w.x, w.y, 0.0]
             })
             .collect_into_vec(&mut out.body_forces);
         // Serial scatter in element order: deterministic whatever the thread count.
@@ -755,6 +759,12 @@ impl World {
         self.time = time;
         profile.stop(Stage::Accept, clock);
         self.install(detection, profile)
+    }
+
+    /// The external force on body `id` at time `t`, N: its weight, applied load and the force of
+    /// its exciter (zero on fixed and driven bodies, whose motion is prescribed).
+    pub fn external_force(&self, id: usize, t: f64) -> Vec2 {
+        external_force_on(&self.bodies[id], self.gravity, t)
     }
 
     /// Kinetic energy of the dynamic bodies, J.

@@ -1,11 +1,10 @@
 //! Shared machinery of `cargo xtask bench` and `cargo xtask chart`: dense beds of generated
 //! ballast stones ([`bed`]), the same bed in Rapier ([`peer`]), allocation counting and process
-//! probes ([`alloc`], [`sys`]), step timing with a breakdown by stage ([`stages`]) and the
-//! regeneration of the tables in `docs/performance.md` ([`doc`]).
+//! probes ([`alloc`], [`sys`]) and step timing with the library's stage profile ([`stages`]).
+//! The tables they print and the doc sections they regenerate use [`crate::report`].
 
 pub mod alloc;
 pub mod bed;
-pub mod doc;
 pub mod peer;
 pub mod stages;
 pub mod sys;

@@ -10,13 +10,9 @@
 use std::time::Instant;
 
 use crate::perf::sys::CpuClock;
+use crate::report::median;
 
 use ballast_integrate::{Integrator, StepProfile, World};
-
-fn median(mut values: Vec<f64>) -> f64 {
-    values.sort_by(f64::total_cmp);
-    values.get(values.len() / 2).copied().unwrap_or(0.0)
-}
 
 /// One way of stepping a world.
 pub enum Stepper {
@@ -86,8 +82,11 @@ impl Run {
         for k in 0..=steps {
             let timed = k > 0;
             if let Stepper::Integrator(integrator) = &mut self.stepper {
-                // The untimed step is not profiled.
-                integrator.set_profiling(timed);
+                // The untimed step is not profiled: the profile starts afresh at the first
+                // timed step.
+                if k <= 1 {
+                    integrator.set_profiling(timed);
+                }
             }
             let clock = Instant::now();
             let cpu_clock = CpuClock::start();
@@ -135,12 +134,12 @@ impl Run {
 
     /// Median wall-clock seconds per step over the blocks.
     pub fn seconds_per_step(&self) -> f64 {
-        median(self.block_seconds.clone())
+        median(&self.block_seconds).unwrap_or(0.0)
     }
 
     /// Median on-CPU seconds per step over the blocks.
     pub fn cpu_per_step(&self) -> f64 {
-        median(self.block_cpu.clone())
+        median(&self.block_cpu).unwrap_or(0.0)
     }
 }
 

@@ -1,6 +1,7 @@
-//! Regenerable sections of `docs/performance.md`: each command replaces the text between
-//! `<!-- BEGIN name -->` and `<!-- END name -->` with its freshly measured tables and leaves
-//! the prose around them alone.
+//! The tools every task reports with: regenerable sections of the docs (each command replaces
+//! the text between `<!-- BEGIN name -->` and `<!-- END name -->` with its freshly measured
+//! tables, atomically, and leaves the prose around them alone), one Markdown table writer, and
+//! the order statistics (median, percentile) of measurements.
 
 use std::path::Path;
 
@@ -34,9 +35,43 @@ pub fn table(header: &[&str], rows: &[Vec<String>]) -> String {
     out
 }
 
+/// The median of `values` (the upper of the two middle values for an even count); `None` when
+/// empty. NaN sorts last.
+pub fn median<T: Copy + PartialOrd>(values: &[T]) -> Option<T> {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Greater));
+    sorted.get(sorted.len() / 2).copied()
+}
+
+/// Percentile by nearest rank of sorted data (`q` in [0, 1]); NaN when empty.
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((q * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_and_percentiles_by_rank() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4, 1, 3, 2]), Some(3));
+        assert_eq!(median::<f64>(&[]), None);
+        let data = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!(percentile(&data, 0.0), 1.0);
+        assert_eq!(percentile(&data, 0.5), 3.0);
+        assert_eq!(percentile(&data, 1.0), 5.0);
+        assert!(percentile(&[], 0.5).is_nan());
+    }
+
+    #[test]
+    fn a_table_has_a_header_a_rule_and_one_line_per_row() {
+        let t = table(&["a", "b"], &[vec!["1".into(), "2".into()]]);
+        assert_eq!(t, "| a | b |\n|---|---|\n| 1 | 2 |\n");
+    }
 
     #[test]
     fn replaces_only_the_named_section() {

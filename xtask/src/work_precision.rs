@@ -37,8 +37,8 @@ use ballast_geom::Vec2;
 use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, World};
 
 use crate::perf::bed::{self, BedOptions};
-use crate::perf::doc::{replace_section, table};
 use crate::perf::sys::CpuClock;
+use crate::report::{replace_section, table};
 use crate::scenes::{self, ContactParams, G};
 
 /// Options of `cargo xtask chart`.
