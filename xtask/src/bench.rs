@@ -75,6 +75,9 @@ pub struct Args {
     /// The Markdown file whose generated sections are replaced.
     #[arg(long, default_value = "docs/performance.md")]
     doc: PathBuf,
+    /// Skip the LAMMPS peer (`cargo xtask bench-peer`; also skipped with `--quick`).
+    #[arg(long)]
+    no_peer: bool,
 }
 
 /// Step and duration settings of one invocation.
@@ -323,6 +326,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     ];
     for (name, text) in &sections {
         println!("<!-- {name} -->\n{text}");
+    }
+    if !(args.no_peer || args.quick) {
+        let write = !(args.no_write || args.scaling_only);
+        crate::perf::lammps::append_to_bench(args.seed, write.then_some(args.doc.as_path()));
     }
     if !(args.quick || args.no_write || args.scaling_only) {
         for (name, text) in &sections {

@@ -2,7 +2,7 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench, bench_contact, chart, fuzz, oracle, soak, stability, validate};
+use xtask::{bench, bench_contact, chart, fuzz, oracle, perf::lammps, soak, stability, validate};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -23,6 +23,8 @@ enum Task {
     Stability(stability::Args),
     /// Scaling, threads, Rapier peer and the Park-block cost claim; tables in docs/performance.md.
     Bench(bench::Args),
+    /// The resting beds in ballast and LAMMPS's body/rounded/polygon DEM; table in docs/performance.md.
+    BenchPeer(lammps::Args),
     /// Work-precision charts: error against CPU time for each method.
     Chart(chart::Args),
     /// Runs the cargo-fuzz targets for a while (not in CI).
@@ -38,6 +40,7 @@ fn main() -> anyhow::Result<()> {
         Task::Validate(args) => validate::run(args),
         Task::Stability(args) => stability::run(args),
         Task::Bench(args) => bench::run(args),
+        Task::BenchPeer(args) => lammps::run(args),
         Task::Chart(args) => chart::run(args),
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),

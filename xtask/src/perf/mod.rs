@@ -6,6 +6,7 @@
 pub mod alloc;
 pub mod bed;
 pub mod doc;
+pub mod lammps;
 pub mod peer;
 pub mod stages;
 pub mod sys;
