@@ -451,8 +451,10 @@ fn data_file(bodies: &[DataBody], bed: &Bed) -> String {
 }
 
 /// Damping coefficient giving restitution `e` to a linear contact of stiffness `k` between
-/// two bodies of mass `m` (effective mass `m / 2`): `c = 2 zeta sqrt(k m_eff)`,
-/// `zeta = -ln e / sqrt(pi^2 + ln^2 e)`.
+/// two bodies of mass `m` (effective mass `m / 2`): `c = 2 zeta sqrt(k m_eff)` with the textbook
+/// `zeta = -ln e / sqrt(pi^2 + ln^2 e)`, the inverse of `e = exp(-zeta pi / sqrt(1 - zeta^2))`.
+/// That relation holds for a contact that may pull, as LAMMPS's may (its dashpot force is not
+/// clipped); ballast's elements use the no-tension relation instead.
 fn damping(k: f64, m: f64, e: f64) -> f64 {
     let ln = e.ln();
     let zeta = -ln / (std::f64::consts::PI.powi(2) + ln * ln).sqrt();
@@ -948,11 +950,10 @@ mod tests {
 
     #[test]
     fn damping_gives_the_restitution_of_a_linear_dashpot() {
-        // Closed form of a damped linear oscillator: e = exp(-zeta pi / sqrt(1 - zeta^2)).
         let (k, m, e) = (2.0e7, 3.0, 0.3);
         let c = damping(k, m, e);
         let zeta = c / (2.0 * (k * 0.5 * m).sqrt());
-        let back = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+        let back = ballast_contact::material::restitution_with_tension(zeta);
         assert!((back - e).abs() < 1e-12, "{back}");
     }
 }
