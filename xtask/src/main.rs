@@ -2,7 +2,7 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench, bench_contact, fuzz, oracle, soak, stability, validate, work_precision};
+use xtask::{bench, bench_contact, fuzz, oracle, perf::lammps, soak, stability, validate, work_precision};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -23,6 +23,8 @@ enum Task {
     Stability(stability::Args),
     /// Scaling, threads, Rapier peer and the Park-block cost claim; tables in docs/performance.md.
     Bench(bench::Args),
+    /// The resting beds in ballast and LAMMPS's body/rounded/polygon DEM; table in docs/performance.md.
+    BenchPeer(lammps::Args),
     /// Work-precision charts: error against CPU time for each method.
     Chart(work_precision::Args),
     /// Runs the cargo-fuzz targets for a while (not in CI).
