@@ -61,7 +61,7 @@ pub struct Args {
     #[arg(long)]
     scaling_only: bool,
     /// Only step the first bed of `--sizes` with this method (`explicit`, `park-none`,
-    /// `park-block`, `park-full`) on one thread for `--budget` seconds, for a profiler
+    /// `park-block`, `park-full`, `park-krylov`) on one thread for `--budget` seconds, for a profiler
     /// (`perf record -g target/release/xtask bench --profile explicit --sizes 16000`).
     #[arg(long)]
     profile: Option<String>,
@@ -368,7 +368,10 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: boo
         "park-none" => Method::Park(JacobianMode::None),
         "park-block" => Method::Park(JacobianMode::Block),
         "park-full" => Method::Park(JacobianMode::Full),
-        other => anyhow::bail!("unknown method `{other}` (explicit, park-none, park-block, park-full)"),
+        "park-krylov" => Method::Park(JacobianMode::Krylov),
+        other => anyhow::bail!(
+            "unknown method `{other}` (explicit, park-none, park-block, park-full, park-krylov)"
+        ),
     };
     let n = plan.sizes.first().copied().unwrap_or(16_000);
     let bed = bed::build(&BedOptions {

@@ -40,6 +40,7 @@ fn main() -> anyhow::Result<()> {
         Task::Validate(args) => validate::run(args),
         Task::Stability(args) => stability::run(args),
         Task::Bench(args) => bench::run(args),
+        Task::BenchPeer(args) => lammps::run(args),
         Task::Chart(args) => work_precision::run(args),
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),

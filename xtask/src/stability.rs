@@ -29,7 +29,6 @@
 //! printed and, in the full run, written into docs/validation.md between the markers
 //! `<!-- BEGIN stability-table -->` and `<!-- END stability-table -->`.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -62,12 +61,13 @@ pub const REFINEMENTS: usize = 3;
 /// Largest allowed relative growth of the total energy in a trial.
 pub const ENERGY_GROWTH: f64 = 0.05;
 
-/// The four methods, in table order.
-pub const METHODS: [Method; 4] = [
+/// The methods, in table order.
+pub const METHODS: [Method; 5] = [
     Method::Explicit,
     Method::Park(JacobianMode::None),
     Method::Park(JacobianMode::Block),
     Method::Park(JacobianMode::Full),
+    Method::Park(JacobianMode::Krylov),
 ];
 
 /// A scene to sweep: its initial world and how long a trial runs.

@@ -23,7 +23,6 @@
 //! case (CI and `xtask/tests/validate.rs`).
 
 use std::f64::consts::TAU;
-use std::fmt::Write as _;
 use std::time::Instant;
 
 use anyhow::bail;

@@ -69,11 +69,12 @@ const SAMPLES_PER_PERIOD: usize = 11;
 /// Periods at the end of the vibrated run whose mean bed height is the final settlement.
 const FINAL_PERIODS: usize = 5;
 
-const METHODS: [Method; 4] = [
+const METHODS: [Method; 5] = [
     Method::Explicit,
     Method::Park(JacobianMode::None),
     Method::Park(JacobianMode::Block),
     Method::Park(JacobianMode::Full),
+    Method::Park(JacobianMode::Krylov),
 ];
 
 /// One run of a scene: what it cost and what it sampled.
@@ -521,7 +522,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Method::Explicit => &steps.bed_explicit,
             Method::Park(JacobianMode::None) => &steps.bed_park_none,
             Method::Park(JacobianMode::Block) => &steps.bed_park,
-            Method::Park(JacobianMode::Full) => &steps.bed_park_full,
+            Method::Park(JacobianMode::Full | JacobianMode::Krylov) => &steps.bed_park_full,
         };
         for &s in bed_steps {
             let h = if method == Method::Explicit {

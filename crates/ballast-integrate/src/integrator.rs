@@ -32,6 +32,7 @@ impl std::fmt::Display for Method {
             Method::Park(JacobianMode::None) => write!(f, "park-none"),
             Method::Park(JacobianMode::Block) => write!(f, "park-block"),
             Method::Park(JacobianMode::Full) => write!(f, "park-full"),
+            Method::Park(JacobianMode::Krylov) => write!(f, "park-krylov"),
         }
     }
 }

@@ -14,6 +14,7 @@ pub mod body;
 pub mod error;
 mod explicit;
 pub mod integrator;
+mod krylov;
 pub mod motion;
 mod newton;
 pub mod park;

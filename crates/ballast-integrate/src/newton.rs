@@ -31,6 +31,7 @@
 //! a matrix a few iterations old costs almost nothing in rate and saves the derivatives.
 
 use crate::error::StepError;
+use crate::krylov::KrylovSolver;
 use crate::profile::{Stage, StepProfile};
 use crate::world::{Evaluation, Jacobians, World};
 use ballast_contact::BodyState;
@@ -50,6 +51,9 @@ pub enum JacobianMode {
     /// All blocks including the coupling between touching bodies, as a sparse matrix solved by
     /// LU (faer), reusing the symbolic factorisation while the contact pattern is unchanged.
     Full,
+    /// The same matrix, matrix-free from the per-contact blocks, solved inexactly by BiCGSTAB
+    /// preconditioned by the block diagonal (`crate::krylov`).
+    Krylov,
 }
 
 /// Newton settings (scene settings with defaults).
@@ -141,6 +145,7 @@ pub(crate) struct NewtonSolver {
     loads: Vec<f64>,
     blocks: BlockDiagonal,
     sparse: SparseCache,
+    krylov: KrylovSolver,
 }
 
 /// The block-diagonal Newton matrix of the paper's simplified Jacobian: per dynamic body
@@ -168,6 +173,30 @@ impl BlockDiagonal {
         slot: &[u32],
         alpha: f64,
     ) {
+        let own = world
+            .elements()
+            .as_slice()
+            .iter()
+            .zip(&evaluation.own_blocks)
+            .flat_map(|(e, own)| {
+                [
+                    (slot[e.key.vertex_body as usize], own.vertex),
+                    (slot[e.key.edge_body as usize], own.edge),
+                ]
+            });
+        self.assemble_from(masses, alpha, own);
+    }
+
+    /// Assembles `alpha^2 M - sum K` from `(DOF slot, own block K)` contributions in a fixed
+    /// order (slot `u32::MAX`: a body without DOFs, skipped) and forms the inverses.
+    // Row and column indices mirror the block notation.
+    #[allow(clippy::needless_range_loop)]
+    pub fn assemble_from(
+        &mut self,
+        masses: &[f64],
+        alpha: f64,
+        own_blocks: impl Iterator<Item = (u32, [[f64; 3]; 3])>,
+    ) {
         let a2 = alpha * alpha;
         self.blocks.clear();
         self.blocks.extend(masses.chunks(3).map(|m| {
@@ -177,17 +206,14 @@ impl BlockDiagonal {
                 [0.0, 0.0, a2 * m[2]],
             ]
         }));
-        for (e, own) in world.elements().as_slice().iter().zip(&evaluation.own_blocks) {
-            for (body, k) in [(e.key.vertex_body, &own.vertex), (e.key.edge_body, &own.edge)] {
-                let slot = slot[body as usize];
-                if slot == u32::MAX {
-                    continue;
-                }
-                let block = &mut self.blocks[slot as usize];
-                for r in 0..3 {
-                    for c in 0..3 {
-                        block[r][c] -= k[r][c];
-                    }
+        for (slot, k) in own_blocks {
+            if slot == u32::MAX {
+                continue;
+            }
+            let block = &mut self.blocks[slot as usize];
+            for r in 0..3 {
+                for c in 0..3 {
+                    block[r][c] -= k[r][c];
                 }
             }
         }
@@ -201,6 +227,17 @@ impl BlockDiagonal {
             .collect_into_vec(&mut self.inverses);
     }
 
+    /// Degrees of freedom (three per block).
+    pub fn dofs(&self) -> usize {
+        3 * self.blocks.len()
+    }
+
+    /// `B_k^{-1} g` for block `k`.
+    pub fn apply_inverse(&self, k: usize, g: [f64; 3]) -> [f64; 3] {
+        let inverse = &self.inverses[k];
+        [0, 1, 2].map(|r| inverse[r][0] * g[0] + inverse[r][1] * g[1] + inverse[r][2] * g[2])
+    }
+
     /// `increment = -B^{-1} residual`, body by body (in parallel), with the inverses formed at
     /// assembly.
     pub fn solve(&self, residual: &[f64], increment: &mut [f64]) {
@@ -211,8 +248,8 @@ impl BlockDiagonal {
             .with_min_len(256)
             .for_each(|(k, (dq, inverse))| {
                 let g = [residual[3 * k], residual[3 * k + 1], residual[3 * k + 2]];
-                for r in 0..3 {
-                    dq[r] = -(inverse[r][0] * g[0] + inverse[r][1] * g[1] + inverse[r][2] * g[2]);
+                for (r, row) in inverse.iter().enumerate() {
+                    dq[r] = -(row[0] * g[0] + row[1] * g[1] + row[2] * g[2]);
                 }
             });
     }
@@ -290,6 +327,7 @@ impl NewtonSolver {
             loads: Vec::new(),
             blocks: BlockDiagonal::default(),
             sparse: SparseCache::default(),
+            krylov: KrylovSolver::default(),
         }
     }
 
@@ -322,7 +360,7 @@ impl NewtonSolver {
         let derivatives = match self.mode {
             JacobianMode::None => Jacobians::ForcesOnly,
             JacobianMode::Block => Jacobians::OwnBlocks { alpha },
-            JacobianMode::Full => Jacobians::All,
+            JacobianMode::Full | JacobianMode::Krylov => Jacobians::All,
         };
         let reuse = self.settings.reuse_jacobian && self.mode != JacobianMode::None;
         // The Newton matrix is formed at the first iteration and whenever `refresh` is set.
@@ -514,6 +552,10 @@ impl NewtonSolver {
                 self.sparse_factor(world, dofs, alpha)?;
                 profile.jacobian_updates += 1;
             }
+            JacobianMode::Krylov => {
+                self.krylov.form(world, &self.evaluation, dofs, alpha);
+                profile.jacobian_updates += 1;
+            }
         }
         profile.stop(Stage::Jacobian, clock);
         Ok(())
@@ -546,6 +588,10 @@ impl NewtonSolver {
                 for i in 0..dofs.len() {
                     self.increment[i] = x[i];
                 }
+            }
+            JacobianMode::Krylov => {
+                let inner = self.krylov.solve(&self.residual, &mut self.increment);
+                profile.inner_iterations += inner;
             }
         }
         profile.stop(Stage::LinearSolve, clock);

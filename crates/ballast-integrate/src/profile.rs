@@ -81,6 +81,8 @@ pub struct StepProfile {
     pub newton_iterations: usize,
     /// Newton matrices formed (fewer than the iterations when they are reused).
     pub jacobian_updates: usize,
+    /// Inner iterations of the Krylov solves (Park-Krylov).
+    pub inner_iterations: usize,
     /// Faulty steps retried as two halves.
     pub retries: usize,
     /// Rebuilds of the neighbour list (far level and candidates).
@@ -148,6 +150,7 @@ impl StepProfile {
         self.force_evaluations += other.force_evaluations;
         self.newton_iterations += other.newton_iterations;
         self.jacobian_updates += other.jacobian_updates;
+        self.inner_iterations += other.inner_iterations;
         self.retries += other.retries;
         self.list_rebuilds += other.list_rebuilds;
     }

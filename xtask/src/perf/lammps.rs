@@ -47,8 +47,8 @@ use ballast_geom::{Vec2, cross};
 use ballast_integrate::{Integrator, Method, NewtonSettings};
 
 use crate::perf::bed::{self, Bed, BedOptions};
-use crate::report::{replace_section, table};
 use crate::perf::sys::{self, CpuClock};
+use crate::report::{replace_section, table};
 
 /// Rounding radius of every stone and wall body, m. The penetration LAMMPS's vertex-edge
 /// contact can take is the sum of the two radii (past it the unsigned distance to the edge line

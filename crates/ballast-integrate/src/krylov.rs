@@ -1,0 +1,301 @@
+//! The coupled Newton solve without a factorisation: inexact Newton with BiCGSTAB (van der Vorst
+//! 1992; friction makes the Newton matrix unsymmetric) on the full Jacobian, matrix-free from the
+//! per-contact 6x6 blocks the force law already has, right-preconditioned by the paper's block
+//! diagonal (Macklin et al., "Non-smooth Newton methods for deformable multi-body dynamics",
+//! 2019, precondition the same way).
+//!
+//! The matrix is `J = alpha^2 M - sum_c P_c^T (dF/dq + alpha dF/dv)_c P_c`, with `P_c` picking the
+//! six coordinates of contact `c`'s two bodies (fixed and driven bodies have none). Products are
+//! summed contact by contact in element order, sequentially, so the solve does not depend on
+//! the thread count.
+//!
+//! Why the iteration is written here and not taken from faer: faer 0.24.4's
+//! `matrix_free::bicgstab` with `InitialGuessStatus::Zero` (the natural start of a Newton
+//! correction) returns NaN on a 3x3 diagonal system with identity preconditioners (regression
+//! test `known_faer_bicgstab_fails_on_a_diagonal_system` below; with `MaybeNonZero` it
+//! converges), and Newton matrices of a few free bodies are such systems. The iteration is the standard
+//! preconditioned BiCGSTAB (Saad, *Iterative Methods for Sparse Linear Systems*, Algorithm 7.7
+//! with right preconditioning), thirty lines, with its breakdowns handled.
+
+use crate::newton::{BlockDiagonal, DofData};
+use crate::world::{Evaluation, World};
+
+/// Relative residual at which the inner solve stops: an inexact Newton forcing term (Eisenstat &
+/// Walker 1996); the outer iteration corrects what is left.
+const FORCING: f64 = 1e-3;
+
+/// Inner iterations after which the inner solve gives its best so far.
+const MAX_INNER: usize = 200;
+
+/// One contact's part of the Newton matrix.
+#[derive(Debug, Clone, Copy)]
+struct ContactBlock {
+    /// `dF/dq + alpha dF/dv`, rows and columns `(x_V, y_V, theta_V, x_E, y_E, theta_E)`.
+    k: [[f64; 6]; 6],
+    /// DOF slot of the vertex body and the edge body (`u32::MAX`: no DOFs).
+    slots: [u32; 2],
+}
+
+/// The matrix-free Newton matrix, its block-diagonal preconditioner and the vectors of the
+/// iteration (kept from step to step).
+#[derive(Debug, Default)]
+pub(crate) struct KrylovSolver {
+    contacts: Vec<ContactBlock>,
+    /// `alpha^2 (m, m, I)` per DOF.
+    diagonal: Vec<f64>,
+    preconditioner: BlockDiagonal,
+    /// r, r~, p, v, y, s, z, t.
+    work: [Vec<f64>; 8],
+    /// Inner iterations of the last solve.
+    pub inner_iterations: usize,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl KrylovSolver {
+    /// `out = J x`.
+    fn apply(&self, x: &[f64], out: &mut [f64]) {
+        for ((o, d), x) in out.iter_mut().zip(&self.diagonal).zip(x) {
+            *o = d * x;
+        }
+        for c in &self.contacts {
+            let mut local = [0.0; 6];
+            for (b, &slot) in c.slots.iter().enumerate() {
+                if slot != u32::MAX {
+                    local[3 * b..3 * b + 3].copy_from_slice(&x[3 * slot as usize..3 * slot as usize + 3]);
+                }
+            }
+            for (b, &slot) in c.slots.iter().enumerate() {
+                if slot == u32::MAX {
+                    continue;
+                }
+                for r in 0..3 {
+                    let y: f64 = c.k[3 * b + r].iter().zip(&local).map(|(k, x)| k * x).sum();
+                    out[3 * slot as usize + r] -= y;
+                }
+            }
+        }
+    }
+
+    /// `out = B^{-1} x`.
+    fn precondition(&self, x: &[f64], out: &mut [f64]) {
+        for (k, (o, x)) in out.chunks_mut(3).zip(x.chunks(3)).enumerate() {
+            o.copy_from_slice(&self.preconditioner.apply_inverse(k, [x[0], x[1], x[2]]));
+        }
+    }
+
+    /// Forms the matrix from an evaluation with every contact's full Jacobian
+    /// (`Jacobians::All`) at `alpha`, and its block-diagonal preconditioner.
+    pub fn form(&mut self, world: &World, evaluation: &Evaluation, dofs: &DofData, alpha: f64) {
+        self.contacts.clear();
+        self.contacts
+            .extend(
+                world
+                    .elements()
+                    .as_slice()
+                    .iter()
+                    .zip(&evaluation.jacobians)
+                    .map(|(e, jac)| {
+                        let mut k = [[0.0; 6]; 6];
+                        for (r, row) in k.iter_mut().enumerate() {
+                            for (c, value) in row.iter_mut().enumerate() {
+                                *value = jac.dq[r][c] + alpha * jac.dv[r][c];
+                            }
+                        }
+                        ContactBlock {
+                            k,
+                            slots: [
+                                dofs.slot[e.key.vertex_body as usize],
+                                dofs.slot[e.key.edge_body as usize],
+                            ],
+                        }
+                    }),
+            );
+        let a2 = alpha * alpha;
+        self.diagonal.clear();
+        self.diagonal.extend(dofs.mass.iter().map(|m| a2 * m));
+        self.preconditioner.assemble_from(
+            &dofs.mass,
+            alpha,
+            self.contacts.iter().flat_map(|c| {
+                (0..2).map(move |b| {
+                    let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));
+                    (c.slots[b], own)
+                })
+            }),
+        );
+    }
+
+    /// `increment = -J^{-1} residual`, to the forcing tolerance (preconditioned BiCGSTAB, module
+    /// docs); returns the inner iterations. On a breakdown the best iterate so far is returned
+    /// (the preconditioned residual if none): the outer iteration's contraction test judges it.
+    pub fn solve(&mut self, residual: &[f64], increment: &mut [f64]) -> usize {
+        let n = residual.len();
+        let mut work = std::mem::take(&mut self.work);
+        for w in &mut work {
+            w.clear();
+            w.resize(n, 0.0);
+        }
+        let [r, r_hat, p, v, y, s, z, t] = &mut work;
+        let x = increment;
+        x.fill(0.0);
+        for (r, g) in r.iter_mut().zip(residual) {
+            *r = -g;
+        }
+        r_hat.copy_from_slice(r);
+        let threshold = FORCING * dot(r, r).sqrt();
+        let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        let mut iterations = 0;
+        while iterations < MAX_INNER && threshold > 0.0 {
+            iterations += 1;
+            let rho_new = dot(r_hat, r);
+            if rho_new == 0.0 || omega == 0.0 {
+                break;
+            }
+            let beta = rho_new / rho * (alpha / omega);
+            for i in 0..n {
+                p[i] = r[i] + beta * (p[i] - omega * v[i]);
+            }
+            self.precondition(p, y);
+            self.apply(y, v);
+            let denominator = dot(r_hat, v);
+            if denominator == 0.0 {
+                break;
+            }
+            alpha = rho_new / denominator;
+            for i in 0..n {
+                s[i] = r[i] - alpha * v[i];
+                x[i] += alpha * y[i];
+            }
+            if dot(s, s).sqrt() <= threshold {
+                break;
+            }
+            self.precondition(s, z);
+            self.apply(z, t);
+            let tt = dot(t, t);
+            if tt == 0.0 {
+                break;
+            }
+            omega = dot(t, s) / tt;
+            for i in 0..n {
+                x[i] += omega * z[i];
+                r[i] = s[i] - omega * t[i];
+            }
+            rho = rho_new;
+            if dot(r, r).sqrt() <= threshold {
+                break;
+            }
+        }
+        if x.iter().any(|v| !v.is_finite()) || x.iter().all(|v| *v == 0.0) {
+            let minus_residual: Vec<f64> = residual.iter().map(|g| -g).collect();
+            self.precondition(&minus_residual, x);
+        }
+        self.work = work;
+        self.inner_iterations = iterations;
+        iterations
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A solver for `dofs` masses and contacts given directly (no world).
+    fn solver(mass: &[f64], alpha: f64, contacts: Vec<ContactBlock>) -> KrylovSolver {
+        let mut s = KrylovSolver::default();
+        s.diagonal = mass.iter().map(|m| alpha * alpha * m).collect();
+        s.preconditioner.assemble_from(
+            mass,
+            alpha,
+            contacts.iter().flat_map(|c| {
+                (0..2).map(move |b| {
+                    let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));
+                    (c.slots[b], own)
+                })
+            }),
+        );
+        s.contacts = contacts;
+        s
+    }
+
+    #[test]
+    fn without_contacts_the_solve_is_the_mass_solve() {
+        let mass = [2.0, 2.0, 0.5];
+        let mut s = solver(&mass, 10.0, Vec::new());
+        let residual = [1.0, -2.0, 0.25];
+        let mut increment = [0.0; 3];
+        s.solve(&residual, &mut increment);
+        for i in 0..3 {
+            assert!(
+                (increment[i] + residual[i] / (100.0 * mass[i])).abs() < 1e-12,
+                "{increment:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_coupled_unsymmetric_system_is_solved_to_the_forcing_tolerance() {
+        // Two bodies joined by one contact whose block is unsymmetric (friction-like coupling).
+        let mut k = [[0.0; 6]; 6];
+        for (r, row) in k.iter_mut().enumerate() {
+            for (c, value) in row.iter_mut().enumerate() {
+                *value = if r == c {
+                    -40.0
+                } else {
+                    3.0 * ((r * 7 + c * 3) % 5) as f64 - 6.0
+                };
+            }
+        }
+        let contacts = vec![ContactBlock { k, slots: [0, 1] }];
+        let mass = [1.0, 1.0, 0.2, 2.0, 2.0, 0.3];
+        let mut s = solver(&mass, 10.0, contacts);
+        let residual = [1.0, -2.0, 0.5, 0.25, 3.0, -1.0];
+        let mut x = [0.0; 6];
+        s.solve(&residual, &mut x);
+        let mut jx = [0.0; 6];
+        s.apply(&x, &mut jx);
+        let error: f64 = jx
+            .iter()
+            .zip(&residual)
+            .map(|(a, g)| (a + g).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let norm: f64 = residual.iter().map(|g| g * g).sum::<f64>().sqrt();
+        assert!(error <= FORCING * norm, "{error} against {norm}");
+    }
+
+    /// Known: faer 0.24.4's BiCGSTAB fails on a diagonal system (module docs). If this starts to
+    /// fail, faer has been fixed and `KrylovSolver::solve` can call it.
+    #[test]
+    fn known_faer_bicgstab_fails_on_a_diagonal_system() {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::matrix_free::IdentityPrecond;
+        use faer::matrix_free::bicgstab::{BicgParams, bicgstab, bicgstab_scratch};
+        let a = faer::Mat::<f64>::from_fn(3, 3, |i, j| if i == j { [200.0, 200.0, 50.0][i] } else { 0.0 });
+        let b = faer::Mat::<f64>::from_fn(3, 1, |i, _| i as f64 + 1.0);
+        let mut x = faer::Mat::<f64>::zeros(3, 1);
+        let id = IdentityPrecond { dim: 3 };
+        let required = bicgstab_scratch(id, id, a.as_ref(), 1, faer::Par::Seq);
+        let mut buffer = MemBuffer::new(required);
+        let params = BicgParams {
+            initial_guess: faer::matrix_free::InitialGuessStatus::Zero,
+            rel_tolerance: 1e-3,
+            max_iters: 20,
+            ..Default::default()
+        };
+        let result = bicgstab(
+            x.as_mut(),
+            id,
+            id,
+            a.as_ref(),
+            b.as_ref(),
+            params,
+            |_| {},
+            faer::Par::Seq,
+            MemStack::new(&mut buffer),
+        );
+        assert!(result.is_err() && x.get(0, 0).is_nan(), "{result:?}");
+    }
+}

@@ -1,0 +1,150 @@
+//! The Newton variants against each other on a small stiff stack: the Krylov solve converges to
+//! the answer of the sparse LU, modified Newton forms fewer matrices than it iterates, and the
+//! step profile counts what the step did.
+
+use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_geom::{Polygon, Vec2};
+use ballast_integrate::*;
+
+fn material() -> Material {
+    Material {
+        name: "stone".into(),
+        density: 2600.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: 1e8,
+            normal_damping: NormalDamping::Restitution(0.5),
+            friction: 0.6,
+            tangential_stiffness: 5e7,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: 0.005,
+    }
+}
+
+fn body(shape: Polygon, kind: BodyKind) -> BodyDef {
+    BodyDef {
+        shape,
+        material: 0,
+        kind,
+        velocity: Vec2::ZERO,
+        angular_velocity: 0.0,
+        applied_force: Vec2::ZERO,
+        exciter: None,
+    }
+}
+
+fn rectangle(x0: f64, y0: f64, w: f64, h: f64) -> Polygon {
+    Polygon::try_new(vec![
+        Vec2::new(x0, y0),
+        Vec2::new(x0 + w, y0),
+        Vec2::new(x0 + w, y0 + h),
+        Vec2::new(x0, y0 + h),
+    ])
+    .unwrap()
+}
+
+/// Three blocks stacked on a floor, each resting on the one below (a coupled system: the
+/// top block's weight reaches the floor through the two below it).
+fn stack() -> World {
+    let mut world = World::new(
+        vec![material()],
+        Vec2::new(0.0, -9.81),
+        DetectionSettings::default(),
+    )
+    .unwrap();
+    world
+        .add_body(body(rectangle(-1.0, -0.2, 2.0, 0.2), BodyKind::Fixed))
+        .unwrap();
+    let sink = 2e-6;
+    for k in 0..3 {
+        let y = k as f64 * (0.05 - sink) - sink;
+        let x = 0.003 * k as f64;
+        world
+            .add_body(body(rectangle(x - 0.05, y, 0.1, 0.05), BodyKind::Dynamic))
+            .unwrap();
+    }
+    world
+}
+
+fn run(mode: JacobianMode, h: f64, steps: usize) -> (World, Integrator) {
+    let mut world = stack();
+    let settings = NewtonSettings {
+        residual_tolerance: 1e-8,
+        increment_tolerance: 1e-13,
+        ..NewtonSettings::default()
+    };
+    let mut integrator = Integrator::new(Method::Park(mode), settings);
+    integrator.set_profiling(true);
+    for _ in 0..steps {
+        integrator.step(&mut world, h).unwrap();
+    }
+    (world, integrator)
+}
+
+#[test]
+fn krylov_reaches_the_answer_of_the_sparse_lu() {
+    // h omega about 3 on the lightest contact: block Jacobi would need many iterations here.
+    let h = 2e-4;
+    let (lu, lu_integrator) = run(JacobianMode::Full, h, 40);
+    let (krylov, krylov_integrator) = run(JacobianMode::Krylov, h, 40);
+    for (a, b) in lu.states().iter().zip(krylov.states()) {
+        assert!((a.position - b.position).length() < 1e-9, "{a:?} {b:?}");
+        assert!((a.angle - b.angle).abs() < 1e-7, "{a:?} {b:?}");
+    }
+    let inner = krylov_integrator.profile().inner_iterations;
+    assert!(inner > 0, "the Krylov solve ran");
+    assert_eq!(lu_integrator.profile().inner_iterations, 0);
+    let per_step = |i: &Integrator| i.profile().newton_iterations as f64 / i.profile().steps as f64;
+    // Both solve the coupled system: a handful of iterations per step, not block Jacobi's
+    // dozens.
+    assert!(
+        per_step(&krylov_integrator) < 6.0,
+        "{}",
+        per_step(&krylov_integrator)
+    );
+}
+
+#[test]
+fn modified_newton_forms_fewer_matrices_than_it_iterates() {
+    let (_, integrator) = run(JacobianMode::Block, 5e-5, 40);
+    let p = integrator.profile();
+    assert_eq!(p.steps, 40);
+    assert!(p.newton_iterations > 0);
+    assert!(
+        p.jacobian_updates < p.newton_iterations,
+        "{} matrices for {} iterations",
+        p.jacobian_updates,
+        p.newton_iterations
+    );
+    // Every iteration evaluates the forces, plus the final evaluation of each step.
+    assert!(p.force_evaluations >= p.newton_iterations + p.steps);
+    for stage in [
+        Stage::Forces,
+        Stage::Jacobian,
+        Stage::LinearSolve,
+        Stage::NearLevel,
+    ] {
+        assert!(p.time(stage) > std::time::Duration::ZERO, "{stage:?}");
+    }
+}
+
+#[test]
+fn a_matrix_formed_every_iteration_gives_the_same_answer() {
+    let h = 5e-5;
+    let (reused, _) = run(JacobianMode::Block, h, 40);
+    let mut world = stack();
+    let settings = NewtonSettings {
+        residual_tolerance: 1e-8,
+        increment_tolerance: 1e-13,
+        reuse_jacobian: false,
+        ..NewtonSettings::default()
+    };
+    let mut integrator = Integrator::new(Method::Park(JacobianMode::Block), settings);
+    for _ in 0..40 {
+        integrator.step(&mut world, h).unwrap();
+    }
+    for (a, b) in reused.states().iter().zip(world.states()) {
+        assert!((a.position - b.position).length() < 1e-9, "{a:?} {b:?}");
+    }
+}
