@@ -18,12 +18,13 @@
 //!   that the neighbour cutoff stays that of the stones. `fix wall/body/polygon` is not used:
 //!   its force changes sign once a vertex is deeper than the rounding radius and it crashed at
 //!   4000 stones when this peer was first tried (issue 11).
-//! * Contact: `pair_style body/rounded/polygon c_n c_t mu delta_ua cutoff` with `pair_coeff
-//!   * * k_n 0`: ballast's `k_n`, no cohesion (`cutoff = 0`, `k_na = 0`), `mu = 0` (in the
-//!   installed version `mu` adds `mu` times the elastic force along the normal, a stiffer normal
-//!   spring, not friction), `c_n` from the restitution for two stones of the mean mass, `c_t =
-//!   c_n` (the only tangential force LAMMPS has), `delta_ua` so large that the contact-length
-//!   factor `j_a` stays 1 (it scales the whole normal force in the installed version).
+//! * Contact: `pair_style body/rounded/polygon c_n c_t mu delta_ua cutoff` with
+//!   `pair_coeff * * k_n 0`: ballast's `k_n`, no cohesion (`cutoff = 0`, `k_na = 0`), `mu = 0`
+//!   (in the installed version `mu` adds `mu` times the elastic force along the normal, a
+//!   stiffer normal spring, not friction), `c_n` from the restitution for two stones of the
+//!   mean mass, `c_t = c_n` (the only tangential force LAMMPS has), `delta_ua` so large that
+//!   the contact-length factor `j_a` stays 1 (it scales the whole normal force in the installed
+//!   version).
 //! * `fix nve/body` on the stones, `fix enforce2d`, `fix gravity`, the explicit method's
 //!   automatic step of ballast, 1 MPI task and 1 OpenMP thread.
 //! * Units `lj` with lengths in mm, masses in kg, times in s (so forces in mN and `k_n` in N/m
