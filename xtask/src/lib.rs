@@ -5,6 +5,7 @@ pub mod bench;
 pub mod bench_contact;
 pub mod chart;
 pub mod fuzz;
+pub mod golden;
 pub mod oracle;
 pub mod perf;
 pub mod scenes;

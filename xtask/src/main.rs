@@ -2,7 +2,7 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench, bench_contact, chart, fuzz, oracle, soak, stability, validate};
+use xtask::{bench, bench_contact, chart, fuzz, golden, oracle, soak, stability, validate};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -29,6 +29,8 @@ enum Task {
     Fuzz(fuzz::Args),
     /// Endurance: 1000 stones, 10 s of combined vibration.
     Soak(soak::Args),
+    /// Every example at CI's duration, outputs compared with tests/golden/examples.sha256.
+    Golden(golden::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -41,5 +43,6 @@ fn main() -> anyhow::Result<()> {
         Task::Chart(args) => chart::run(args),
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),
+        Task::Golden(args) => golden::run(args),
     }
 }
