@@ -10,7 +10,7 @@
 //!
 //! A check that fails panics with what was wrong: that is what libFuzzer records as a crash.
 
-use ballast_cli::scene::{self, parse_scene};
+use ballast_scene::scene::{self, parse_scene};
 use ballast_contact::{CellParams, detect_pair};
 use ballast_geom::{Polygon, Pose, Vec2};
 

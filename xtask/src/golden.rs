@@ -15,7 +15,7 @@
 
 use anyhow::{Context, bail, ensure};
 use ballast_cli::run::{self, RunOptions};
-use ballast_cli::scene;
+use ballast_scene::scene;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

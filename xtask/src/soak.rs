@@ -15,7 +15,7 @@
 
 use anyhow::{Context, bail};
 use ballast_cli::run::{self, RunOptions};
-use ballast_cli::scene::parse_scene;
+use ballast_scene::scene::parse_scene;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

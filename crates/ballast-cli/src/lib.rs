@@ -1,18 +1,26 @@
 //! # ballast-cli
 //!
-//! The `ballast` program as a library: scene files ([`scene`]), building the simulated world
-//! from them ([`build`]), running ([`run`]), porosity ([`porosity`]) and writing outputs (CSV,
-//! JSON, pictures, VTK).
+//! The `ballast` program as a library: running a scene ([`run`]: the fill controller, the main
+//! phase and the finishing outputs), the output files ([`outputs`] writes a run's directory,
+//! [`rows`] holds the serde row type of each CSV file), redrawing a run's pictures from its
+//! saved states ([`replay`]), the pictures themselves ([`render`], [`chart`]), VTK ([`vtk`])
+//! and atomic writes ([`atomic`]).
+//!
+//! The scene side (format, validation, building, porosity, the automatic step) is the crate
+//! `ballast-scene`; its modules are re-exported here ([`scene`], [`build`], [`measure`],
+//! [`porosity`]) so that `ballast_cli::scene::...` names the same items.
 //!
 //! Following one step from the command line to the force law: `main` -> [`run::run`] ->
 //! `ballast_integrate::Integrator::step` -> `World::find_contacts` (bound lists, far level,
 //! near level) and `World::evaluate` -> `ballast_contact::contact_force`.
 
 pub mod atomic;
-pub mod build;
 pub mod chart;
-pub mod porosity;
+pub mod outputs;
 pub mod render;
+pub mod replay;
+pub mod rows;
 pub mod run;
-pub mod scene;
 pub mod vtk;
+
+pub use ballast_scene::{build, measure, porosity, scene};

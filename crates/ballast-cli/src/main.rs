@@ -159,16 +159,18 @@ fn main() -> ExitCode {
             print_check(&path, &scene);
             ExitCode::SUCCESS
         }
-        Command::Render { dir, force, gif } => match run::render_directory(&dir, force, gif) {
-            Ok(n) => {
-                println!("{n} frames in {}", dir.join("frames").display());
-                ExitCode::SUCCESS
+        Command::Render { dir, force, gif } => {
+            match ballast_cli::replay::render_directory(&dir, force, gif) {
+                Ok(n) => {
+                    println!("{n} frames in {}", dir.join("frames").display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(2)
-            }
-        },
+        }
     }
 }
 

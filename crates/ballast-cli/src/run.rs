@@ -5,24 +5,30 @@
 //! and the main phase runs for `duration`. Vibrations are zero before their `start >= 0`, so
 //! the box is still while it is being filled.
 //!
-//! Outputs are written atomically (temporary file, then rename) into the output directory; the
-//! time series is rewritten every few samples so that a killed run keeps what it had.
+//! The loop is three units: the [`FillController`] (sampling, the settle rule, topping up a
+//! height target), the [`MainPhase`] (fixed steps of `h` from 0 to `duration`, samples,
+//! progress, checkpoints) and [`finish`] (the summary and the final outputs, also after a
+//! fault). [`Phase`] says which one is running; it is saved in checkpoints.
+//!
+//! Outputs are written atomically (temporary file, then rename) into the output directory
+//! ([`crate::outputs`]); the time series is rewritten every few samples so that a killed run
+//! keeps what it had.
 
-use crate::atomic::{write_atomic, write_atomic_from_vec};
+use crate::atomic::write_atomic;
 use crate::build::{self, Built, Role};
-use crate::porosity::{local_porosity, porosity_in};
-use crate::render::{self, DrawnBody, DrawnContact, FrameView};
+use crate::measure;
+use crate::outputs::{self, write_shapes, write_timeseries};
+use crate::porosity::porosity_in;
+use crate::rows::{TableError, TrackRow};
 use crate::scene::{self, Scene};
-use crate::vtk::{self, VtkBody};
-use ballast_contact::FrictionMode;
-use ballast_geom::{Aabb, Vec2};
-use ballast_integrate::{Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError};
+use ballast_integrate::{Integrator, StepError};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thiserror::Error;
+
+pub use ballast_scene::build::{method_of, newton_of};
 
 /// Options of a run from the command line.
 #[derive(Debug, Clone)]
@@ -50,6 +56,9 @@ pub enum RunError {
         /// What went wrong.
         message: String,
     },
+    /// A CSV output could not be written, or a saved one read back (bad input for `render`).
+    #[error("{0}")]
+    Table(#[from] TableError),
     /// The scene could not be built.
     #[error("{0}")]
     Build(#[from] build::BuildError),
@@ -67,7 +76,8 @@ pub enum RunError {
     Fault(String, PathBuf),
 }
 
-fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
+/// A [`RunError::Output`] for `path`.
+pub(crate) fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
     RunError::Output {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -158,32 +168,11 @@ pub struct Summary {
     pub status: String,
 }
 
-/// The integration method of a scene.
-pub fn method_of(scene: &Scene) -> Method {
-    match scene.simulation.integrator {
-        scene::Integrator::Explicit => Method::Explicit,
-        scene::Integrator::Park => Method::Park(match scene.simulation.jacobian {
-            scene::Jacobian::Block => JacobianMode::Block,
-            scene::Jacobian::Full => JacobianMode::Full,
-            scene::Jacobian::None => JacobianMode::None,
-        }),
-    }
-}
-
-/// Newton settings of a scene: the scene's residual tolerance is relative to gravity.
-pub fn newton_of(scene: &Scene) -> NewtonSettings {
-    NewtonSettings {
-        residual_tolerance: scene.simulation.newton_tolerance * scene.simulation.gravity.length().max(1.0),
-        increment_tolerance: scene.simulation.newton_increment_tolerance,
-        max_iterations: scene.simulation.max_newton_iterations,
-    }
-}
-
 /// Everything the loop tracks between samples.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Tracker {
     samples: Vec<Sample>,
-    track_rows: String,
+    track: Vec<TrackRow>,
     steps: u64,
     newton: u64,
     evaluations: u64,
@@ -197,22 +186,14 @@ struct Tracker {
     pvd: Vec<(f64, String)>,
 }
 
-/// Where the run loop is.
+/// Which part of the run is running (not the stages of the paper's step: those are inside
+/// every step of both phases).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-enum Stage {
+enum Phase {
     /// Filling and settling (negative times).
-    Fill {
-        next_sample: f64,
-        next_check: f64,
-        rounds: u32,
-        min_fall_time: f64,
-    },
-    /// The main phase, at step `step` of `steps_total`.
-    Main {
-        step: u64,
-        steps_total: u64,
-        next_sample: f64,
-    },
+    Fill(FillController),
+    /// The main phase.
+    Main(MainPhase),
     /// Finished.
     Done,
 }
@@ -229,9 +210,21 @@ struct RunState {
     built: Built,
     history: ballast_integrate::ParkHistory,
     tracker: Tracker,
-    stage: Stage,
+    phase: Phase,
     fill_time: f64,
     fill_porosity: f64,
+}
+
+impl RunState {
+    /// Whether a checkpoint is due at time `t` (`tolerance` absorbs the main clock's round-off);
+    /// if so, the next one is scheduled.
+    fn checkpoint_due(&mut self, t: f64, tolerance: f64) -> bool {
+        let due = t >= self.next_checkpoint - tolerance;
+        if due {
+            self.next_checkpoint += self.checkpoint_every.unwrap_or(f64::INFINITY);
+        }
+        due
+    }
 }
 
 /// File name of the checkpoint in the output directory.
@@ -253,10 +246,10 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
     std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
     let scene = effective_scene(scene, options.max_fill_time);
     let mut built = build::build(&scene)?;
-    let integrator = Integrator::new(method_of(&scene), newton_of(&scene));
+    let integrator = build::integrator_of(&scene);
     let tracker = Tracker {
         samples: Vec::new(),
-        track_rows: String::from("t,id,x,y,angle,vx,vy,omega\n"),
+        track: Vec::new(),
         steps: 0,
         newton: 0,
         evaluations: 0,
@@ -270,29 +263,13 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         pvd: Vec::new(),
     };
     write_shapes(out, &built)?;
-    let stage = match &scene.fill {
-        Some(fill) => {
-            built.world.set_time(-fill.settle_max_time);
-            let highest = built
-                .ids
-                .stones()
-                .map(|i| built.world.states()[i].position.y)
-                .fold(0.0, f64::max);
-            let min_fall_time = (2.0 * (highest - build::floor_level(&built)).max(0.0)
-                / scene.simulation.gravity.length().max(1e-9))
-            .sqrt();
-            Stage::Fill {
-                next_sample: built.world.time(),
-                next_check: built.world.time(),
-                rounds: 0,
-                min_fall_time,
-            }
-        }
-        None => Stage::Main {
+    let phase = match &scene.fill {
+        Some(fill) => Phase::Fill(FillController::start(&scene, fill, &mut built)),
+        None => Phase::Main(MainPhase {
             step: 0,
             steps_total: 0,
             next_sample: 0.0,
-        },
+        }),
     };
     let mut state = RunState {
         scene_path: scene_path.display().to_string(),
@@ -304,12 +281,12 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         built,
         history: integrator.history(),
         tracker,
-        stage,
+        phase,
         fill_time: 0.0,
         fill_porosity: f64::NAN,
     };
     state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
-    if let Stage::Main { .. } = state.stage {
+    if let Phase::Main { .. } = state.phase {
         start_main_phase(&scene, &mut state, out)?;
     }
     drive(&scene, state, integrator, options)
@@ -332,7 +309,7 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
     let file_scene = scene::parse_scene(&state.scene_text, &state.scene_path)
         .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
     let scene = effective_scene(&file_scene, state.max_fill_time);
-    let mut integrator = Integrator::new(method_of(&scene), newton_of(&scene));
+    let mut integrator = build::integrator_of(&scene);
     integrator.restore_history(state.history.clone());
     let options = RunOptions {
         out_dir: dir.to_path_buf(),
@@ -374,15 +351,70 @@ fn start_main_phase(scene: &Scene, state: &mut RunState, out: &Path) -> Result<(
     sample(scene, built, &mut state.tracker, "main", out)?;
     state.fill_porosity = state.tracker.samples.last().map_or(f64::NAN, |s| s.porosity);
     let h = scene.simulation.dt;
-    state.stage = Stage::Main {
+    state.phase = Phase::Main(MainPhase {
         step: 0,
         steps_total: (state.duration / h).round() as u64,
         next_sample: scene.output.every.max(h),
-    };
+    });
     if let Some(every) = state.checkpoint_every {
         state.next_checkpoint = every;
     }
     Ok(())
+}
+
+/// The outcome of one step of the loop: `Err` of the outer result stops the run at once (an
+/// output could not be written); a [`StepError`] that retries did not cure ends it with the
+/// outputs of the last good state.
+type Stepped = Result<Result<(), StepError>, RunError>;
+
+/// The progress bar and the figures it shows.
+struct Progress {
+    bar: ProgressBar,
+    started: Instant,
+    steps_before: u64,
+    duration: f64,
+}
+
+impl Progress {
+    fn new(quiet: bool, duration: f64, steps_before: u64, started: Instant) -> Self {
+        let bar = if quiet {
+            ProgressBar::hidden()
+        } else {
+            let bar = ProgressBar::new(1000);
+            bar.set_style(
+                ProgressStyle::with_template("{spinner} [{elapsed_precise} ETA {eta}] {bar:30} {msg}")
+                    .expect("valid template"),
+            );
+            bar.set_message(format!("duration {duration} s"));
+            bar
+        };
+        Self {
+            bar,
+            started,
+            steps_before,
+            duration,
+        }
+    }
+
+    fn filling(&self, built: &Built) {
+        self.bar.set_message(format!(
+            "filling  t = {:.3} s  KE = {:.3e} J",
+            built.world.time(),
+            built.world.kinetic_energy()
+        ));
+        self.bar.tick();
+    }
+
+    fn main_sample(&self, t: f64, tracker: &Tracker) {
+        let last = tracker.samples.last().expect("just sampled");
+        self.bar.set_position((t / self.duration * 1000.0) as u64);
+        self.bar.set_message(format!(
+            "t = {t:.3} s  {:.0} steps/s  KE = {:.3e} J  porosity = {:.4}",
+            (tracker.steps - self.steps_before) as f64 / self.started.elapsed().as_secs_f64(),
+            last.kinetic_energy,
+            last.porosity
+        ));
+    }
 }
 
 /// The run loop from `state` to the end, then the final outputs.
@@ -394,129 +426,189 @@ fn drive(
 ) -> Result<Summary, RunError> {
     let started = Instant::now();
     let out = &options.out_dir;
-    integrator.max_halvings = 3;
-    let h = scene.simulation.dt;
-    let every = scene.output.every.max(h);
-    let duration = state.duration;
-    let progress = progress_bar(options.quiet, duration);
-    let mut fault = None;
-    let steps_before = state.tracker.steps;
-    loop {
-        match state.stage {
-            Stage::Done => break,
-            Stage::Fill {
-                mut next_sample,
-                mut next_check,
-                mut rounds,
-                mut min_fall_time,
-            } => {
-                let fill = scene.fill.as_ref().expect("a fill stage has a fill");
-                if let Err(e) = advance(&mut state.built, &mut integrator, h, &mut state.tracker) {
-                    fault = Some(e);
-                    break;
-                }
-                let built = &mut state.built;
-                let t = built.world.time();
-                if t >= next_sample - 1e-12 {
-                    sample(scene, built, &mut state.tracker, "fill", out)?;
-                    next_sample += every;
-                }
-                let mut finished = false;
-                if t >= next_check {
-                    next_check += 0.01;
-                    // A bed at rest before the stones have had time to fall is not settled: wait
-                    // at least the free-fall time from the highest stone.
-                    let elapsed = t + fill.settle_max_time;
-                    let settled =
-                        built.world.kinetic_energy() < fill.settle_kinetic_energy && elapsed >= min_fall_time;
-                    if settled || t >= -h {
-                        finished = true;
-                        if let scene::FillTarget::Height(target) = fill.target {
-                            let width = scene.container.as_ref().map_or(1.0, |c| c.width);
-                            let height = build::bed_height(built, fill.grading.mean_size(), width);
-                            if height < target && rounds < 8 && t < -0.2 {
-                                rounds += 1;
-                                let missing = ((target - height) / target * fill.estimated_count as f64)
-                                    .ceil() as usize;
-                                build::add_stones(
-                                    scene,
-                                    built,
-                                    missing.max(1),
-                                    height + fill.grading.largest(),
-                                )?;
-                                min_fall_time = elapsed
-                                    + (2.0 * height / scene.simulation.gravity.length().max(1e-9)).sqrt();
-                                built.world.invalidate_contacts();
-                                finished = false;
-                            }
-                        }
-                    }
-                }
-                progress.set_message(format!(
-                    "filling  t = {t:.3} s  KE = {:.3e} J",
-                    built.world.kinetic_energy()
-                ));
-                progress.tick();
-                state.stage = Stage::Fill {
-                    next_sample,
-                    next_check,
-                    rounds,
-                    min_fall_time,
-                };
-                if finished {
-                    state.fill_time = built.world.time() + fill.settle_max_time;
-                    built.world.set_time(0.0);
-                    integrator.restart();
-                    start_main_phase(scene, &mut state, out)?;
-                } else if t >= state.next_checkpoint {
-                    state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
-                    write_checkpoint(&mut state, &integrator, out)?;
-                }
-            }
-            Stage::Main {
-                step,
-                steps_total,
-                mut next_sample,
-            } => {
-                if step >= steps_total {
-                    state.stage = Stage::Done;
-                    continue;
-                }
-                if let Err(e) = advance(&mut state.built, &mut integrator, h, &mut state.tracker) {
-                    fault = Some(e);
-                    break;
-                }
-                let step = step + 1;
-                // The clock of the main phase is step * h (no accumulated round-off).
-                let t = step as f64 * h;
-                state.built.world.set_time(t);
-                if t >= next_sample - 1e-9 * h || step == steps_total {
-                    sample(scene, &state.built, &mut state.tracker, "main", out)?;
-                    next_sample += every;
-                    let last = state.tracker.samples.last().expect("just sampled");
-                    progress.set_position((t / duration * 1000.0) as u64);
-                    progress.set_message(format!(
-                        "t = {t:.3} s  {:.0} steps/s  KE = {:.3e} J  porosity = {:.4}",
-                        (state.tracker.steps - steps_before) as f64 / started.elapsed().as_secs_f64(),
-                        last.kinetic_energy,
-                        last.porosity
-                    ));
-                    if state.tracker.samples.len().is_multiple_of(50) {
-                        write_timeseries(out, &state.tracker.samples)?;
-                    }
-                }
-                state.stage = Stage::Main {
-                    step,
-                    steps_total,
-                    next_sample,
-                };
-                if t >= state.next_checkpoint - 1e-9 * h && step < steps_total {
-                    state.next_checkpoint += state.checkpoint_every.unwrap_or(f64::INFINITY);
-                    write_checkpoint(&mut state, &integrator, out)?;
-                }
-            }
+    let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
+    let fault = loop {
+        let stepped = match state.phase {
+            Phase::Done => break None,
+            Phase::Fill(mut fill) => fill.step(scene, &mut state, &mut integrator, out, &progress),
+            Phase::Main(mut main) => main.step(scene, &mut state, &mut integrator, out, &progress),
+        };
+        if let Err(fault) = stepped? {
+            break Some(fault);
+        }
+    };
+    progress.bar.finish_and_clear();
+    finish(scene, state, fault, started, out)
+}
+
+/// The fill: steps at negative times until the bed has settled or the fill time is up,
+/// sampling every `output.every`; a fill by target height is topped up with more stones when
+/// the settled bed is too low.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct FillController {
+    next_sample: f64,
+    next_check: f64,
+    /// Top-up rounds so far.
+    rounds: u32,
+    /// Filling time the stones need to land (free fall from the highest), s.
+    min_fall_time: f64,
+}
+
+impl FillController {
+    /// Time between two checks of the settle rule, s.
+    const CHECK_EVERY: f64 = 0.01;
+    /// Most top-up rounds of a fill by target height.
+    const MAX_ROUNDS: u32 = 8;
+    /// No top-up once the fill clock is past this, s (the new stones would not settle).
+    const LAST_ROUND_BEFORE: f64 = -0.2;
+
+    /// Starts the fill clock at `-settle_max_time`.
+    fn start(scene: &Scene, fill: &scene::Fill, built: &mut Built) -> Self {
+        built.world.set_time(-fill.settle_max_time);
+        let highest = built
+            .ids
+            .stones()
+            .map(|i| built.world.states()[i].position.y)
+            .fold(0.0, f64::max);
+        let min_fall_time = measure::free_fall_time(
+            (highest - build::floor_level(built)).max(0.0),
+            scene.simulation.gravity.length(),
+        );
+        Self {
+            next_sample: built.world.time(),
+            next_check: built.world.time(),
+            rounds: 0,
+            min_fall_time,
         }
     }
+
+    /// One step of the fill; on the last one, the start of the main phase.
+    fn step(
+        &mut self,
+        scene: &Scene,
+        state: &mut RunState,
+        integrator: &mut Integrator,
+        out: &Path,
+        progress: &Progress,
+    ) -> Stepped {
+        let fill = scene.fill.as_ref().expect("a fill phase has a fill");
+        let h = scene.simulation.dt;
+        if let Err(e) = advance(&mut state.built, integrator, h, &mut state.tracker) {
+            return Ok(Err(e));
+        }
+        let t = state.built.world.time();
+        if t >= self.next_sample - 1e-12 {
+            sample(scene, &state.built, &mut state.tracker, "fill", out)?;
+            self.next_sample += scene.output.every.max(h);
+        }
+        let finished = t >= self.next_check && self.check(scene, fill, &mut state.built, t)?;
+        progress.filling(&state.built);
+        state.phase = Phase::Fill(*self);
+        if finished {
+            state.fill_time = state.built.world.time() + fill.settle_max_time;
+            state.built.world.set_time(0.0);
+            integrator.restart();
+            start_main_phase(scene, state, out)?;
+        } else if state.checkpoint_due(t, 0.0) {
+            write_checkpoint(state, integrator, out)?;
+        }
+        Ok(Ok(()))
+    }
+
+    /// The settle rule at time `t`: whether the fill is finished. A bed at rest before the
+    /// stones have had time to fall is not settled; a fill by height whose settled bed is too
+    /// low gets more stones (up to [`Self::MAX_ROUNDS`] times) and goes on.
+    fn check(
+        &mut self,
+        scene: &Scene,
+        fill: &scene::Fill,
+        built: &mut Built,
+        t: f64,
+    ) -> Result<bool, RunError> {
+        self.next_check += Self::CHECK_EVERY;
+        let h = scene.simulation.dt;
+        let elapsed = t + fill.settle_max_time;
+        let settled = measure::is_settled(
+            built.world.kinetic_energy(),
+            fill.settle_kinetic_energy,
+            elapsed,
+            self.min_fall_time,
+        );
+        if !(settled || t >= -h) {
+            return Ok(false);
+        }
+        if let scene::FillTarget::Height(target) = fill.target {
+            let (mean_size, width) = measure::surface_scales(scene);
+            let height = measure::bed_height(built, mean_size, width);
+            if height < target && self.rounds < Self::MAX_ROUNDS && t < Self::LAST_ROUND_BEFORE {
+                self.rounds += 1;
+                let missing = ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
+                build::add_stones(scene, built, missing.max(1), height + fill.grading.largest())?;
+                self.min_fall_time =
+                    elapsed + measure::free_fall_time(height, scene.simulation.gravity.length());
+                built.world.invalidate_contacts();
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+}
+
+/// The main phase: `steps_total` steps of `h`, the clock at `step * h`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct MainPhase {
+    step: u64,
+    steps_total: u64,
+    next_sample: f64,
+}
+
+impl MainPhase {
+    /// One step of the main phase, or its end.
+    fn step(
+        &mut self,
+        scene: &Scene,
+        state: &mut RunState,
+        integrator: &mut Integrator,
+        out: &Path,
+        progress: &Progress,
+    ) -> Stepped {
+        if self.step >= self.steps_total {
+            state.phase = Phase::Done;
+            return Ok(Ok(()));
+        }
+        let h = scene.simulation.dt;
+        if let Err(e) = advance(&mut state.built, integrator, h, &mut state.tracker) {
+            return Ok(Err(e));
+        }
+        self.step += 1;
+        // The clock of the main phase is step * h (no accumulated round-off).
+        let t = self.step as f64 * h;
+        state.built.world.set_time(t);
+        if t >= self.next_sample - 1e-9 * h || self.step == self.steps_total {
+            sample(scene, &state.built, &mut state.tracker, "main", out)?;
+            self.next_sample += scene.output.every.max(h);
+            progress.main_sample(t, &state.tracker);
+            if state.tracker.samples.len().is_multiple_of(50) {
+                write_timeseries(out, &state.tracker.samples)?;
+            }
+        }
+        state.phase = Phase::Main(*self);
+        if self.step < self.steps_total && state.checkpoint_due(t, 1e-9 * h) {
+            write_checkpoint(state, integrator, out)?;
+        }
+        Ok(Ok(()))
+    }
+}
+
+/// The end of a run, completed or stopped by `fault`: the summary, the final outputs and
+/// `summary.json`.
+fn finish(
+    scene: &Scene,
+    state: RunState,
+    fault: Option<StepError>,
+    started: Instant,
+    out: &Path,
+) -> Result<Summary, RunError> {
     let RunState {
         built,
         tracker,
@@ -525,13 +617,10 @@ fn drive(
         scene_path,
         ..
     } = state;
-    let mut status = String::from("completed");
-    let wall_started = started;
-    progress.finish_and_clear();
-    if let Some(e) = &fault {
-        status = format!("stopped: {}", describe_fault(e, &built.ids));
-    }
-    let started = wall_started;
+    let status = match &fault {
+        Some(e) => format!("stopped: {}", describe_fault(e, &built.ids)),
+        None => String::from("completed"),
+    };
     let last = tracker.samples.last().cloned();
     let summary = Summary {
         scene: scene_path,
@@ -555,18 +644,18 @@ fn drive(
             scene::Integrator::Explicit => "explicit".into(),
         },
         jacobian: format!("{:?}", scene.simulation.jacobian).to_lowercase(),
-        dt: h,
+        dt: scene.simulation.dt,
         dt_auto: scene.simulation.dt_is_auto,
         threads: rayon::current_num_threads(),
         seed: scene.simulation.seed,
         status,
     };
-    write_final_outputs(scene, &built, &tracker, out)?;
+    outputs::write_final_outputs(scene, &built, &tracker.samples, &tracker.track, &tracker.pvd, out)?;
     let json = serde_json::to_vec_pretty(&summary).map_err(|e| output_error(out, e))?;
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
     match fault {
-        Some(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.clone())),
+        Some(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.to_path_buf())),
         None => Ok(summary),
     }
 }
@@ -596,19 +685,6 @@ fn describe_fault(e: &StepError, ids: &build::BodyIds) -> String {
     }
 }
 
-fn progress_bar(quiet: bool, duration: f64) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(1000);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise} ETA {eta}] {bar:30} {msg}")
-            .expect("valid template"),
-    );
-    bar.set_message(format!("duration {duration} s"));
-    bar
-}
-
 /// One accepted step (with retries) and the bookkeeping of energy input and counters.
 fn advance(
     built: &mut Built,
@@ -623,71 +699,34 @@ fn advance(
     tracker.retries += report.retries as u64;
     tracker.max_contacts = tracker.max_contacts.max(built.world.elements().len());
     let evaluation = integrator.last_evaluation();
-    let world = &built.world;
     // Work of driven bodies on the rest, and of applied loads and exciters (rectangle rule).
-    let mut power = world.driven_power(world.states(), evaluation);
-    for (b, s) in world.bodies().iter().zip(world.states()) {
-        if b.is_dynamic() {
-            let excitation = b
-                .exciter
-                .as_ref()
-                .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(world.time()).2);
-            power += (b.applied_force + excitation).dot(s.velocity);
-        }
-    }
-    tracker.energy_input += power * h;
+    tracker.energy_input += measure::external_power(&built.world, evaluation) * h;
     for f in &evaluation.contact_forces {
         tracker.max_penetration = tracker.max_penetration.max(f.depth);
     }
     Ok(())
 }
 
-/// The measured region of the bed, in the moving box frame (docs/porosity.md): per column of
-/// the surface, from the floor to one mean stone size below that column's top. Returns the
-/// column boxes and the mean bed height.
-fn bed_region(scene: &Scene, built: &Built) -> (Vec<Aabb>, f64) {
-    let mean = scene.fill.as_ref().map_or(0.04, |f| f.grading.mean_size());
-    let width = scene.container.as_ref().map_or(1.0, |c| c.width);
-    let tops = build::column_tops(built, mean, width);
-    let height = tops.iter().sum::<f64>() / tops.len() as f64;
-    let x0 = build::box_x(built);
-    let y0 = build::floor_level(built);
-    let w = width / tops.len() as f64;
-    // Below the surface layer, so its roughness (heaps, stones resting on top) is not pore space.
-    let columns = tops
-        .iter()
-        .enumerate()
-        .filter(|(_, t)| **t > mean)
-        .map(|(k, t)| Aabb {
-            min: Vec2::new(x0 + k as f64 * w, y0),
-            max: Vec2::new(x0 + (k + 1) as f64 * w, y0 + t - mean),
-        })
-        .collect();
-    (columns, height)
-}
-
-/// The box interior up to the mean bed height, for the local porosity grid.
-fn bed_box(scene: &Scene, built: &Built, height: f64) -> Aabb {
-    let width = scene.container.as_ref().map_or(1.0, |c| c.width);
+/// Stones outside the box: left of the left wall, right of the right wall or below the floor
+/// (walls `wall_thickness` thick).
+fn lost_bodies(scene: &Scene, built: &Built) -> usize {
+    let Some(container) = &scene.container else {
+        return 0;
+    };
     let (x0, y0) = (build::box_x(built), build::floor_level(built));
-    Aabb {
-        min: Vec2::new(x0, y0),
-        max: Vec2::new(x0 + width, y0 + height),
-    }
-}
-
-fn stone_vertices(built: &Built) -> Vec<Vec<Vec2>> {
+    let t = container.wall_thickness;
     built
         .ids
         .stones()
-        .map(|i| {
-            let mut v = Vec::new();
-            built.world.world_vertices(i, &mut v);
-            v
+        .filter(|&i| {
+            let p = built.world.states()[i].position;
+            p.x < x0 - t || p.x > x0 + container.width + t || p.y < y0 - t
         })
-        .collect()
+        .count()
 }
 
+/// One sample: a row of the time series, the tracked bodies and, with frames or VTK, the
+/// state files of this sample.
 fn sample(
     scene: &Scene,
     built: &Built,
@@ -699,43 +738,14 @@ fn sample(
     let t = world.time();
     // Forces of the elements as they are now (the integrator's last evaluation belongs to the
     // element set before the end-of-step synchronisation).
-    let evaluation = current_evaluation(built, scene.simulation.dt);
-    let (columns, bed_height) = bed_region(scene, built);
+    let evaluation = outputs::current_evaluation(built, scene.simulation.dt);
+    let (columns, bed_height) = measure::bed_region(scene, built);
     let porosity = if scene.fill.is_some() {
-        porosity_in(&columns, &stone_vertices(built))
+        porosity_in(&columns, &measure::stone_vertices(built))
     } else {
         f64::NAN
     };
-    let elements = world.elements().as_slice();
-    let forces = &evaluation.contact_forces;
-    let mut active = 0;
-    let mut sliding = 0;
-    let mut max_depth: f64 = 0.0;
-    let mut partners: Vec<(u32, u32)> = Vec::new();
-    for (e, f) in elements.iter().zip(forces) {
-        max_depth = max_depth.max(f.depth);
-        if f.normal_force > 0.0 {
-            active += 1;
-            if f.mode == FrictionMode::Sliding && e.law.friction > 0.0 {
-                sliding += 1;
-            }
-            let (a, b) = (
-                e.key.vertex_body.min(e.key.edge_body),
-                e.key.vertex_body.max(e.key.edge_body),
-            );
-            partners.push((a, b));
-        }
-    }
-    partners.sort_unstable();
-    partners.dedup();
-    let dynamic = world.dof_bodies().len().max(1);
-    let touching: usize = partners
-        .iter()
-        .map(|&(a, b)| {
-            world.bodies()[a as usize].is_dynamic() as usize
-                + world.bodies()[b as usize].is_dynamic() as usize
-        })
-        .sum();
+    let contacts = measure::contact_statistics(world, &evaluation);
     let (box_x, box_y) = built
         .floor
         .map_or((0.0, 0.0), |_| (build::box_x(built), build::floor_level(built)));
@@ -758,14 +768,10 @@ fn sample(
         kinetic_energy: world.kinetic_energy(),
         porosity,
         bed_height,
-        contacts: active,
-        coordination: touching as f64 / dynamic as f64,
-        sliding_fraction: if active > 0 {
-            sliding as f64 / active as f64
-        } else {
-            0.0
-        },
-        max_penetration: max_depth,
+        contacts: contacts.active,
+        coordination: contacts.coordination,
+        sliding_fraction: contacts.sliding_fraction,
+        max_penetration: contacts.max_penetration,
         box_x,
         box_y,
         sleeper_settlement,
@@ -775,398 +781,25 @@ fn sample(
     for &id in &scene.output.track {
         if let Some(i) = built.ids.world_of_scene(id as u32) {
             let s = &world.states()[i];
-            let _ = writeln!(
-                tracker.track_rows,
-                "{t},{id},{},{},{},{},{},{}",
-                s.position.x, s.position.y, s.angle, s.velocity.x, s.velocity.y, s.angular_velocity
-            );
+            tracker.track.push(TrackRow {
+                t,
+                id,
+                x: s.position.x,
+                y: s.position.y,
+                angle: s.angle,
+                vx: s.velocity.x,
+                vy: s.velocity.y,
+                omega: s.angular_velocity,
+            });
         }
     }
     if scene.output.frames || scene.output.vtk {
-        write_state(out, built, &evaluation, tracker.frame_index, t)?;
+        outputs::write_state(out, built, &evaluation, tracker.frame_index)?;
     }
     if scene.output.vtk {
-        let name = format!("vtk/{:05}.vtp", tracker.frame_index);
-        let path = out.join(&name);
-        std::fs::create_dir_all(out.join("vtk")).map_err(|e| output_error(&path, e))?;
-        let force = body_force_magnitudes(built, &evaluation);
-        let bodies: Vec<VtkBody> = (0..world.bodies().len())
-            .filter_map(|i| {
-                let id = built.ids.scene_of_world[i]?;
-                let mut v = Vec::new();
-                world.world_vertices(i, &mut v);
-                let s = &world.states()[i];
-                Some(VtkBody {
-                    vertices: v,
-                    id: id as u64,
-                    velocity: s.velocity,
-                    angular_velocity: s.angular_velocity,
-                    force: force[i],
-                })
-            })
-            .collect();
-        vtk::write_vtp(&path, &bodies).map_err(|e| output_error(&path, e))?;
+        let name = outputs::write_vtk_frame(out, built, &evaluation, tracker.frame_index)?;
         tracker.pvd.push((t, name));
     }
     tracker.frame_index += 1;
     Ok(())
-}
-
-/// Sum of contact force magnitudes on each world body (the paper's "contact power factor").
-fn body_force_magnitudes(built: &Built, evaluation: &Evaluation) -> Vec<f64> {
-    let mut force = vec![0.0; built.world.bodies().len()];
-    for (e, f) in built
-        .world
-        .elements()
-        .as_slice()
-        .iter()
-        .zip(&evaluation.contact_forces)
-    {
-        let m = f.force.length();
-        force[e.key.vertex_body as usize] += m;
-        force[e.key.edge_body as usize] += m;
-    }
-    force
-}
-
-/// The contact forces of the current elements at the current states.
-fn current_evaluation(built: &Built, h: f64) -> Evaluation {
-    let mut evaluation = Evaluation::default();
-    built.world.evaluate(
-        built.world.states(),
-        built.world.time(),
-        h,
-        ballast_integrate::Jacobians::ForcesOnly,
-        &mut evaluation,
-    );
-    evaluation
-}
-
-/// `shapes.csv`: scene id, role and body-frame vertices of every body (walls with id -1), so
-/// that `ballast render` can redraw saved states.
-fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
-    let mut text = String::from("world_index,id,role,fixed,vertices\n");
-    for (i, body) in built.world.bodies().iter().enumerate() {
-        let id = built.ids.scene_of_world[i].map_or(-1, |s| s as i64);
-        let role = format!("{:?}", built.ids.role[i]).to_lowercase();
-        let vs: Vec<String> = body
-            .shape
-            .vertices()
-            .iter()
-            .map(|v| format!("{} {}", v.x, v.y))
-            .collect();
-        let _ = writeln!(text, "{i},{id},{role},{},{}", !body.is_dynamic(), vs.join(";"));
-    }
-    let path = out.join("shapes.csv");
-    write_atomic(&path, text.as_bytes()).map_err(|e| output_error(&path, e))
-}
-
-/// `states/NNNNN.csv`: the pose, velocity and contact force of every body at one sample.
-fn write_state(
-    out: &Path,
-    built: &Built,
-    evaluation: &Evaluation,
-    index: usize,
-    t: f64,
-) -> Result<(), RunError> {
-    let dir = out.join("states");
-    std::fs::create_dir_all(&dir).map_err(|e| output_error(&dir, e))?;
-    let force = body_force_magnitudes(built, evaluation);
-    let mut text = format!("# t = {t}\nworld_index,x,y,angle,vx,vy,omega,force\n");
-    for (i, s) in built.world.states().iter().enumerate() {
-        let _ = writeln!(
-            text,
-            "{i},{},{},{},{},{},{},{}",
-            s.position.x, s.position.y, s.angle, s.velocity.x, s.velocity.y, s.angular_velocity, force[i]
-        );
-    }
-    let path = dir.join(format!("{index:05}.csv"));
-    write_atomic(&path, text.as_bytes()).map_err(|e| output_error(&path, e))
-}
-
-fn write_timeseries(out: &Path, samples: &[Sample]) -> Result<(), RunError> {
-    let path = out.join("timeseries.csv");
-    write_atomic_from_vec(&path, |buffer| -> Result<(), std::io::Error> {
-        let mut w = csv::Writer::from_writer(buffer);
-        for s in samples {
-            w.serialize(s).map_err(std::io::Error::other)?;
-        }
-        w.flush()?;
-        Ok(())
-    })
-    .map_err(|e| output_error(&path, e))
-}
-
-fn lost_bodies(scene: &Scene, built: &Built) -> usize {
-    let Some(container) = &scene.container else {
-        return 0;
-    };
-    let (x0, y0) = (build::box_x(built), build::floor_level(built));
-    let t = container.wall_thickness;
-    built
-        .ids
-        .stones()
-        .filter(|&i| {
-            let p = built.world.states()[i].position;
-            p.x < x0 - t || p.x > x0 + container.width + t || p.y < y0 - t
-        })
-        .count()
-}
-
-fn write_final_outputs(scene: &Scene, built: &Built, tracker: &Tracker, out: &Path) -> Result<(), RunError> {
-    write_timeseries(out, &tracker.samples)?;
-    let world = &built.world;
-    let mut bodies = String::from("id,x,y,angle,vx,vy,omega,area\n");
-    let mut rows: Vec<(u32, usize)> = built
-        .ids
-        .scene_of_world
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| s.map(|s| (s, i)))
-        .collect();
-    rows.sort_unstable();
-    for (id, i) in rows {
-        let s = &world.states()[i];
-        let _ = writeln!(
-            bodies,
-            "{id},{},{},{},{},{},{},{}",
-            s.position.x,
-            s.position.y,
-            s.angle,
-            s.velocity.x,
-            s.velocity.y,
-            s.angular_velocity,
-            world.bodies()[i].shape.area()
-        );
-    }
-    let path = out.join("bodies.csv");
-    write_atomic(&path, bodies.as_bytes()).map_err(|e| output_error(&path, e))?;
-    if !scene.output.track.is_empty() {
-        let path = out.join("track.csv");
-        write_atomic(&path, tracker.track_rows.as_bytes()).map_err(|e| output_error(&path, e))?;
-    }
-    // Contacts of the final state, for the force-chain picture.
-    let mut contacts = String::from("from,to,force\n");
-    let evaluation = current_evaluation(built, scene.simulation.dt);
-    for (e, f) in world.elements().as_slice().iter().zip(&evaluation.contact_forces) {
-        if f.normal_force > 0.0 {
-            let _ = writeln!(
-                contacts,
-                "{},{},{}",
-                e.key.vertex_body,
-                e.key.edge_body,
-                f.force.length()
-            );
-        }
-    }
-    let path = out.join("contacts.csv");
-    write_atomic(&path, contacts.as_bytes()).map_err(|e| output_error(&path, e))?;
-    write_state(out, built, &evaluation, usize::MAX, world.time()).ok();
-    std::fs::rename(
-        out.join("states").join(format!("{:05}.csv", usize::MAX)),
-        out.join("final_state.csv"),
-    )
-    .map_err(|e| output_error(&out.join("final_state.csv"), e))?;
-    if scene.fill.is_some() {
-        let (_, height) = bed_region(scene, built);
-        let region = bed_box(scene, built, height);
-        let window = scene.output.porosity_window;
-        let local = local_porosity(&region, window, &stone_vertices(built));
-        let mut text = String::from("row,col,x_min,y_min,x_max,y_max,porosity\n");
-        for r in 0..local.rows {
-            for c in 0..local.cols {
-                let wx = region.size().x / local.cols as f64;
-                let (x_min, y_min) = (region.min.x + c as f64 * wx, region.min.y + r as f64 * window);
-                let _ = writeln!(
-                    text,
-                    "{r},{c},{x_min},{y_min},{},{},{}",
-                    x_min + wx,
-                    (y_min + window).min(region.max.y),
-                    local.values[r * local.cols + c]
-                );
-            }
-        }
-        let path = out.join("porosity_local.csv");
-        write_atomic(&path, text.as_bytes()).map_err(|e| output_error(&path, e))?;
-        let path = out.join("porosity_local.png");
-        if !(region.size().y > 0.0 && region.size().x > 0.0) {
-            // No bed (every stone lost, or none settled on the floor): the CSV has no windows
-            // and there is no picture to draw.
-            return write_rest_of_outputs(scene, tracker, out);
-        }
-        let spec = crate::chart::HeatmapSpec {
-            title: format!(
-                "local porosity, windows of {:.0} mm, t = {:.3} s",
-                window * 1e3,
-                world.time()
-            ),
-            value_label: "porosity".into(),
-            rows: local.rows,
-            cols: local.cols,
-            values: local.values.clone(),
-            world_min: region.min,
-            world_max: region.max,
-            value_range: Some((0.0, 0.5)),
-            width_px: 800,
-        };
-        crate::chart::heatmap(&path, &spec).map_err(|e| output_error(&path, e))?;
-    }
-    write_rest_of_outputs(scene, tracker, out)
-}
-
-/// The VTK collection and the pictures: last, since they are made from files already written.
-fn write_rest_of_outputs(scene: &Scene, tracker: &Tracker, out: &Path) -> Result<(), RunError> {
-    if scene.output.vtk {
-        let path = out.join("ballast.pvd");
-        vtk::write_pvd(&path, &tracker.pvd).map_err(|e| output_error(&path, e))?;
-    }
-    if scene.output.frames {
-        render_directory(out, scene.output.color == scene::ColorBy::Force, scene.output.gif)?;
-    }
-    Ok(())
-}
-
-/// Reads `shapes.csv` of an output directory.
-fn read_shapes(dir: &Path) -> Result<Vec<(i64, bool, Vec<Vec2>)>, RunError> {
-    let path = dir.join("shapes.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| output_error(&path, e))?;
-    let mut shapes = Vec::new();
-    for (n, line) in text.lines().enumerate().skip(1) {
-        let parts: Vec<&str> = line.splitn(5, ',').collect();
-        let bad = || output_error(&path, format!("line {}: malformed", n + 1));
-        if parts.len() != 5 {
-            return Err(bad());
-        }
-        let id: i64 = parts[1].parse().map_err(|_| bad())?;
-        let fixed = parts[3] == "true";
-        let mut vs = Vec::new();
-        for p in parts[4].split(';') {
-            let mut xy = p.split(' ').map(str::parse::<f64>);
-            match (xy.next(), xy.next()) {
-                (Some(Ok(x)), Some(Ok(y))) => vs.push(Vec2::new(x, y)),
-                _ => return Err(bad()),
-            }
-        }
-        shapes.push((id, fixed, vs));
-    }
-    Ok(shapes)
-}
-
-/// One saved state: time and per world body (x, y, angle, speed, force).
-fn read_state(path: &Path) -> Result<(f64, Vec<[f64; 5]>), RunError> {
-    let text = std::fs::read_to_string(path).map_err(|e| output_error(path, e))?;
-    let mut lines = text.lines();
-    let t = lines
-        .next()
-        .and_then(|l| l.strip_prefix("# t = "))
-        .and_then(|v| v.parse().ok())
-        .ok_or_else(|| output_error(path, "missing time header"))?;
-    let mut rows = Vec::new();
-    for line in lines.skip(1) {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-        if v.len() != 8 {
-            return Err(output_error(path, "malformed row"));
-        }
-        rows.push([v[1], v[2], v[3], (v[4] * v[4] + v[5] * v[5]).sqrt(), v[7]]);
-    }
-    Ok((t, rows))
-}
-
-/// `ballast render DIR`: frames `frames/NNNNN.png` from the saved states (coloured by speed or
-/// by contact force), the force-chain picture of the final state and, optionally, a GIF.
-pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, RunError> {
-    let shapes = read_shapes(dir)?;
-    let mut states: Vec<PathBuf> = std::fs::read_dir(dir.join("states"))
-        .map_err(|e| output_error(&dir.join("states"), e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
-        .collect();
-    states.sort();
-    let frames_dir = dir.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|e| output_error(&frames_dir, e))?;
-    let loaded: Vec<(f64, Vec<[f64; 5]>)> = states.iter().map(|p| read_state(p)).collect::<Result<_, _>>()?;
-    // One colour range for all frames so they compare.
-    let value = |r: &[f64; 5]| if by_force { r[4] } else { r[3] };
-    let mut values: Vec<f64> = loaded
-        .iter()
-        .flat_map(|(_, rows)| {
-            rows.iter()
-                .zip(&shapes)
-                .filter(|(_, s)| !s.1)
-                .map(|(r, _)| value(r))
-        })
-        .filter(|v| v.is_finite())
-        .collect();
-    values.sort_by(f64::total_cmp);
-    let high = values
-        .get(values.len().saturating_sub(1) * 99 / 100)
-        .copied()
-        .unwrap_or(1.0)
-        .max(1e-9);
-    let draw = |rows: &[[f64; 5]]| -> Vec<DrawnBody> {
-        shapes
-            .iter()
-            .zip(rows)
-            .map(|((_, fixed, vs), r)| {
-                let pose = ballast_geom::Pose::new(Vec2::new(r[0], r[1]), r[2]);
-                DrawnBody {
-                    vertices: vs.iter().map(|v| pose.transform_point(*v)).collect(),
-                    value: value(r),
-                    fixed: *fixed,
-                }
-            })
-            .collect()
-    };
-    let mut view = None;
-    let mut paths = Vec::new();
-    let color = if by_force {
-        render::ColorBy::Force
-    } else {
-        render::ColorBy::Velocity
-    };
-    for (k, (t, rows)) in loaded.iter().enumerate() {
-        let bodies = draw(rows);
-        if view.is_none() {
-            view = FrameView::fit(&bodies, 0.03, 800);
-        }
-        let Some(v) = view else { break };
-        let path = frames_dir.join(format!("{k:05}.png"));
-        render::render_frame(&bodies, None, &v, color, (0.0, high), *t, &path)
-            .map_err(|e| output_error(&path, e))?;
-        paths.push(path);
-    }
-    if gif && !paths.is_empty() {
-        let path = dir.join("animation.gif");
-        render::write_gif_from_files(&paths, 80, &path).map_err(|e| output_error(&path, e))?;
-    }
-    // Force chains of the final state.
-    let final_state = dir.join("final_state.csv");
-    if final_state.exists() {
-        let (t, rows) = read_state(&final_state)?;
-        let bodies = draw(&rows);
-        let text = std::fs::read_to_string(dir.join("contacts.csv")).unwrap_or_default();
-        let contacts: Vec<DrawnContact> = text
-            .lines()
-            .skip(1)
-            .filter_map(|l| {
-                let v: Vec<&str> = l.split(',').collect();
-                let (a, b, f) = (
-                    v.first()?.parse::<usize>().ok()?,
-                    v.get(1)?.parse::<usize>().ok()?,
-                    v.get(2)?.parse().ok()?,
-                );
-                Some(DrawnContact {
-                    from: Vec2::new(rows.get(a)?[0], rows.get(a)?[1]),
-                    to: Vec2::new(rows.get(b)?[0], rows.get(b)?[1]),
-                    force: f,
-                })
-            })
-            .collect();
-        if let Some(v) = view.or_else(|| FrameView::fit(&bodies, 0.03, 800)) {
-            let path = dir.join("force_chains.png");
-            render::render_force_chains(&bodies, &contacts, &v, t, &path)
-                .map_err(|e| output_error(&path, e))?;
-        }
-    }
-    Ok(paths.len())
 }

@@ -794,7 +794,7 @@ fn flying_square(speed: f64) -> (World, u32) {
 /// and the error.
 fn step_until_fault(world: &mut World, method: Method, h: f64, limit: usize) -> (usize, StepError) {
     let mut integrator = Integrator::new(method, NewtonSettings::default());
-    integrator.max_halvings = 3;
+    integrator.max_halvings = build::RETRY_HALVINGS;
     for accepted in 0..limit {
         if let Err(e) = integrator.step(world, h) {
             return (accepted, e);
@@ -883,7 +883,7 @@ fn a_nan_state_is_reported_by_every_method() {
     ] {
         let (mut world, id) = flying_square(1.0);
         let mut integrator = Integrator::new(method, NewtonSettings::default());
-        integrator.max_halvings = 3;
+        integrator.max_halvings = build::RETRY_HALVINGS;
         for _ in 0..3 {
             integrator.step(&mut world, 1e-3).expect("a free flight");
         }
@@ -943,7 +943,7 @@ fn a_fault_cured_by_halving_the_step_is_counted_and_does_not_stop_the_run() {
         matches!(error, Some(StepError::NewtonFailed { .. })),
         "without retries the landing should fail Newton, got {error:?} after {steps} steps"
     );
-    let (steps, library_retries, error) = step_until_fault(3);
+    let (steps, library_retries, error) = step_until_fault(build::RETRY_HALVINGS);
     assert!(error.is_none(), "with retries: {error:?} after {steps} steps");
     assert_eq!(
         library_retries as u64, retries,

@@ -21,12 +21,12 @@
 use std::collections::VecDeque;
 
 use anyhow::{Context, bail, ensure};
-use ballast_cli::scene::{self, Scene};
 use ballast_geom::{Aabb, GradingCurve, Polygon, ShapeParams, StoneGenerator, Vec2, cross};
 use ballast_integrate::{
     BodyDef, BodyKind, DetectionSettings, Integrator, Method, NewtonSettings, PrescribedMotion, Vibration,
     World,
 };
+use ballast_scene::scene::{self, Scene};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -257,7 +257,7 @@ pub fn build(options: &BedOptions) -> anyhow::Result<Bed> {
     let auto_dt = auto_steps(width, wall_height, options.vibration.as_ref())?;
     let probe = parse(width, wall_height, options.vibration.as_ref(), "explicit")?;
     let mut world = World::new(
-        ballast_cli::build::materials_of(&probe),
+        ballast_scene::build::materials_of(&probe),
         Vec2::new(0.0, -GRAVITY),
         DetectionSettings::default(),
     )

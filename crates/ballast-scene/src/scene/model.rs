@@ -177,6 +177,17 @@ impl Material {
         }
     }
 
+    /// The simulator's material (contact law, density, thickness, depth of sensitivity).
+    pub fn to_simulator(&self) -> ballast_integrate::Material {
+        ballast_integrate::Material {
+            name: self.name.clone(),
+            density: self.density,
+            thickness: self.thickness,
+            contact: self.contact_material(),
+            sensitivity_depth: self.sensitivity_depth,
+        }
+    }
+
     /// Mass of a body of this material with cross-section `area` (m^2), kg.
     pub fn mass_of_area(&self, area: f64) -> f64 {
         self.density * self.thickness * area

@@ -3,7 +3,7 @@
 //! Definitions (2D, so "porosity" is the void area fraction):
 //! - global: `n = 1 - A_s / A_R` over the measured region `R`, moving with the box: the box
 //!   width cut into columns about one mean stone wide, each from the floor up to one mean stone
-//!   size below the highest stone top in that column ([`crate::build::column_tops`]), so a
+//!   size below the highest stone top in that column ([`crate::measure::column_tops`]), so a
 //!   sloped or heaped surface and its roughness are not counted as pores. `A_s` is the stone area
 //!   inside `R`, clipped exactly.
 //! - local: the same on a grid of square windows of side `w` (default a few mean stone sizes)

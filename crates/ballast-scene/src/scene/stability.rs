@@ -24,7 +24,7 @@
 use ballast_contact::ContactLaw;
 use ballast_contact::material::PairLaw;
 
-use super::model::{Drive, FillTarget, Integrator, Scene, SleeperDrive};
+use super::model::{Drive, FillTarget, Integrator, Material, Scene, SleeperDrive};
 
 /// Area of the smallest stone the grading allows, as a multiple of the smallest sieve size
 /// squared.
@@ -66,38 +66,64 @@ pub struct ContactFrequency {
 }
 
 /// A body that moves under forces, reduced to what its contact frequency needs.
-struct Moving {
-    material: usize,
+#[derive(Debug, Clone, PartialEq)]
+pub struct MovingBody {
+    /// Material index.
+    pub material: usize,
     /// `1/m + r^2/I`, 1/kg.
-    inverse_mass: f64,
+    pub inverse_mass: f64,
     /// `1/m`, 1/kg.
-    inverse_translational_mass: f64,
+    pub inverse_translational_mass: f64,
     /// Whether there are several bodies like it (a fill): it can then meet its own kind.
-    many: bool,
-    description: String,
+    pub many: bool,
+    /// Which body, in words.
+    pub description: String,
+}
+
+impl MovingBody {
+    /// A free rigid body: a contact at its farthest vertex (`radius` from the centroid) sees
+    /// the largest inverse mass, `1 / m + r^2 / I`.
+    pub fn free(material: usize, mass: f64, inertia: f64, radius: f64, description: String) -> Self {
+        Self {
+            material,
+            inverse_mass: 1.0 / mass + radius * radius / inertia,
+            inverse_translational_mass: 1.0 / mass,
+            many: false,
+            description,
+        }
+    }
+
+    /// The lightest stone of a fill of material `material` (an index into `materials`) whose
+    /// smallest sieve is `smallest_sieve` m: area [`SMALLEST_STONE_AREA_FACTOR`] `s_min^2`, a
+    /// rectangle ([`MODEL_STONE_LEVER_FACTOR`]); `many` when the fill has more than one stone.
+    pub fn smallest_stone(materials: &[Material], material: usize, smallest_sieve: f64, many: bool) -> Self {
+        let s = smallest_sieve;
+        let mass = materials[material].mass_of_area(SMALLEST_STONE_AREA_FACTOR * s * s);
+        Self {
+            material,
+            inverse_mass: (1.0 + MODEL_STONE_LEVER_FACTOR) / mass,
+            inverse_translational_mass: 1.0 / mass,
+            many,
+            description: format!("the smallest fill stone ({:.1} mm)", s * 1e3),
+        }
+    }
 }
 
 /// A material that some non-moving (fixed or prescribed) body is made of.
-struct Immovable {
-    material: usize,
-    description: String,
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImmovableBody {
+    /// Material index.
+    pub material: usize,
+    /// Which body, in words.
+    pub description: String,
 }
 
-fn moving_bodies(scene: &Scene) -> Vec<Moving> {
+fn moving_bodies(scene: &Scene) -> Vec<MovingBody> {
     let mut out = Vec::new();
-    // A free rigid body: a contact at its farthest vertex sees the largest inverse mass,
-    // 1 / m + r^2 / I.
-    let free = |material: usize, mass: f64, inertia: f64, radius: f64, description: String| Moving {
-        material,
-        inverse_mass: 1.0 / mass + radius * radius / inertia,
-        inverse_translational_mass: 1.0 / mass,
-        many: false,
-        description,
-    };
     for body in &scene.bodies {
         if let Drive::Free { .. } = body.drive {
             let r = body.shape.bounding_radius();
-            out.push(free(
+            out.push(MovingBody::free(
                 body.material,
                 body.mass,
                 body.inertia,
@@ -110,7 +136,7 @@ fn moving_bodies(scene: &Scene) -> Vec<Moving> {
         if let SleeperDrive::Free { .. } = sleeper.drive {
             let r = sleeper.shape.bounding_radius();
             let description = format!("sleeper {}", sleeper.id);
-            out.push(free(
+            out.push(MovingBody::free(
                 sleeper.material,
                 sleeper.mass,
                 sleeper.inertia,
@@ -120,44 +146,27 @@ fn moving_bodies(scene: &Scene) -> Vec<Moving> {
         }
     }
     if let Some(fill) = &scene.fill {
-        let s = fill.grading.smallest();
-        let mass = scene.materials[fill.material].mass_of_area(SMALLEST_STONE_AREA_FACTOR * s * s);
-        out.push(Moving {
-            material: fill.material,
-            inverse_mass: (1.0 + MODEL_STONE_LEVER_FACTOR) / mass,
-            inverse_translational_mass: 1.0 / mass,
-            many: !matches!(fill.target, FillTarget::Count(1)),
-            description: format!("the smallest fill stone ({:.1} mm)", s * 1e3),
-        });
+        out.push(MovingBody::smallest_stone(
+            &scene.materials,
+            fill.material,
+            fill.grading.smallest(),
+            !matches!(fill.target, FillTarget::Count(1)),
+        ));
     }
-    // Per material, only the two lightest matter: the worst pair of two materials is made of
-    // their lightest bodies. This keeps the pair loop small for scenes with many bodies.
-    out.sort_by(|a, b| {
-        a.material
-            .cmp(&b.material)
-            .then(b.inverse_mass.total_cmp(&a.inverse_mass))
-    });
-    let mut kept: Vec<Moving> = Vec::new();
-    for m in out {
-        let same = kept.iter().filter(|k| k.material == m.material).count();
-        if same < 2 {
-            kept.push(m);
-        }
-    }
-    kept
+    out
 }
 
-fn immovable_bodies(scene: &Scene) -> Vec<Immovable> {
+fn immovable_bodies(scene: &Scene) -> Vec<ImmovableBody> {
     let mut out = Vec::new();
     if let Some(container) = &scene.container {
-        out.push(Immovable {
+        out.push(ImmovableBody {
             material: container.material,
             description: "the box walls".to_owned(),
         });
     }
     for body in &scene.bodies {
         if !matches!(body.drive, Drive::Free { .. }) {
-            out.push(Immovable {
+            out.push(ImmovableBody {
                 material: body.material,
                 description: format!("body {}", body.id),
             });
@@ -165,29 +174,50 @@ fn immovable_bodies(scene: &Scene) -> Vec<Immovable> {
     }
     for sleeper in &scene.sleepers {
         if let SleeperDrive::Prescribed(_) = sleeper.drive {
-            out.push(Immovable {
+            out.push(ImmovableBody {
                 material: sleeper.material,
                 description: format!("sleeper {}", sleeper.id),
             });
         }
     }
-    out.sort_by_key(|i| i.material);
-    out.dedup_by_key(|i| i.material);
     out
 }
 
 /// The contact of the scene with the smallest explicit stability limit, or `None` when no
 /// contact can occur (no moving body, or one moving body and nothing to hit).
 pub fn stiffest_contact(scene: &Scene) -> Option<ContactFrequency> {
-    let moving = moving_bodies(scene);
-    let immovable = immovable_bodies(scene);
+    stiffest_contact_among(&scene.materials, moving_bodies(scene), immovable_bodies(scene))
+}
+
+/// The stiffest contact among the pairs of `moving` bodies (each with itself when it is one of
+/// many) and of each against each `immovable` material (module docs), without a scene: for
+/// callers that build worlds themselves (the benchmark beds of xtask).
+pub fn stiffest_contact_among(
+    materials: &[Material],
+    mut moving: Vec<MovingBody>,
+    mut immovable: Vec<ImmovableBody>,
+) -> Option<ContactFrequency> {
+    // Per material, only the two lightest matter: the worst pair of two materials is made of
+    // their lightest bodies. This keeps the pair loop small for scenes with many bodies.
+    moving.sort_by(|a, b| {
+        a.material
+            .cmp(&b.material)
+            .then(b.inverse_mass.total_cmp(&a.inverse_mass))
+    });
+    let mut kept: Vec<MovingBody> = Vec::new();
+    for m in moving {
+        let same = kept.iter().filter(|k| k.material == m.material).count();
+        if same < 2 {
+            kept.push(m);
+        }
+    }
+    let moving = kept;
+    immovable.sort_by_key(|i| i.material);
+    immovable.dedup_by_key(|i| i.material);
     let mut best: Option<ContactFrequency> = None;
     let mut consider = |a: usize, b: usize, inverse: (f64, f64), description: String| {
         let (inverse_mass, inverse_translational_mass) = inverse;
-        let pair = PairLaw::between(
-            &scene.materials[a].contact_material(),
-            &scene.materials[b].contact_material(),
-        );
+        let pair = PairLaw::between(&materials[a].contact_material(), &materials[b].contact_material());
         // Restitutions are range-checked during validation, so the law exists; a scene built by
         // hand with an impossible one simply contributes no candidate.
         let Ok(pair) = pair else { return };
@@ -269,17 +299,34 @@ pub fn explicit_stability_limit(scene: &Scene) -> f64 {
 /// the shortest vibration period, and `duration / `[`AUTO_STEPS_WITHOUT_CONTACT`] without
 /// contacts.
 pub fn auto_time_step(scene: &Scene) -> f64 {
-    let mut dt = match stiffest_contact(scene) {
-        None => scene.simulation.duration / AUTO_STEPS_WITHOUT_CONTACT,
-        Some(c) => match scene.simulation.integrator {
+    auto_time_step_of(
+        stiffest_contact(scene).as_ref(),
+        scene.simulation.integrator,
+        highest_frequency(scene),
+        scene.simulation.duration,
+    )
+}
+
+/// The rule of [`auto_time_step`] on its ingredients, without a scene: the `stiffest` contact
+/// (`None`: no contact can occur), the `integrator`, the highest vibration frequency (Hz) and
+/// the duration (s).
+pub fn auto_time_step_of(
+    stiffest: Option<&ContactFrequency>,
+    integrator: Integrator,
+    highest_frequency: Option<f64>,
+    duration: f64,
+) -> f64 {
+    let mut dt = match stiffest {
+        None => duration / AUTO_STEPS_WITHOUT_CONTACT,
+        Some(c) => match integrator {
             Integrator::Explicit => AUTO_EXPLICIT_FRACTION * c.critical_step,
             Integrator::Park => AUTO_PARK_STEP_TIMES_OMEGA / c.omega,
         },
     };
-    if let Some(f) = highest_frequency(scene) {
+    if let Some(f) = highest_frequency {
         dt = dt.min(1.0 / (f * AUTO_STEPS_PER_VIBRATION_PERIOD));
     }
-    dt.min(scene.simulation.duration)
+    dt.min(duration)
 }
 
 /// The highest vibration frequency in the scene, Hz.
@@ -308,6 +355,68 @@ pub fn highest_frequency(scene: &Scene) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rule without a scene gives, bit for bit, what a scene file of the same bodies
+    /// gives: a fill of one granite against the walls of a vibrated box (the benchmark beds of
+    /// xtask build their worlds this way and need the CLI's step).
+    #[test]
+    fn the_rule_without_a_scene_is_the_rule_of_the_scene() {
+        let text = r#"
+[simulation]
+duration = 1.0
+integrator = "explicit"
+
+[[material]]
+name = "granite"
+density = 2700.0
+normal_stiffness = 2e7
+restitution = 0.3
+friction = 0.6
+tangential_stiffness = 1e7
+sensitivity_depth = 0.0015
+
+[container]
+width = 1.0
+height = 0.5
+wall_thickness = 0.1
+
+[container.vibration]
+mode = "vertical"
+amplitude = 0.007
+frequency = 45.0
+
+[fill]
+method = "lattice"
+count = 10
+
+[fill.grading]
+sieves_mm = [19.0, 25.4, 38.1, 50.8]
+passing_percent = [0.0, 37.5, 95.0, 100.0]
+"#;
+        let explicit = crate::scene::parse_scene(text, "bed.toml").expect("scene");
+        let park =
+            crate::scene::parse_scene(&text.replace("\"explicit\"", "\"park\""), "bed.toml").expect("scene");
+        let materials = &explicit.materials;
+        let stiffest = stiffest_contact_among(
+            materials,
+            vec![MovingBody::smallest_stone(materials, 0, 19.0 * 1e-3, true)],
+            vec![ImmovableBody {
+                material: 0,
+                description: "the box walls".into(),
+            }],
+        )
+        .expect("a contact");
+        assert_eq!(Some(&stiffest), stiffest_contact(&explicit).as_ref());
+        for (scene, integrator) in [(&explicit, Integrator::Explicit), (&park, Integrator::Park)] {
+            let without = auto_time_step_of(Some(&stiffest), integrator, Some(45.0), 1.0);
+            assert_eq!(
+                without.to_bits(),
+                auto_time_step(scene).to_bits(),
+                "{integrator:?}"
+            );
+            assert_eq!(without.to_bits(), scene.simulation.dt.to_bits(), "{integrator:?}");
+        }
+    }
 
     #[test]
     fn undamped_limit_is_two_over_omega_and_damping_lowers_it() {

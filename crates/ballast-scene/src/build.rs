@@ -8,7 +8,10 @@
 
 use crate::scene::{self, Drive, FillMethod, Scene, SleeperDrive};
 use ballast_geom::{GradingCurve, Polygon, Pose, ShapeParams, StoneGenerator, Vec2};
-use ballast_integrate::{BodyDef, BodyKind, DetectionSettings, Material, PrescribedMotion, Vibration, World};
+use ballast_integrate::{
+    BodyDef, BodyKind, DetectionSettings, Integrator, JacobianMode, Material, Method, NewtonSettings,
+    PrescribedMotion, Vibration, World,
+};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use thiserror::Error;
@@ -25,8 +28,9 @@ pub enum BuildError {
     Fill(String),
 }
 
-/// What each world body is in the scene.
+/// What each world body is in the scene (written in lower case in `shapes.csv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Role {
     /// A wall of the box (no scene id).
     Wall,
@@ -81,6 +85,39 @@ pub struct Built {
     pub floor: Option<usize>,
 }
 
+/// Halvings of a failed step that `ballast run` tries before it stops on the fault (a step of
+/// `h` is retried at `h/2`, `h/4`, `h/8`; the retries are counted in `summary.json`).
+pub const RETRY_HALVINGS: u32 = 3;
+
+/// The integration method of a scene.
+pub fn method_of(scene: &Scene) -> Method {
+    match scene.simulation.integrator {
+        scene::Integrator::Explicit => Method::Explicit,
+        scene::Integrator::Park => Method::Park(match scene.simulation.jacobian {
+            scene::Jacobian::Block => JacobianMode::Block,
+            scene::Jacobian::Full => JacobianMode::Full,
+            scene::Jacobian::None => JacobianMode::None,
+        }),
+    }
+}
+
+/// Newton settings of a scene: the scene's residual tolerance is relative to gravity.
+pub fn newton_of(scene: &Scene) -> NewtonSettings {
+    NewtonSettings {
+        residual_tolerance: scene.simulation.newton_tolerance * scene.simulation.gravity.length().max(1.0),
+        increment_tolerance: scene.simulation.newton_increment_tolerance,
+        max_iterations: scene.simulation.max_newton_iterations,
+    }
+}
+
+/// The integrator `ballast run` steps a scene with: its method and Newton settings, and
+/// [`RETRY_HALVINGS`] retries of a failed step.
+pub fn integrator_of(scene: &Scene) -> Integrator {
+    let mut integrator = Integrator::new(method_of(scene), newton_of(scene));
+    integrator.max_halvings = RETRY_HALVINGS;
+    integrator
+}
+
 /// Converts a scene vibration into the simulator's.
 pub fn vibration_of(v: &scene::Vibration) -> Vibration {
     v.to_simulator()
@@ -106,13 +143,7 @@ pub fn materials_of(scene: &Scene) -> Vec<Material> {
     scene
         .materials
         .iter()
-        .map(|m| Material {
-            name: m.name.clone(),
-            density: m.density,
-            thickness: m.thickness,
-            contact: m.contact_material(),
-            sensitivity_depth: m.sensitivity_depth,
-        })
+        .map(scene::Material::to_simulator)
         .collect()
 }
 
@@ -310,30 +341,6 @@ pub fn add_stones(scene: &Scene, built: &mut Built, count: usize, above: f64) ->
         built.ids.push(Some(first_scene_id + k as u32), Role::Stone);
     }
     Ok(())
-}
-
-/// Height of the bed surface above the box floor, m: the mean of [`column_tops`].
-pub fn bed_height(built: &Built, mean_size: f64, width: f64) -> f64 {
-    let tops = column_tops(built, mean_size, width);
-    tops.iter().sum::<f64>() / tops.len() as f64
-}
-
-/// The bed surface by columns: the box width cut into columns about one mean stone wide, and the
-/// height above the floor of the highest stone top whose centre lies in each (0 for none), m.
-pub fn column_tops(built: &Built, mean_size: f64, width: f64) -> Vec<f64> {
-    let floor_y = floor_level(built);
-    let columns = ((width / mean_size.max(1e-9)).floor() as usize).max(1);
-    let mut top = vec![0.0f64; columns];
-    let x0 = box_x(built);
-    for i in built.ids.stones() {
-        let aabb = built.world.bodies()[i].shape.aabb(&built.world.pose(i));
-        let c = (((aabb.min.x + aabb.max.x) * 0.5 - x0) / width * columns as f64).floor();
-        if c >= 0.0 && (c as usize) < columns {
-            let t = &mut top[c as usize];
-            *t = t.max(aabb.max.y - floor_y);
-        }
-    }
-    top
 }
 
 /// Current y of the top of the box floor (it moves with a vibrating box), m.
