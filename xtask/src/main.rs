@@ -2,7 +2,9 @@
 //! Each task is one module of the `xtask` library; `main` only dispatches.
 
 use clap::{Parser, Subcommand};
-use xtask::{bench, bench_contact, fuzz, oracle, perf::lammps, soak, stability, validate, work_precision};
+use xtask::{
+    bench, bench_contact, fuzz, golden, oracle, perf::lammps, soak, stability, validate, work_precision,
+};
 
 #[derive(Parser)]
 #[command(name = "xtask", about = "ballast validation suites and benchmarks")]
@@ -31,6 +33,8 @@ enum Task {
     Fuzz(fuzz::Args),
     /// Endurance: 1000 stones, 10 s of combined vibration.
     Soak(soak::Args),
+    /// Every example at CI's duration, outputs compared with tests/golden/examples.sha256.
+    Golden(golden::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -44,5 +48,6 @@ fn main() -> anyhow::Result<()> {
         Task::Chart(args) => work_precision::run(args),
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),
+        Task::Golden(args) => golden::run(args),
     }
 }

@@ -23,7 +23,7 @@ pub mod world;
 
 pub use body::{Body, BodyKind};
 pub use error::StepError;
-pub use integrator::{Integrator, Method, StepReport};
+pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepReport};
 pub use motion::{PrescribedMotion, Vibration};
 pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;

@@ -76,6 +76,8 @@ pub enum Jacobian {
     Block,
     /// The full sparse Jacobian, with the coupling blocks between bodies in contact.
     Full,
+    /// The full Jacobian matrix-free, solved by BiCGSTAB preconditioned by the block diagonal.
+    Krylov,
     /// No contact Jacobian (mass matrix only: a fixed-point iteration).
     None,
 }
@@ -174,6 +176,17 @@ impl Material {
             friction: self.friction,
             tangential_stiffness: self.tangential_stiffness,
             tangential_damping: self.tangential_damping,
+        }
+    }
+
+    /// The simulator's material (contact law, density, thickness, depth of sensitivity).
+    pub fn to_simulator(&self) -> ballast_integrate::Material {
+        ballast_integrate::Material {
+            name: self.name.clone(),
+            density: self.density,
+            thickness: self.thickness,
+            contact: self.contact_material(),
+            sensitivity_depth: self.sensitivity_depth,
         }
     }
 
