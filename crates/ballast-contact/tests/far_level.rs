@@ -136,7 +136,9 @@ fn identical_coordinates_and_touching_edges() {
 fn body_count_changes_rebuild() {
     let mut rng = Pcg64Mcg::seed_from_u64(5);
     let mut far = SweepAndPrune::new();
+    let mut changes = 0;
     for step in 0..40 {
+        let previous = far.body_count();
         let n = rng.random_range(0..120);
         let boxes: Vec<Aabb> = (0..n)
             .map(|_| {
@@ -147,9 +149,17 @@ fn body_count_changes_rebuild() {
             })
             .collect();
         let rebuilt = check_step(&mut far, &boxes, &format!("step {step}"));
-        assert!(rebuilt || n == far.body_count());
+        // A change of the body count must rebuild the lists (step 0 starts from none).
+        if n != previous || step == 0 {
+            assert!(rebuilt, "step {step}: {previous} -> {n} bodies without a rebuild");
+            changes += 1;
+        }
         assert_eq!(far.body_count(), n);
     }
+    assert!(
+        changes > 30,
+        "the sequence must change the count often: {changes}"
+    );
 }
 
 #[test]
