@@ -1,0 +1,189 @@
+//! The world's contact set against brute force at every step of a moving pile: after each
+//! accepted step, the elements of the world are exactly the vertex-edge contacts that the
+//! near-level pair test finds over all pairs of bodies with at least one dynamic body, with the
+//! skin of the neighbour list, the cell margin and the circle filter on (none of which may
+//! change the set), with the explicit method and with Park.
+
+use ballast_contact::{CellParams, ContactMaterial, ElementKey, NormalDamping, VertexOwner, detect_pair};
+use ballast_geom::{Polygon, Vec2};
+use ballast_integrate::*;
+
+const DEPTH: f64 = 0.004;
+const MARGIN_FRACTION: f64 = 0.25;
+
+fn material() -> Material {
+    Material {
+        name: "granite".into(),
+        density: 2700.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: 2e6,
+            normal_damping: NormalDamping::Restitution(0.5),
+            friction: 0.6,
+            tangential_stiffness: 1e6,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: DEPTH,
+    }
+}
+
+fn def(shape: Polygon, kind: BodyKind, velocity: Vec2, angular_velocity: f64) -> BodyDef {
+    BodyDef {
+        shape,
+        material: 0,
+        kind,
+        velocity,
+        angular_velocity,
+        applied_force: Vec2::ZERO,
+        exciter: None,
+    }
+}
+
+/// A box of three walls and 40 irregular stones (some non-convex) thrown in with spin.
+fn pile() -> World {
+    let detection = DetectionSettings {
+        circle_filter: true,
+        margin_fraction: MARGIN_FRACTION,
+        skin_fraction: 1.0,
+    };
+    let mut world = World::new(vec![material()], Vec2::new(0.0, -9.81), detection).unwrap();
+    let wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        Polygon::try_new(vec![
+            Vec2::new(x0, y0),
+            Vec2::new(x1, y0),
+            Vec2::new(x1, y1),
+            Vec2::new(x0, y1),
+        ])
+        .unwrap()
+    };
+    for w in [
+        wall(-0.05, -0.05, 0.55, 0.0),
+        wall(-0.05, 0.0, 0.0, 0.6),
+        wall(0.5, 0.0, 0.55, 0.6),
+    ] {
+        world.add_body(def(w, BodyKind::Fixed, Vec2::ZERO, 0.0)).unwrap();
+    }
+    for k in 0..40u32 {
+        let (col, row) = (k % 8, k / 8);
+        let n = 4 + (k % 6) as usize;
+        let centre = Vec2::new(0.04 + 0.06 * col as f64, 0.05 + 0.07 * row as f64);
+        let vertices = (0..n)
+            .map(|i| {
+                let angle = std::f64::consts::TAU * (i as f64 + 0.3 * ((k + i as u32) % 3) as f64) / n as f64;
+                // Every third stone has a dent at every other vertex (non-convex).
+                let dent = if k % 3 == 0 && i % 2 == 1 && n >= 6 {
+                    0.55
+                } else {
+                    1.0
+                };
+                let radius = dent * (0.022 + 0.004 * (((k * 7 + i as u32) % 5) as f64 / 4.0));
+                centre + radius * Vec2::from_angle(angle + 0.1 * k as f64)
+            })
+            .collect();
+        let velocity = Vec2::new(0.3 * ((k % 3) as f64 - 1.0), -1.5);
+        let spin = 2.0 * ((k % 4) as f64 - 1.5);
+        world
+            .add_body(def(
+                Polygon::try_new(vertices).unwrap(),
+                BodyKind::Dynamic,
+                velocity,
+                spin,
+            ))
+            .unwrap();
+    }
+    world
+}
+
+/// Brute force: the pair test over every pair with a dynamic body, keys sorted.
+fn brute_force_keys(world: &World) -> (Vec<ElementKey>, usize) {
+    let cell = CellParams {
+        depth: DEPTH,
+        margin: MARGIN_FRACTION * DEPTH,
+    };
+    let bodies = world.bodies();
+    let mut keys = Vec::new();
+    let mut found = Vec::new();
+    let mut in_margin = 0;
+    for a in 0..bodies.len() {
+        for b in a + 1..bodies.len() {
+            if !(bodies[a].is_dynamic() || bodies[b].is_dynamic()) {
+                continue;
+            }
+            found.clear();
+            let counts = detect_pair(
+                &bodies[a].shape,
+                &world.pose(a),
+                &bodies[b].shape,
+                &world.pose(b),
+                cell,
+                &mut found,
+            );
+            assert_eq!(
+                counts.deep_vertices, 0,
+                "an accepted step has a deep vertex ({a}, {b})"
+            );
+            for c in &found {
+                in_margin += (c.depth <= 0.0) as usize;
+                let (vertex_body, edge_body) = match c.owner {
+                    VertexOwner::First => (a, b),
+                    VertexOwner::Second => (b, a),
+                };
+                keys.push(ElementKey {
+                    vertex_body: vertex_body as u32,
+                    vertex: c.vertex,
+                    edge_body: edge_body as u32,
+                    edge: c.edge,
+                });
+            }
+        }
+    }
+    let order = |k: &ElementKey| (k.vertex_body, k.vertex, k.edge_body, k.edge);
+    keys.sort_by_key(order);
+    (keys, in_margin)
+}
+
+fn world_keys(world: &World) -> Vec<ElementKey> {
+    let mut keys: Vec<ElementKey> = world.elements().as_slice().iter().map(|e| e.key).collect();
+    keys.sort_by_key(|k| (k.vertex_body, k.vertex, k.edge_body, k.edge));
+    keys
+}
+
+fn compare_every_step(method: Method, h: f64, steps: usize) {
+    let mut world = pile();
+    let mut integrator = Integrator::new(method, NewtonSettings::default());
+    // As `ballast run`: a step Newton cannot converge is retried as halves.
+    integrator.max_halvings = 3;
+    let (mut most, mut margin_contacts, mut reused) = (0, 0, 0);
+    for step in 0..steps {
+        let report = integrator
+            .step(&mut world, h)
+            .unwrap_or_else(|e| panic!("{method} step {step}: {e}"));
+        reused += (!report.detection.list_rebuilt) as usize;
+        let (expected, in_margin) = brute_force_keys(&world);
+        let actual = world_keys(&world);
+        if actual != expected {
+            let missing: Vec<_> = expected.iter().filter(|k| !actual.contains(k)).collect();
+            let extra: Vec<_> = actual.iter().filter(|k| !expected.contains(k)).collect();
+            panic!("{method} step {step}: missing {missing:?}, extra {extra:?}");
+        }
+        most = most.max(actual.len());
+        margin_contacts += in_margin;
+    }
+    // The comparison must have had something to compare, through every filter.
+    assert!(most > 60, "{method}: at most {most} contacts");
+    assert!(margin_contacts > 0, "{method}: no contact within the margin");
+    assert!(
+        reused > steps / 2,
+        "{method}: the neighbour list was reused {reused} times in {steps}"
+    );
+}
+
+#[test]
+fn explicit_contact_sets_equal_brute_force_at_every_step() {
+    compare_every_step(Method::Explicit, 5e-5, 5000);
+}
+
+#[test]
+fn park_contact_sets_equal_brute_force_at_every_step() {
+    compare_every_step(Method::Park(JacobianMode::Block), 2e-4, 900);
+}
