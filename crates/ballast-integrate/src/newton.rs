@@ -15,14 +15,15 @@
 //! Stopping test (Hairer & Wanner, *Solving ODEs II*, section IV.8): with `Delta_k` the k-th
 //! increment (max norm over the DOFs, rotations times the body's radius) and
 //! `theta_k = |Delta_k| / |Delta_{k-1}|` the observed contraction, the error still to come is
-//! about `theta_k / (1 - theta_k) |Delta_k|`. The iteration has converged when that is below the
-//! increment tolerance (a length, m) *and* every body's residual force (torque over its radius)
-//! is below the residual tolerance times the body's load: the largest of its weight and applied
-//! load and the sum of the contact forces it carries at the predictor (a bottom stone carrying a
-//! hundred times its weight is judged against what it carries, as Abaqus judges residuals
-//! against the time-averaged force). It gives up as soon as the iteration has stopped
-//! contracting (`theta >= 1` twice) instead of running to the cap, so that the step is retried
-//! as halves at once.
+//! about `theta_k / (1 - theta_k) |Delta_k|` (taken never below `|Delta_k|` itself). The
+//! iteration has converged when that is below the increment tolerance (a length, m) *and* every
+//! body's residual force (torque over its radius) is below the residual tolerance times the
+//! body's external load (weight, applied load, exciter; never below its weight in 1 m/s^2).
+//! Judging a body against the contact forces it carries as well (as Abaqus judges residuals
+//! against the time-averaged force) was tried: on a settling 40-stone bed Park's fill then kept
+//! ten times the kinetic energy at the same time (0.85 J against 0.05-0.3 J), so it is not used.
+//! The iteration gives up as soon as it has stopped contracting (`theta >= 1` twice) instead of
+//! running to the cap, so that the step is retried as halves at once.
 //!
 //! Modified Newton: in block and full modes the Newton matrix is formed at the first iteration
 //! and kept while no contact changes status (closed/open, sticking/sliding) and the iteration
@@ -59,7 +60,7 @@ pub enum JacobianMode {
 /// Newton settings (scene settings with defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NewtonSettings {
-    /// Residual tolerance as a fraction of each body's load (dimensionless; module docs).
+    /// Residual tolerance as a fraction of each body's external load (dimensionless; module docs).
     pub residual_tolerance: f64,
     /// Tolerance of the position error still to come, m (rotations scaled by the body's
     /// bounding radius), estimated from the contraction of the increments (module docs).
@@ -464,11 +465,12 @@ impl NewtonSolver {
             // estimate.
             let theta = increment / last_increment;
             let negligible = increment <= self.settings.increment_tolerance;
+            // Never looser than the last increment itself.
             predicted_error = if iteration == 0 || negligible {
                 // Below the tolerance the ratio of two increments is round-off, not a rate.
                 increment
             } else if theta < NOT_CONTRACTING {
-                theta / (1.0 - theta) * increment
+                (theta / (1.0 - theta)).max(1.0) * increment
             } else {
                 f64::INFINITY
             };
@@ -506,30 +508,16 @@ impl NewtonSolver {
         })
     }
 
-    /// Each dynamic body's load at the first iterate: the largest of its external force (weight,
-    /// applied load, exciter) and the sum of the magnitudes of the contact forces it carries, N;
-    /// never below its weight in 1 m/s^2 (a free body in zero gravity).
+    /// Each dynamic body's load scale: its external force (weight, applied load, exciter), never
+    /// below its weight in 1 m/s^2 (a free body in zero gravity). The contact forces a body
+    /// carries are deliberately not part of it (module docs: judged against them, a settling
+    /// bed kept its kinetic energy up).
     fn compute_loads(&mut self, world: &World, dofs: &DofData, t: f64) {
         self.loads.clear();
-        self.loads.resize(dofs.bodies.len(), 0.0);
-        for (e, f) in world
-            .elements()
-            .as_slice()
-            .iter()
-            .zip(&self.evaluation.contact_forces)
-        {
-            let magnitude = f.normal_force.abs() + f.tangential_force.abs();
-            for body in [e.key.vertex_body, e.key.edge_body] {
-                let slot = dofs.slot[body as usize];
-                if slot != u32::MAX {
-                    self.loads[slot as usize] += magnitude;
-                }
-            }
-        }
-        for (k, &b) in dofs.bodies.iter().enumerate() {
+        self.loads.extend(dofs.bodies.iter().enumerate().map(|(k, &b)| {
             let external = world.external_force(b as usize, t).length();
-            self.loads[k] = self.loads[k].max(external).max(dofs.mass[3 * k]);
-        }
+            external.max(dofs.mass[3 * k])
+        }));
     }
 
     /// Forms (and factors) the Newton matrix from the current evaluation's derivatives.

@@ -102,8 +102,8 @@ pub fn method_of(scene: &Scene) -> Method {
     }
 }
 
-/// Newton settings of a scene: the scene's residual tolerance is a fraction of each body's load
-/// (for a body carrying only its weight, a fraction of g).
+/// Newton settings of a scene: the scene's residual tolerance is a fraction of each body's
+/// external load (for a free stone, a fraction of g).
 pub fn newton_of(scene: &Scene) -> NewtonSettings {
     NewtonSettings {
         residual_tolerance: scene.simulation.newton_tolerance,
