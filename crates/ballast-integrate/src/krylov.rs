@@ -204,8 +204,10 @@ mod tests {
 
     /// A solver for `dofs` masses and contacts given directly (no world).
     fn solver(mass: &[f64], alpha: f64, contacts: Vec<ContactBlock>) -> KrylovSolver {
-        let mut s = KrylovSolver::default();
-        s.diagonal = mass.iter().map(|m| alpha * alpha * m).collect();
+        let mut s = KrylovSolver {
+            diagonal: mass.iter().map(|m| alpha * alpha * m).collect(),
+            ..Default::default()
+        };
         s.preconditioner.assemble_from(
             mass,
             alpha,

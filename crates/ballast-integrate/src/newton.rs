@@ -85,26 +85,32 @@ impl Default for NewtonSettings {
 /// Observed contraction above which the iteration counts as not contracting.
 const NOT_CONTRACTING: f64 = 1.0;
 
-/// A fingerprint of the status of every contact (closed or open, sticking or sliding), in
-/// element order: the Newton matrix is refreshed when it changes.
-fn status_signature(forces: &[ballast_contact::ContactForce]) -> u64 {
-    // FNV-1a over (index, status) pairs.
-    forces
-        .iter()
-        .enumerate()
-        .fold(0xcbf2_9ce4_8422_2325, |hash, (i, f)| {
-            let closed = u64::from(f.normal_force > 0.0);
-            let sliding = u64::from(f.mode == ballast_contact::FrictionMode::Sliding);
-            let status = closed | sliding << 1 | (i as u64) << 2;
-            (hash ^ status).wrapping_mul(0x0000_0100_0000_01b3)
-        })
+/// Fingerprints of the status of every contact, in element order: of which contacts are closed,
+/// and of which are sliding. The Newton matrix is refreshed when either changes.
+fn status_signature(forces: &[ballast_contact::ContactForce]) -> (u64, u64) {
+    // FNV-1a over (index, flag) pairs.
+    let fnv = |flag: &dyn Fn(&ballast_contact::ContactForce) -> bool| {
+        forces
+            .iter()
+            .enumerate()
+            .fold(0xcbf2_9ce4_8422_2325_u64, |hash, (i, f)| {
+                let status = u64::from(flag(f)) | (i as u64) << 1;
+                (hash ^ status).wrapping_mul(0x0000_0100_0000_01b3)
+            })
+    };
+    (
+        fnv(&|f| f.normal_force > 0.0),
+        fnv(&|f| f.mode == ballast_contact::FrictionMode::Sliding),
+    )
 }
 
-/// The linear form of the new velocity and acceleration in the new positions.
+/// The linear form of the new velocity and acceleration in the new positions, and the
+/// predictor Newton starts from.
 pub(crate) struct ImplicitForm<'a> {
     pub alpha: f64,
     pub b_v: &'a [f64],
     pub b_a: &'a [f64],
+    pub predictor: &'a [f64],
 }
 
 /// Outcome of a converged solve.
@@ -346,9 +352,9 @@ impl NewtonSolver {
         h: f64,
         t_new: f64,
         form: &ImplicitForm<'_>,
-        predictor: &[f64],
         profile: &mut StepProfile,
     ) -> Result<NewtonOutcome, StepError> {
+        let predictor = form.predictor;
         let n = dofs.len();
         self.trial.clear();
         self.trial.extend_from_slice(world.states());
@@ -366,7 +372,7 @@ impl NewtonSolver {
         let reuse = self.settings.reuse_jacobian && self.mode != JacobianMode::None;
         // The Newton matrix is formed at the first iteration and whenever `refresh` is set.
         let mut refresh = true;
-        let mut matrix_status = 0u64;
+        let mut matrix_status = (0u64, 0u64);
         let mut last_increment = f64::INFINITY;
         let mut predicted_error = f64::INFINITY;
         let mut residual_norm = f64::INFINITY;
@@ -433,20 +439,24 @@ impl NewtonSolver {
                 break;
             }
             let status = status_signature(&self.evaluation.contact_forces);
-            if !forming && status != matrix_status {
-                // A contact closed, opened or changed friction mode since the matrix was
-                // formed: a matrix without a contact's stiffness can make a stiff step diverge,
-                // so the derivatives are evaluated at this iterate (same forces) and the matrix
-                // formed again before solving.
+            let closed_changed = status.0 != matrix_status.0;
+            if !forming && closed_changed {
+                // A contact closed or opened since the matrix was formed: a matrix without a
+                // closed contact's stiffness can make a stiff step diverge, so the derivatives
+                // are evaluated at this iterate (same forces) and the matrix formed again.
                 let clock = profile.start();
                 world.evaluate(&self.trial, t_new, h, derivatives, &mut self.evaluation);
                 profile.stop(Stage::Forces, clock);
                 forced_evaluations += 1;
             }
-            if forming || status != matrix_status {
+            if forming || closed_changed {
                 self.form_matrix(world, dofs, alpha, profile)?;
                 matrix_status = status;
                 refresh = false;
+            } else if status.1 != matrix_status.1 {
+                // Only friction modes changed: this iteration keeps the old matrix (as a
+                // preconditioner would), the next one forms it again.
+                refresh = true;
             }
             self.linear_solve(dofs, alpha, profile)?;
             let clock = profile.start();

@@ -149,10 +149,9 @@ impl Park {
             alpha,
             b_v: &self.b_v,
             b_a: &self.b_a,
+            predictor: &self.predictor,
         };
-        let outcome = self
-            .solver
-            .solve(world, dofs, h, t_new, &form, &self.predictor, profile)?;
+        let outcome = self.solver.solve(world, dofs, h, t_new, &form, profile)?;
         self.alpha = alpha;
         Ok(outcome)
     }

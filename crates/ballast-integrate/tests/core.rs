@@ -152,13 +152,8 @@ fn park_starts_up_with_two_trapezoidal_steps() {
     // The comparison can tell start-ups apart: three trapezoidal steps (Park's formula needs
     // three points of history, so two is the least) give another trajectory by far more than
     // the tolerance.
-    for other in [3] {
-        let gap = relative_gap(&positions, &scalar_park(&world, &steps, other, true));
-        assert!(
-            gap > 1e-3,
-            "{other} start-up steps are indistinguishable ({gap:e})"
-        );
-    }
+    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 3, true));
+    assert!(gap > 1e-3, "3 start-up steps are indistinguishable ({gap:e})");
 }
 
 #[test]
@@ -406,22 +401,30 @@ fn the_stages_find_then_accept_and_evaluate_the_same_forces_in_every_mode() {
     assert!(world.elements().len() > 5, "the pile must be in contact");
     assert!(world.contacts_are_current());
 
-    // find_contacts on other states does not touch the elements until they are synchronised.
+    // find_contacts on other states does not touch the world: dropping the detection rejects.
     let elements = world.elements().as_slice().to_vec();
+    let (states_before, time_before) = (world.states().to_vec(), world.time());
     let mut moved = world.states().to_vec();
     for s in moved.iter_mut().skip(3) {
         s.position.y += 0.003;
     }
-    let report = world.find_contacts(&moved);
+    let mut profile = StepProfile::default();
+    let detection = world.find_contacts(moved.clone(), &mut profile);
+    assert_eq!(detection.states(), moved.as_slice());
     assert_eq!(world.elements().as_slice(), elements.as_slice());
-    assert_eq!(report.deep_vertices, 0);
-    // Synchronising the current states' contacts again (find on the current states first)
-    // keeps every element with its history.
+    assert_eq!(world.states(), states_before.as_slice());
+    assert_eq!(detection.report.deep_vertices, 0);
+    drop(detection);
+    // Accepting the current states' contacts again (no forces: nothing to commit, so the
+    // friction history stays) keeps every element, and the states are those the detection held.
     let current = world.states().to_vec();
-    world.find_contacts(&current);
-    let changes = world.synchronize_elements();
+    let detection = world.find_contacts(current.clone(), &mut profile);
+    let no_forces: Vec<ballast_contact::ContactForce> = Vec::new();
+    let (changes, previous) = world.accept_step(detection, time_before, &no_forces, &mut profile);
     assert_eq!((changes.created, changes.destroyed), (0, 0), "{changes:?}");
     assert_eq!(world.elements().as_slice(), elements.as_slice());
+    assert_eq!(world.states(), current.as_slice());
+    assert_eq!(previous, states_before);
 
     // detect_contacts equals find_contacts + synchronize_elements, and after invalidation the
     // next detection finds the same set.
