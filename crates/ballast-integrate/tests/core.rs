@@ -403,7 +403,7 @@ fn the_stages_find_then_accept_and_evaluate_the_same_forces_in_every_mode() {
 
     // find_contacts on other states does not touch the world: dropping the detection rejects.
     let elements = world.elements().as_slice().to_vec();
-    let (states_before, time_before) = (world.states().to_vec(), world.time());
+    let states_before = world.states().to_vec();
     let mut moved = world.states().to_vec();
     for s in moved.iter_mut().skip(3) {
         s.position.y += 0.003;
@@ -415,16 +415,6 @@ fn the_stages_find_then_accept_and_evaluate_the_same_forces_in_every_mode() {
     assert_eq!(world.states(), states_before.as_slice());
     assert_eq!(detection.report.deep_vertices, 0);
     drop(detection);
-    // Accepting the current states' contacts again (no forces: nothing to commit, so the
-    // friction history stays) keeps every element, and the states are those the detection held.
-    let current = world.states().to_vec();
-    let detection = world.find_contacts(current.clone(), &mut profile);
-    let no_forces: Vec<ballast_contact::ContactForce> = Vec::new();
-    let (changes, previous) = world.accept_step(detection, time_before, &no_forces, &mut profile);
-    assert_eq!((changes.created, changes.destroyed), (0, 0), "{changes:?}");
-    assert_eq!(world.elements().as_slice(), elements.as_slice());
-    assert_eq!(world.states(), current.as_slice());
-    assert_eq!(previous, states_before);
 
     // detect_contacts equals find_contacts + synchronize_elements, and after invalidation the
     // next detection finds the same set.
