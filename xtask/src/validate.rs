@@ -17,6 +17,9 @@
 //!    energy over at least 1000 contacts.
 //! 7. [`stack_newton`]: the three Jacobian modes of Newton give the same motion of a stack of
 //!    10 blocks, with different iteration counts.
+//! 8. [`steel_drop`]: a stiff, overdamped steel block dropped flat onto a fixed floor rebounds
+//!    no livelier than its contact law says, under either method at a fine step and under Park
+//!    at its automatic step (three steps per contact).
 //!
 //! Each case returns [`Check`]s, each a reference, a measured value and a [`Tolerance`]; the
 //! verdict is computed from the numbers. `--quick` shortens durations and sweeps but runs every
@@ -32,7 +35,8 @@ use ballast_contact::material::{
 };
 use ballast_geom::Vec2;
 use ballast_integrate::{
-    Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, StepReport, World,
+    DetectionSettings, Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, StepReport,
+    World,
 };
 
 use crate::scenes::{self, ContactParams, G};
@@ -166,7 +170,7 @@ pub struct Case {
 }
 
 /// All cases, in the order of the table.
-pub const CASES: [Case; 7] = [
+pub const CASES: [Case; 8] = [
     Case {
         name: "oscillator",
         run: oscillator,
@@ -194,6 +198,10 @@ pub const CASES: [Case; 7] = [
     Case {
         name: "stack-newton",
         run: stack_newton,
+    },
+    Case {
+        name: "steel-drop",
+        run: steel_drop,
     },
 ];
 
@@ -538,6 +546,7 @@ pub fn impact(
     let speed = IMPACT_SPEED;
     let mut contact = oscillator_contact();
     contact.normal_damping = damping;
+    contact.margin_fraction = DetectionSettings::for_method(method).margin_fraction;
     let probe = scenes::corner_drop(&contact, 0.05, 0.0, speed)?;
     let h = contact_duration_no_tension(zeta) / probe.omega0 / steps_per_contact;
     let mut scene = scenes::corner_drop(&contact, 0.05, (2.0 + phase) * speed * h, speed)?;
@@ -589,15 +598,11 @@ pub fn impact(
 /// Crossing phases of [`impact`] tried for every damping: the figure reported is the worst.
 pub const IMPACT_PHASES: [f64; 4] = [0.02, 0.27, 0.52, 0.77];
 
-/// Steps per contact duration of the judged impacts: the explicit method meets 0.01 on `e` at
-/// the 50 the brief asks for; Park needs about 120 (its error is first order in `h` and up to
-/// 0.023 at 50, see docs/validation.md), so it is judged at 150.
-pub fn impact_steps_per_contact(method: Method) -> f64 {
-    match method {
-        Method::Explicit => 50.0,
-        Method::Park(_) => 150.0,
-    }
-}
+/// Steps per contact duration of the judged impacts, for both methods: the 50 the brief asks
+/// for. Park meets it since its elements exist before they touch (the implicit cell margin,
+/// `ballast_integrate::IMPLICIT_MARGIN_FRACTION`); without the margin its error was first order
+/// in `h`, 0.023 at 50 (docs/validation.md).
+pub const IMPACT_STEPS_PER_CONTACT: f64 = 50.0;
 
 /// One damping of case 3.
 struct ImpactDamping {
@@ -684,6 +689,7 @@ pub fn worst_impact(
 pub fn flat_impact(method: Method, e: f64, steps_per_contact: f64) -> anyhow::Result<Result<f64, StepError>> {
     let mut contact = oscillator_contact();
     contact.normal_damping = NormalDamping::Restitution(e);
+    contact.margin_fraction = DetectionSettings::for_method(method).margin_fraction;
     let zeta = std::f64::consts::SQRT_2 * damping_ratio_for_restitution(e)?;
     let (w, hgt) = (0.1, 0.05);
     let mass = scenes::DENSITY * scenes::THICKNESS * w * hgt;
@@ -719,7 +725,7 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
     let mut report = CaseReport::default();
     let runs = impact_dampings(mode)?;
     for method in [Method::Explicit, PARK_BLOCK] {
-        let steps = impact_steps_per_contact(method);
+        let steps = IMPACT_STEPS_PER_CONTACT;
         for run in &runs {
             let name = format!("impact {method} {}, {steps} steps/contact", run.label);
             let (zeta, e_ref) = (run.zeta, run.e_ref);
@@ -752,7 +758,7 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
     }
     // Flat impact: two simultaneous contacts, each damped for the whole mass (docs/dynamics.md).
     for method in [Method::Explicit, PARK_BLOCK] {
-        let steps = impact_steps_per_contact(method);
+        let steps = IMPACT_STEPS_PER_CONTACT;
         let e = 0.5;
         let name = format!("flat impact {method} Restitution({e}), two corners, {steps} steps/contact");
         match flat_impact(method, e, steps)? {
@@ -767,19 +773,6 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
             }
             Err(err) => report.failed(name, &err),
         }
-    }
-    // Park at the 50 steps per contact of the brief, for the record (not judged, see
-    // `impact_steps_per_contact`).
-    if mode == Mode::Full {
-        let mut worst: f64 = 0.0;
-        for run in &runs {
-            if let Ok(o) = worst_impact(PARK_BLOCK, run.damping, run.zeta, run.e_ref, 50.0)? {
-                worst = worst.max((o.restitution - run.e_ref).abs());
-            }
-        }
-        report.notes.push(format!(
-            "park-block at 50 steps per contact: worst |e - e_ref| = {worst:.4} (not judged)"
-        ));
     }
     report.notes.push(format!(
         "5 cm square, {:.2} kg, k_n = 1e6 N/m, {IMPACT_SPEED} m/s, worst of touch phases {IMPACT_PHASES:?}",
@@ -1178,5 +1171,137 @@ pub fn stack_newton(mode: Mode) -> anyhow::Result<CaseReport> {
             ));
         }
     }
+    Ok(report)
+}
+
+// ---------------------------------------------------------------------------------------------
+// 8. A stiff block dropped on a floor
+// ---------------------------------------------------------------------------------------------
+
+/// The steel block of case 8: 0.1 m x 0.05 m, 7850 kg/m^3 (39.25 kg per metre of thickness),
+/// `k_n = 1e9 N/m` and a dashpot of `c_n = 2.8e5 N s/m` per contact, frictionless, `d = 2 mm`.
+const STEEL_DENSITY: f64 = 7850.0;
+const STEEL_STIFFNESS: f64 = 1e9;
+const STEEL_DASHPOT: f64 = 2.8e5;
+/// Heights of the drop (bottom face above the floor), m: 10 mm, and three more a fraction of a
+/// step apart at Park's automatic step, so that the first touch falls at different phases of
+/// a step; the figure judged is the worst.
+const STEEL_DROP_HEIGHTS: [f64; 4] = [0.01, 0.01002, 0.01004, 0.01006];
+
+/// Drops the steel block flat from `height` under gravity with step `h` and returns the
+/// rebound speed over the impact speed, read once the block has left the floor.
+fn steel_drop_restitution(method: Method, h: f64, height: f64) -> anyhow::Result<Result<f64, StepError>> {
+    let contact = ContactParams {
+        normal_damping: NormalDamping::Coefficient(STEEL_DASHPOT),
+        margin_fraction: DetectionSettings::for_method(method).margin_fraction,
+        ..ContactParams::elastic(STEEL_STIFFNESS, 0.002)
+    };
+    let mut material = contact.material();
+    material.density = STEEL_DENSITY;
+    let detection = DetectionSettings {
+        margin_fraction: contact.margin_fraction,
+        ..DetectionSettings::default()
+    };
+    let mut world = World::new(vec![material], Vec2::new(0.0, -G), detection)?;
+    scenes::add_floor(&mut world, 1.0)?;
+    let (w, hgt) = (0.1, 0.05);
+    let shape = scenes::rectangle_at(Vec2::new(0.0, height + 0.5 * hgt), w, hgt)?;
+    let block = world.add_body(scenes::dynamic(shape, Vec2::ZERO))? as usize;
+    let impact_speed = (2.0 * G * height).sqrt();
+    let mut integrator = integrator(method);
+    let (mut touched, mut rebound) = (false, None);
+    // Free fall (45 ms), contact (well under 1 ms) and 5 ms of flight after it.
+    let steps = (0.06 / h) as usize;
+    for _ in 0..steps {
+        if let Err(err) = integrator.step(&mut world, h) {
+            return Ok(Err(err));
+        }
+        let s = world.states()[block];
+        let bottom = s.position.y - 0.5 * hgt;
+        touched |= bottom < 0.0;
+        // Left the floor: the largest upward speed over the flight's first steps (gravity slows
+        // it by g h per step, negligible here).
+        if touched && bottom > 0.0 {
+            let up = s.velocity.y / impact_speed;
+            rebound = Some(rebound.map_or(up, |r: f64| r.max(up)));
+        }
+        if touched && bottom > 1e-3 {
+            break;
+        }
+    }
+    Ok(Ok(rebound.unwrap_or(0.0)))
+}
+
+/// Case 8: the steel block of [`steel_drop_restitution`]. The two bottom corners act as one
+/// spring `2 k_n` and dashpot `2 c_n` on the block: damping ratio `c_n / sqrt(2 k_n m) = 0.9994`,
+/// whose no-tension restitution is the law's. A fine step (`h omega0 = 0.05`) must give it; at
+/// Park's automatic step the block may come back deader (Park damps what it does not resolve),
+/// never livelier than the law plus 0.02.
+pub fn steel_drop(_mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let mass = STEEL_DENSITY * scenes::THICKNESS * 0.1 * 0.05;
+    let zeta = STEEL_DASHPOT / (2.0 * STEEL_STIFFNESS * mass).sqrt();
+    let law_e = restitution_no_tension(zeta);
+    let omega = (2.0 * STEEL_STIFFNESS / mass).sqrt();
+    // `dt = "auto"` for Park: the product's rule on the stiffest contact (one corner on the
+    // floor, the block's whole mass).
+    let single = ballast_scene::scene::contact_frequency(
+        &ballast_contact::ContactLaw {
+            normal_stiffness: STEEL_STIFFNESS,
+            normal_damping: STEEL_DASHPOT,
+            ..Default::default()
+        },
+        mass,
+        "steel block on the floor".into(),
+    );
+    let auto_park = ballast_scene::scene::auto_time_step_of(
+        Some(&single),
+        ballast_scene::scene::Integrator::Park,
+        None,
+        1.0,
+    );
+    let fine = 0.05 / omega;
+    for (method, h, label) in [
+        (Method::Explicit, fine, "fine step"),
+        (PARK_BLOCK, fine, "fine step"),
+        (PARK_BLOCK, auto_park, "dt auto"),
+    ] {
+        let name = format!(
+            "steel drop {method}, {label} (h = {h:.2e} s, h omega0 = {:.2})",
+            h * omega
+        );
+        let mut worst: Option<f64> = None;
+        let mut failure = None;
+        for height in STEEL_DROP_HEIGHTS {
+            match steel_drop_restitution(method, h, height)? {
+                Ok(e) => {
+                    worst = Some(worst.map_or(e, |w: f64| {
+                        if (e - law_e).abs() > (w - law_e).abs() {
+                            e
+                        } else {
+                            w
+                        }
+                    }))
+                }
+                Err(err) => failure = Some(err),
+            }
+        }
+        match (failure, worst) {
+            (Some(err), _) => report.failed(name, &err),
+            (None, Some(e)) if label == "fine step" => {
+                report.check(format!("{name}: e"), law_e, e, Tolerance::Absolute(0.02));
+            }
+            (None, Some(e)) => report.check(
+                format!("{name}: e"),
+                law_e + 0.02,
+                e,
+                Tolerance::AtMost(law_e + 0.02),
+            ),
+            (None, None) => bail!("steel drop: no heights"),
+        }
+    }
+    report.notes.push(format!(
+        "0.1 x 0.05 m steel block, {mass:.2} kg, k_n = 1e9 N/m, c_n = 2.8e5 N s/m per corner, dropped {STEEL_DROP_HEIGHTS:?} m (worst reported): the law's e = {law_e:.4} (zeta of the pair {zeta:.4})"
+    ));
     Ok(report)
 }

@@ -171,6 +171,7 @@ fn known_spring_reset_ignores_the_tangential_dashpot() {
         tangential_stiffness: 5e5,
         tangential_damping: 2000.0,
         friction: 0.5,
+        damping_ramp_depth: 0.0,
     };
     // 1 mm deep (F_n = 1000 N, cap 500 N), sliding along the edge at 0.5 m/s.
     let (geometry, mut vertex, edge) = approaching(-1e-3, 0.0);

@@ -333,8 +333,9 @@ fn the_stiffest_contact_is_two_small_stones_and_sets_the_limits() {
     assert_eq!(contact.damping_ratio, 0.0);
     let limit = explicit_stability_limit(&scene);
     assert!((limit - 2.0 / omega).abs() < 1e-12 * limit);
-    // Park's automatic step: h omega = 1 unless a vibration period is shorter.
-    let expected = (1.0 / omega).min(1.0 / (45.0 * 20.0));
+    // Park's automatic step: h omega = AUTO_PARK_STEP_TIMES_OMEGA unless a vibration period is
+    // shorter.
+    let expected = (ballast_cli::scene::AUTO_PARK_STEP_TIMES_OMEGA / omega).min(1.0 / (45.0 * 20.0));
     assert!((scene.simulation.dt - expected).abs() < 1e-15);
 
     // Explicit: "auto" is a fraction of the limit; a dt just below passes, just above fails.

@@ -11,13 +11,24 @@
 //! v_rel    = v_V + w_V perp(r_V) - v_E - w_E perp(r_E)
 //! delta'   = -n . v_rel                           penetration rate
 //! v_t      =  t . v_rel                           sliding velocity
-//! F_n      = max(0, k_n delta + c_n delta')       linear visco-elastic, never pulling
+//! r        = min(1, delta / delta_r)              dashpot ramp over the depth delta_r
+//! F_n      = max(0, k_n delta + r c_n delta')     linear visco-elastic, never pulling
 //! xi*      = xi_n + h v_t                         trial tangential spring (backward Euler)
 //! F_t*     = -k_t xi* - c_t v_t                   sticking
 //! F_t      = F_t*                 if |F_t*| <= mu F_n   (sticking)
 //!          = -mu F_n sign(F_t*)   otherwise, with xi = mu F_n sign(xi*) / k_t (sliding)
 //! F        = F_n n + F_t t        on V at p; -F on E at p; torques r x F.
 //! ```
+//!
+//! The ramp: the plain dashpot `c_n delta'` jumps by `c_n delta'` when a vertex arrives with
+//! `delta' > 0`, and a force with a jump has no root for a vertex that needs an equilibrium
+//! force inside the jump (Newton then oscillates across it). Ramping the dashpot in over a small
+//! depth `delta_r` (a fraction [`crate::material::DAMPING_RAMP_FRACTION`] of the depth of
+//! sensitivity) makes `F_n` continuous in `delta` and keeps the no-tension rule; damping that
+//! vanishes with `delta` is the idea of Hunt & Crossley (1975), here confined to a sliver much
+//! thinner than the penetrations an impact reaches, so the restitution stays that of the linear
+//! law. Before first touch (`delta <= 0`, an element of the outward margin) the element exerts
+//! nothing and its tangential spring stays at zero.
 //!
 //! The tangential spring is a scalar along `t`: in 2D the contact frame has one tangent, so
 //! "rotating the stored displacement with the frame" is automatic. Resetting `xi` to the cap in
@@ -199,13 +210,18 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
     let depth_rate = -k.n.dot(k.v_rel);
     let sliding_velocity = k.t.dot(k.v_rel);
     // No force before the vertex touches (an element of the outward margin waits with zero
-    // force), and never a pull: the linear dashpot starts with the jump `c_n delta'` at first
-    // touch, as in the no-tension analysis of Schwager & Poschel.
-    let normal_force = if depth > 0.0 {
-        (law.normal_stiffness * depth + law.normal_damping * depth_rate).max(0.0)
-    } else {
-        0.0
-    };
+    // force and no spring), and never a pull (the no-tension rule of Schwager & Poschel); the
+    // dashpot ramped in over `delta_r` (module docs).
+    if depth <= 0.0 {
+        return ContactForce {
+            depth,
+            sliding_velocity,
+            mode: FrictionMode::Sliding,
+            ..ContactForce::default()
+        };
+    }
+    let normal_force =
+        (law.normal_stiffness * depth + damping_ramp(law, depth) * law.normal_damping * depth_rate).max(0.0);
     let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
         let trial_spring = spring + h * sliding_velocity;
         let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
@@ -237,6 +253,16 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
         sliding_velocity,
         spring: new_spring,
         mode,
+    }
+}
+
+/// The dashpot's ramp factor `r = min(1, delta / delta_r)` at penetration `depth > 0`.
+#[inline]
+fn damping_ramp(law: &ContactLaw, depth: f64) -> f64 {
+    if depth < law.damping_ramp_depth {
+        depth / law.damping_ramp_depth
+    } else {
+        1.0
     }
 }
 
@@ -391,7 +417,16 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_depth = dn.dot(k.a - k.p) + k.n.dot(s.da - s.dp);
     let d_rate = -(dn.dot(k.v_rel) + k.n.dot(s.dv_rel));
     let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
-    let d_fn = law.normal_stiffness * d_depth + law.normal_damping * d_rate;
+    let depth = k.n.dot(k.a - k.p);
+    let ramp = damping_ramp(law, depth);
+    // d(r c delta') = c (r d delta' + delta' dr), dr = d delta / delta_r inside the ramp.
+    let d_ramp = if ramp < 1.0 {
+        d_depth / law.damping_ramp_depth
+    } else {
+        0.0
+    };
+    let depth_rate = -k.n.dot(k.v_rel);
+    let d_fn = law.normal_stiffness * d_depth + law.normal_damping * (ramp * d_rate + depth_rate * d_ramp);
     let d_ft = match f.mode {
         _ if law.friction <= 0.0 => 0.0,
         FrictionMode::Sticking => -(law.tangential_stiffness * h + law.tangential_damping) * d_vt,
@@ -415,6 +450,7 @@ mod tests {
             tangential_stiffness: 8.0e4,
             tangential_damping: 20.0,
             friction,
+            damping_ramp_depth: 0.0,
         }
     }
 
@@ -483,8 +519,12 @@ mod tests {
     }
 
     fn check_against_finite_differences(friction: f64, spring: f64, expect: FrictionMode) {
+        check_law_against_finite_differences(law(friction), spring, expect);
+    }
+
+    fn check_law_against_finite_differences(law: ContactLaw, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
-        let (law, g, h) = (law(friction), geometry(), 1e-4);
+        let (g, h) = (geometry(), 1e-4);
         let (f, jac) = contact_force_and_jacobian(&ContactInput::new(&law, &g, spring, h, &vertex, &edge));
         assert_eq!(f.mode, expect);
         assert!(f.normal_force > 0.0);
@@ -525,6 +565,89 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences_sliding() {
         check_against_finite_differences(0.3, 5e-3, FrictionMode::Sliding);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_inside_the_dashpot_ramp() {
+        // The states are 1 mm deep; a 4 mm ramp puts them at a quarter of it.
+        for (friction, spring, mode) in [
+            (0.0, 0.0, FrictionMode::Sliding),
+            (0.8, 1e-4, FrictionMode::Sticking),
+        ] {
+            let ramped = ContactLaw {
+                damping_ramp_depth: 4e-3,
+                ..law(friction)
+            };
+            check_law_against_finite_differences(ramped, spring, mode);
+        }
+    }
+
+    /// A vertex arriving at 1 m/s: the normal force as it crosses `delta = 0`.
+    fn normal_force_at_depth(law: &ContactLaw, depth: f64) -> f64 {
+        let geometry = ContactGeometry {
+            vertex_local: Vec2::ZERO,
+            edge_start_local: Vec2::new(-1.0, 0.0),
+            edge_direction_local: Vec2::X,
+        };
+        // Edge along +x with outward normal (0, -1): the edge body lies above y = 0 and a
+        // vertex at y = depth is `depth` inside it, approaching upward.
+        let edge = BodyState::default();
+        let vertex = BodyState {
+            position: Vec2::new(0.0, depth),
+            velocity: Vec2::new(0.0, 1.0),
+            ..Default::default()
+        };
+        contact_force(&ContactInput::new(law, &geometry, 0.0, 1e-4, &vertex, &edge)).normal_force
+    }
+
+    #[test]
+    fn normal_force_is_continuous_at_first_touch() {
+        let ramped = ContactLaw {
+            damping_ramp_depth: 1e-6,
+            ..law(0.5)
+        };
+        assert_eq!(normal_force_at_depth(&ramped, -1e-9), 0.0);
+        // Just inside, the force tends to zero with the depth: no jump of c_n delta' = 150 N.
+        for depth in [1e-9, 1e-10, 1e-12] {
+            let f = normal_force_at_depth(&ramped, depth);
+            let bound = (ramped.normal_stiffness + ramped.normal_damping / ramped.damping_ramp_depth) * depth;
+            assert!(
+                f > 0.0 && f <= 1.000001 * bound,
+                "depth {depth}: F_n = {f}, bound {bound}"
+            );
+        }
+        // Past the ramp the law is the linear one.
+        let f = normal_force_at_depth(&ramped, 1e-5);
+        assert_relative_eq!(
+            f,
+            ramped.normal_stiffness * 1e-5 + ramped.normal_damping,
+            max_relative = 1e-12
+        );
+        // Without a ramp the dashpot jumps in at once (the old law).
+        let plain = law(0.5);
+        assert!(normal_force_at_depth(&plain, 1e-12) > 0.99 * plain.normal_damping);
+    }
+
+    #[test]
+    fn an_element_before_first_touch_exerts_nothing_and_keeps_no_spring() {
+        let (geometry, vertex, edge) = {
+            let geometry = ContactGeometry {
+                vertex_local: Vec2::ZERO,
+                edge_start_local: Vec2::new(-1.0, 0.0),
+                edge_direction_local: Vec2::X,
+            };
+            let vertex = BodyState {
+                position: Vec2::new(0.0, -1e-4),
+                velocity: Vec2::new(0.3, 1.0),
+                ..Default::default()
+            };
+            (geometry, vertex, BodyState::default())
+        };
+        let law = law(0.5);
+        let f = contact_force(&ContactInput::new(&law, &geometry, 2e-5, 1e-4, &vertex, &edge));
+        assert!(f.depth < 0.0);
+        assert_eq!((f.normal_force, f.tangential_force, f.spring), (0.0, 0.0, 0.0));
+        assert_eq!(f.force, Vec2::ZERO);
     }
 
     #[test]

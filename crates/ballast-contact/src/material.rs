@@ -53,7 +53,19 @@ pub struct ContactLaw {
     pub tangential_damping: f64,
     /// `mu`.
     pub friction: f64,
+    /// Depth over which the normal dashpot is ramped in from zero, m (0: no ramp, the dashpot
+    /// acts in full from first touch). See `force_law`: the ramp makes the normal force
+    /// continuous at first touch.
+    #[serde(default)]
+    pub damping_ramp_depth: f64,
 }
+
+/// The dashpot's ramp depth as a fraction of the pair's depth of sensitivity `d`
+/// ([`ContactLaw::damping_ramp_depth`]). Small against the penetrations that carry a bed
+/// (about 1e-3 of them at the examples' 1.5 mm cells: 1.5 um against 1-100 um of static and
+/// impact penetration), so the restitution of an impact moves by less than 0.005 (validation
+/// case 3, docs/dynamics.md), yet the force has a root for every load near first touch.
+pub const DAMPING_RAMP_FRACTION: f64 = 1e-3;
 
 /// A restitution that no damping ratio below 1 reaches.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
@@ -96,6 +108,8 @@ impl PairLaw {
                 tangential_stiffness: series(a.tangential_stiffness, b.tangential_stiffness),
                 tangential_damping: series(a.tangential_damping, b.tangential_damping),
                 friction: a.friction.min(b.friction),
+                // Set per pair by the world from the pair's depth of sensitivity.
+                damping_ramp_depth: 0.0,
             },
             damping_ratio,
         })

@@ -29,6 +29,6 @@ pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
 pub use profile::{Stage, StepProfile};
 pub use world::{
-    BodyDef, DEFAULT_SKIN_FRACTION, Detection, DetectionReport, DetectionSettings, Evaluation, Jacobians,
-    Material, World, WorldError,
+    BodyDef, DEFAULT_SKIN_FRACTION, Detection, DetectionReport, DetectionSettings, Evaluation,
+    IMPLICIT_MARGIN_FRACTION, Jacobians, Material, World, WorldError,
 };

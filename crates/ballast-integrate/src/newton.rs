@@ -85,6 +85,9 @@ impl Default for NewtonSettings {
 /// Observed contraction above which the iteration counts as not contracting.
 const NOT_CONTRACTING: f64 = 1.0;
 
+/// Most halvings of increments per step in the line search across a contact's kink.
+const MAX_BACKTRACKS: usize = 12;
+
 /// Fingerprints of the status of every contact, in element order: of which contacts are closed,
 /// and of which are sliding. The Newton matrix is refreshed when either changes.
 fn status_signature(forces: &[ballast_contact::ContactForce]) -> (u64, u64) {
@@ -378,6 +381,10 @@ impl NewtonSolver {
         let mut residual_norm = f64::INFINITY;
         let mut stalls = 0usize;
         let mut forced_evaluations = 0usize;
+        // Residual and closed contacts of the iterate the last increment started from, and the
+        // backtracking steps taken (line search across a kink, below).
+        let mut base: Option<(f64, u64)> = None;
+        let mut backtracks = 0usize;
         for iteration in 0..=self.settings.max_iterations {
             let clock = profile.start();
             // States of the iterate: v = alpha q + b_v.
@@ -439,6 +446,27 @@ impl NewtonSolver {
                 break;
             }
             let status = status_signature(&self.evaluation.contact_forces);
+            // Line search across a kink: an increment that opened or closed a contact and made
+            // the residual grow is halved (the iterate moves back half way) instead of being
+            // followed by a new solve. Across the contact's kink (no force on one side, the
+            // dashpot's steep ramp on the other) full Newton steps can cycle between the two
+            // sides forever; backtracking walks into the ramp, where the root is.
+            if let Some((base_residual, base_closed)) = base
+                && residual_norm > base_residual
+                && status.0 != base_closed
+                && backtracks < MAX_BACKTRACKS
+            {
+                backtracks += 1;
+                for i in 0..n {
+                    self.increment[i] *= 0.5;
+                    self.q[i] -= self.increment[i];
+                }
+                // The contraction is measured afresh from the next increment.
+                last_increment = f64::INFINITY;
+                predicted_error = f64::INFINITY;
+                continue;
+            }
+            base = Some((residual_norm, status.0));
             let closed_changed = status.0 != matrix_status.0;
             if !forming && closed_changed {
                 // A contact closed or opened since the matrix was formed: a matrix without a

@@ -23,9 +23,9 @@ use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
-    ContactJacobian, ContactLaw, ContactMaterial, ElementChanges, ElementKey, ListInputs, NearPass,
-    NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement, contact_force, contact_force_and_jacobian,
-    contact_force_and_own_blocks,
+    ContactJacobian, ContactLaw, ContactMaterial, DAMPING_RAMP_FRACTION, ElementChanges, ElementKey,
+    ListInputs, NearPass, NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement, contact_force,
+    contact_force_and_jacobian, contact_force_and_own_blocks,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -118,6 +118,31 @@ impl Default for DetectionSettings {
             circle_filter: true,
             margin_fraction: 0.0,
             skin_fraction: DEFAULT_SKIN_FRACTION,
+        }
+    }
+}
+
+/// Outward cell margin, as a fraction of the depth of sensitivity, with which implicit methods
+/// detect ([`DetectionSettings::for_method`]). An implicit step solves for the end of the step
+/// with the elements that exist at its start: without a margin a vertex that arrives during the
+/// step has no element until the step after, so its force starts a step late and Park's
+/// restitution error is first order in `h` (0.023 at 50 steps per contact). With the margin the
+/// element is there, exerting nothing, when the vertex arrives, as long as a step moves a vertex
+/// less than the margin relative to the edge (`ballast check` warns when it does not).
+pub const IMPLICIT_MARGIN_FRACTION: f64 = 0.25;
+
+impl DetectionSettings {
+    /// The defaults for `method`: no margin for the explicit method (it evaluates forces where
+    /// it detected them, so an element before touching would change nothing and cost time), the
+    /// margin [`IMPLICIT_MARGIN_FRACTION`] for Park's.
+    pub fn for_method(method: crate::integrator::Method) -> Self {
+        let margin_fraction = match method {
+            crate::integrator::Method::Explicit => 0.0,
+            crate::integrator::Method::Park(_) => IMPLICIT_MARGIN_FRACTION,
+        };
+        Self {
+            margin_fraction,
+            ..Self::default()
         }
     }
 }
@@ -627,8 +652,11 @@ impl World {
         };
         // The pair law is symmetric in its materials; index it lower body first as before.
         let (a, b) = (vb.min(eb), vb.max(eb));
-        let law = self.pair_laws[self.bodies[a].material * self.materials.len() + self.bodies[b].material]
+        let mut law = self.pair_laws
+            [self.bodies[a].material * self.materials.len() + self.bodies[b].material]
             .law(self.effective_mass(a, b));
+        let depth = pair_cell_params(&self.materials, &self.bodies, self.detection, a, b).depth;
+        law.damping_ramp_depth = DAMPING_RAMP_FRACTION * depth;
         (geometry, law)
     }
 

@@ -166,7 +166,7 @@ fn def(shape: Polygon, material: usize, kind: BodyKind) -> BodyDef {
 /// the initial placement of the stones. Sleepers are added by [`place_sleepers`] once the bed
 /// has settled.
 pub fn build(scene: &Scene) -> Result<Built, BuildError> {
-    let detection = DetectionSettings::default();
+    let detection = DetectionSettings::for_method(method_of(scene));
     let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
     let mut ids = BodyIds::default();
     let mut floor = None;

@@ -38,9 +38,13 @@ pub const MODEL_STONE_LEVER_FACTOR: f64 = 3.0;
 /// `0.2 sqrt(m / k)` for a stone against a wall, the usual DEM choice).
 pub const AUTO_EXPLICIT_FRACTION: f64 = 0.2;
 
-/// `dt = "auto"` with Park's method: `h omega` of the stiffest contact. At 1 a contact lasts
-/// about pi steps and Park's numerical damping stays moderate (it grows with `h omega`).
-pub const AUTO_PARK_STEP_TIMES_OMEGA: f64 = 1.0;
+/// `dt = "auto"` with Park's method: `h omega` of the stiffest contact. Chosen so that an impact
+/// is resolved: validation case 8 (a stiff, overdamped steel block dropped flat on its two
+/// corners) rebounds with the law's restitution (0.135) when `h omega <= 0.28` of one contact
+/// (`h omega0 <= 0.4` of the pair); at 0.32 of one contact it came back at 0.19, at 0.7 at 0.38:
+/// an unresolved contact comes back livelier than its law. A quasi-static scene whose contacts
+/// need not be resolved can take a larger `dt` (docs/dynamics.md).
+pub const AUTO_PARK_STEP_TIMES_OMEGA: f64 = 0.25;
 
 /// `dt = "auto"` never exceeds a vibration period divided by this.
 pub const AUTO_STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
