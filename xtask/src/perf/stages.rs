@@ -59,7 +59,19 @@ pub struct Run {
 
 impl Run {
     /// A run of `world` with `stepper` at step `h` on `threads` threads.
-    pub fn new(label: impl Into<String>, threads: usize, h: f64, world: World, stepper: Stepper) -> Self {
+    /// An integrator's world detects with its method's cell margin, as the product's scenes do
+    /// (`DetectionSettings::for_method`).
+    pub fn new(label: impl Into<String>, threads: usize, h: f64, mut world: World, stepper: Stepper) -> Self {
+        if let Stepper::Integrator(integrator) = &stepper {
+            let margin_fraction =
+                ballast_integrate::DetectionSettings::for_method(integrator.method()).margin_fraction;
+            if world.detection_settings().margin_fraction != margin_fraction {
+                world.set_detection_settings(ballast_integrate::DetectionSettings {
+                    margin_fraction,
+                    ..world.detection_settings()
+                });
+            }
+        }
         Self {
             label: label.into(),
             threads,
