@@ -1,6 +1,7 @@
 //! Small plotting helpers on `plotters` for the CLI and the xtask charts: line/marker charts
-//! with optional logarithmic axes ([`line_chart`]) and a gridded field with a colour bar
-//! ([`heatmap`], e.g. local porosity).
+//! with optional logarithmic axes ([`line_chart`]), a gridded field with a colour bar
+//! ([`heatmap`], e.g. local porosity) and quantities stacked on one time axis with shaded
+//! phases ([`panels_chart`], `timeseries.png`).
 //!
 //! Text uses the DejaVu Sans font bundled by the `dejavu` crate, registered once with
 //! plotters' `ab_glyph` font backend, so no system font or fontconfig is needed. The output
@@ -164,7 +165,204 @@ pub struct HeatmapSpec {
     pub value_range: Option<(f64, f64)>,
     /// Image width in pixels; the height follows from the box's aspect ratio.
     pub width_px: u32,
+    /// World y of the row boundaries, `rows + 1` increasing values from `world_min.y` to
+    /// `world_max.y`, for rows of unequal height (a top row cut at a surface); empty for
+    /// equal rows.
+    pub row_edges: Vec<f64>,
+    /// Cells drawn white instead of coloured (`values` order); empty for none.
+    pub masked: Vec<bool>,
+    /// What a white cell means, added to the x axis caption when a cell is masked.
+    pub masked_label: Option<String>,
 }
+
+/// One panel of a [`panels_chart`]: a quantity against the shared x axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    /// Y axis caption, with unit.
+    pub y_label: String,
+    /// Logarithmic y axis (non-positive points are left out).
+    pub log_y: bool,
+    /// The points, in x order; non-finite points are left out.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A shaded stretch of the x axis across every panel, e.g. a phase of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Band {
+    /// Start and end, in x units.
+    pub x_range: (f64, f64),
+    /// What it is, written at its top in the first panel.
+    pub label: String,
+    /// Fill colour (drawn light).
+    pub rgb: [u8; 3],
+}
+
+/// What [`panels_chart`] draws: panels stacked on one x axis, with shaded bands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PanelsSpec {
+    /// Caption above the panels.
+    pub title: String,
+    /// X axis caption, with unit (under the last panel).
+    pub x_label: String,
+    /// The panels, top to bottom.
+    pub panels: Vec<Panel>,
+    /// Shaded stretches of x.
+    pub bands: Vec<Band>,
+    /// Image width, px.
+    pub width_px: u32,
+    /// Height of each panel, px.
+    pub panel_height_px: u32,
+}
+
+/// Draws `spec` to `path` (`.png` or `.svg`), atomically: every panel on the x range of all
+/// points, y ranges from each panel's own points.
+pub fn panels_chart(path: &Path, spec: &PanelsSpec) -> Result<(), ChartError> {
+    ensure_font()?;
+    if spec.panels.is_empty() {
+        return Err(ChartError::NoData);
+    }
+    let points: Vec<Vec<(f64, f64)>> = spec
+        .panels
+        .iter()
+        .map(|p| {
+            p.points
+                .iter()
+                .copied()
+                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!p.log_y || *y > 0.0))
+                .collect()
+        })
+        .collect();
+    let xs = points.iter().flatten().map(|p| p.0);
+    let (low, high) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+        (lo.min(x), hi.max(x))
+    });
+    if low > high {
+        return Err(ChartError::NoData);
+    }
+    let x_range = widen_if_flat((low, high), false);
+    let title_px = (font_size_for(spec.width_px) * 2.2) as u32;
+    let height = title_px as u64 + spec.panel_height_px as u64 * spec.panels.len() as u64;
+    let height = height.min(u64::from(u32::MAX)) as u32;
+    check_size(spec.width_px, height)?;
+    let job = Job::Panels {
+        spec,
+        points,
+        x_range,
+        title_px,
+    };
+    render_to_file(path, (spec.width_px, height), &job)
+}
+
+fn draw_panels<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    spec: &PanelsSpec,
+    points: &[Vec<(f64, f64)>],
+    x_range: (f64, f64),
+    title_px: u32,
+) -> Result<(), ChartError>
+where
+    DB::ErrorType: 'static,
+{
+    let font = font_size_for(spec.width_px);
+    let (title_area, body) = root.split_vertically(title_px);
+    title_area
+        .draw_text(
+            &spec.title,
+            &TextStyle::from((FONT_FAMILY, font * 1.25).into_font())
+                .pos(Pos::new(HPos::Center, VPos::Center)),
+            ((spec.width_px / 2) as i32, (title_px / 2) as i32),
+        )
+        .map_err(drawing_error)?;
+    let areas = body.split_evenly((spec.panels.len(), 1));
+    let last = spec.panels.len() - 1;
+    let line_width = ((font / 8.0).round() as u32).max(2);
+    for (k, ((panel, area), pts)) in spec.panels.iter().zip(&areas).zip(points).enumerate() {
+        let y_range = if pts.is_empty() {
+            (0.0, 1.0)
+        } else {
+            let (lo, hi) = pts
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p.1), hi.max(p.1))
+                });
+            let (lo, hi) = widen_if_flat((lo, hi), panel.log_y);
+            if panel.log_y {
+                (lo / 1.5, hi * 1.5)
+            } else {
+                let margin = 0.05 * (hi - lo);
+                (lo - margin, hi + margin)
+            }
+        };
+        let (x_axis, y_axis) = (Axis::new(x_range, false), Axis::new(y_range, panel.log_y));
+        let mut chart = ChartBuilder::on(area)
+            .margin_left((font * 0.8) as u32)
+            .margin_right((font * 1.2) as u32)
+            .margin_top((font * 0.4) as u32)
+            .x_label_area_size(if k == last {
+                (font * 3.2) as u32
+            } else {
+                (font * 0.6) as u32
+            })
+            .y_label_area_size((font * 5.0) as u32)
+            .build_cartesian_2d(x_axis, y_axis)
+            .map_err(drawing_error)?;
+        for band in &spec.bands {
+            let [r, g, b] = band.rgb;
+            let (from, to) = (band.x_range.0.max(x_range.0), band.x_range.1.min(x_range.1));
+            if to > from {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(from, y_range.0), (to, y_range.1)],
+                        RGBColor(r, g, b).mix(0.18).filled(),
+                    )))
+                    .map_err(drawing_error)?;
+                if k == 0 {
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            band.label.clone(),
+                            (from, y_range.1),
+                            TextStyle::from((FONT_FAMILY, font * 0.8).into_font())
+                                .pos(Pos::new(HPos::Left, VPos::Top)),
+                        )))
+                        .map_err(drawing_error)?;
+                }
+            }
+        }
+        let x_formatter = |value: &f64| {
+            if k == last {
+                x_axis.label(*value)
+            } else {
+                String::new()
+            }
+        };
+        let y_formatter = |value: &f64| y_axis.label(*value);
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc(&panel.y_label)
+            .x_label_formatter(&x_formatter)
+            .y_label_formatter(&y_formatter)
+            .label_style((FONT_FAMILY, font * 0.8))
+            .axis_desc_style((FONT_FAMILY, font * 0.85))
+            .x_labels(AXIS_LABELS)
+            .y_labels(4)
+            .max_light_lines(0)
+            .bold_line_style(RGBColor(225, 225, 225));
+        if k == last {
+            mesh.x_desc(&spec.x_label);
+        }
+        mesh.draw().map_err(drawing_error)?;
+        let [r, g, b] = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().copied(),
+                RGBColor(r, g, b).stroke_width(line_width),
+            ))
+            .map_err(drawing_error)?;
+    }
+    Ok(())
+}
+
+/// Colour of a masked cell of a heatmap.
+const MASKED_CELL: RGBColor = RGBColor(255, 255, 255);
 
 /// Errors of the chart writers.
 #[derive(Debug, Error)]
@@ -302,7 +500,8 @@ impl Ranged for Axis {
     }
 
     fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
-        self.ticks(hint.max_num_points())
+        // No finer than the ticks [`Axis::label`] formats for, so labels never repeat.
+        self.ticks(hint.max_num_points().min(AXIS_LABELS))
     }
 
     fn range(&self) -> Range<f64> {
@@ -389,6 +588,32 @@ pub fn heatmap(path: &Path, spec: &HeatmapSpec) -> Result<(), ChartError> {
             "world box {:?} .. {:?} must be finite with positive extent",
             spec.world_min, spec.world_max
         )));
+    }
+    if !spec.masked.is_empty() && spec.masked.len() != spec.values.len() {
+        return Err(ChartError::InvalidGrid(format!(
+            "{} masked flags for {} values",
+            spec.masked.len(),
+            spec.values.len()
+        )));
+    }
+    if !spec.row_edges.is_empty() {
+        let edges = &spec.row_edges;
+        let tolerance = 1e-9 * size.y;
+        if edges.len() != spec.rows + 1
+            || edges
+                .windows(2)
+                .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+            || (edges[0] - spec.world_min.y).abs() > tolerance
+            || (edges[spec.rows] - spec.world_max.y).abs() > tolerance
+        {
+            return Err(ChartError::InvalidGrid(format!(
+                "{} row edges for {} rows must rise from {} to {}",
+                edges.len(),
+                spec.rows,
+                spec.world_min.y,
+                spec.world_max.y
+            )));
+        }
     }
     let value_range = match spec.value_range {
         Some(range) => checked_range(range, "colour range")?,
@@ -527,6 +752,12 @@ enum Job<'a> {
         value_range: (f64, f64),
         layout: &'a HeatmapLayout,
     },
+    Panels {
+        spec: &'a PanelsSpec,
+        points: Vec<Vec<(f64, f64)>>,
+        x_range: (f64, f64),
+        title_px: u32,
+    },
 }
 
 impl Job<'_> {
@@ -543,6 +774,12 @@ impl Job<'_> {
                 value_range,
                 layout,
             } => draw_heatmap(root, spec, *value_range, layout),
+            Job::Panels {
+                spec,
+                points,
+                x_range,
+                title_px,
+            } => draw_panels(root, spec, points, *x_range, *title_px),
         }
     }
 }
@@ -752,10 +989,14 @@ where
     let (x_axis, y_axis) = (Axis::new((x0, x1), false), Axis::new((y0, y1), false));
     let x_formatter = |value: &f64| x_axis.label(*value);
     let y_formatter = |value: &f64| y_axis.label(*value);
+    let x_desc = match &spec.masked_label {
+        Some(label) if spec.masked.iter().any(|m| *m) => format!("x (m); white: {label}"),
+        _ => "x (m)".to_owned(),
+    };
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc("x (m)")
+        .x_desc(x_desc)
         .y_desc("y (m)")
         .x_label_formatter(&x_formatter)
         .y_label_formatter(&y_formatter)
@@ -765,19 +1006,27 @@ where
         .map_err(drawing_error)?;
     let cell_width = (x1 - x0) / spec.cols as f64;
     let cell_height = (y1 - y0) / spec.rows as f64;
+    let row_bottom = |row: usize| {
+        if spec.row_edges.is_empty() {
+            y0 + row as f64 * cell_height
+        } else {
+            spec.row_edges[row]
+        }
+    };
     let span = value_range.1 - value_range.0;
     let cells = spec.values.iter().enumerate().map(|(index, value)| {
         let (row, col) = (index / spec.cols, index % spec.cols);
         let left = x0 + col as f64 * cell_width;
-        let bottom = y0 + row as f64 * cell_height;
-        let color = if value.is_finite() {
-            let [r, g, b] = viridis((value - value_range.0) / span);
+        let color = if spec.masked.get(index).copied().unwrap_or(false) {
+            MASKED_CELL
+        } else if value.is_finite() {
+            let [r, g, b] = viridis(((value - value_range.0) / span).clamp(0.0, 1.0));
             RGBColor(r, g, b)
         } else {
             NO_DATA_CELL
         };
         Rectangle::new(
-            [(left, bottom), (left + cell_width, bottom + cell_height)],
+            [(left, row_bottom(row)), (left + cell_width, row_bottom(row + 1))],
             color.filled(),
         )
     });
@@ -846,6 +1095,21 @@ mod tests {
         let log = Axis::new((1.0, 100.0), true);
         assert_eq!(log.map(&10.0, (0, 100)), 50);
         assert_eq!(log.map(&100.0, (0, 100)), 100);
+    }
+
+    #[test]
+    fn labels_of_the_ticks_do_not_repeat() {
+        // A bed 0.52 m high asked for 11 ticks by plotters' mesh: 0.05 apart, but labels
+        // formatted for the 0.1 step of 10 labels read 0.1, 0.1, 0.2, 0.2 without the cap.
+        for (low, high) in [(0.0, 0.52), (0.0, 0.3), (0.0, 0.37), (-0.02, 0.41), (0.0, 1.6)] {
+            for hint in [11usize, 20] {
+                let axis = Axis::new((low, high), false);
+                let labels: Vec<String> = axis.key_points(hint).iter().map(|v| axis.label(*v)).collect();
+                let mut unique = labels.clone();
+                unique.dedup();
+                assert_eq!(unique, labels, "{low} .. {high}, {hint} ticks");
+            }
+        }
     }
 
     #[test]

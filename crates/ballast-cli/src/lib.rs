@@ -16,11 +16,16 @@
 
 pub mod atomic;
 pub mod chart;
+pub mod force_chains;
 pub mod outputs;
+pub mod porosity_map;
 pub mod render;
 pub mod replay;
+pub mod report;
 pub mod rows;
 pub mod run;
+pub mod settings;
+pub mod timeseries_plot;
 pub mod vtk;
 
 pub use ballast_scene::{build, measure, porosity, scene};

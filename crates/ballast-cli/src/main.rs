@@ -104,9 +104,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             }
-            for w in &scene.warnings {
-                eprintln!("warning: {w}");
-            }
+            scene::warnings::print_warnings(&scene);
             let stem = path
                 .file_stem()
                 .map_or("run".into(), |s| s.to_string_lossy().into_owned());
@@ -157,10 +155,13 @@ fn main() -> ExitCode {
                 Err(code) => return code,
             };
             print_check(&path, &scene);
+            scene::warnings::print_warnings(&scene);
             ExitCode::SUCCESS
         }
         Command::Render { dir, force, gif } => {
-            match ballast_cli::replay::render_directory(&dir, force, gif) {
+            match ballast_cli::replay::render_directory(&dir, force, gif)
+                .and_then(|n| ballast_cli::report::write_pages(&dir).map(|()| n))
+            {
                 Ok(n) => {
                     println!("{n} frames in {}", dir.join("frames").display());
                     ExitCode::SUCCESS

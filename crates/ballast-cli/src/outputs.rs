@@ -7,7 +7,8 @@ use crate::atomic::write_atomic_from_vec;
 use crate::build::Built;
 use crate::measure;
 use crate::porosity::local_porosity;
-use crate::rows::{self, BodyRow, ContactRow, Outline, PorosityRow, ShapeRow, StateRow, write_table};
+use crate::porosity_map;
+use crate::rows::{self, BodyRow, ContactRow, Outline, ShapeRow, StateRow, write_table};
 use crate::run::{RunError, Sample, output_error};
 use crate::scene::{self, Scene};
 use crate::vtk::{self, VtkBody};
@@ -56,7 +57,8 @@ pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
             world_index: i,
             id: built.ids.scene_of_world[i].map_or(-1, i64::from),
             role: built.ids.role[i],
-            fixed: !body.is_dynamic(),
+            fixed: matches!(body.kind, ballast_integrate::BodyKind::Fixed),
+            driven: matches!(body.kind, ballast_integrate::BodyKind::Driven(_)),
             vertices: Outline(body.shape.vertices().to_vec()),
         })
         .collect();
@@ -120,7 +122,18 @@ pub fn write_vtk_frame(
             })
         })
         .collect();
-    vtk::write_vtp(&path, &bodies).map_err(|e| output_error(&path, e))?;
+    let walls: Vec<vtk::VtkWall> = (0..world.bodies().len())
+        .filter(|&i| built.ids.role[i] == crate::build::Role::Wall)
+        .map(|i| {
+            let mut vertices = Vec::new();
+            world.world_vertices(i, &mut vertices);
+            vtk::VtkWall {
+                vertices,
+                velocity: world.states()[i].velocity,
+            }
+        })
+        .collect();
+    vtk::write_vtp_with_walls(&path, &bodies, &walls).map_err(|e| output_error(&path, e))?;
     Ok(name)
 }
 
@@ -175,10 +188,18 @@ fn contact_rows(built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
         .iter()
         .zip(&evaluation.contact_forces)
         .filter(|(_, f)| f.normal_force > 0.0)
-        .map(|(e, f)| ContactRow {
-            from: e.key.vertex_body as usize,
-            to: e.key.edge_body as usize,
-            force: f.force.length(),
+        .map(|(e, f)| {
+            let point = built
+                .world
+                .pose(e.key.vertex_body as usize)
+                .transform_point(e.geometry.vertex_local);
+            ContactRow {
+                from: e.key.vertex_body as usize,
+                to: e.key.edge_body as usize,
+                force: f.force.length(),
+                x: point.x,
+                y: point.y,
+            }
         })
         .collect()
 }
@@ -214,22 +235,10 @@ pub fn write_final_outputs(
         let region = measure::bed_box(scene, built, height);
         let window = scene.output.porosity_window;
         let local = local_porosity(&region, window, &measure::stone_vertices(built));
-        let mut porosity_rows = Vec::with_capacity(local.rows * local.cols);
-        for r in 0..local.rows {
-            for c in 0..local.cols {
-                let wx = region.size().x / local.cols as f64;
-                let (x_min, y_min) = (region.min.x + c as f64 * wx, region.min.y + r as f64 * window);
-                porosity_rows.push(PorosityRow {
-                    row: r,
-                    col: c,
-                    x_min,
-                    y_min,
-                    x_max: x_min + wx,
-                    y_max: (y_min + window).min(region.max.y),
-                    porosity: local.values[r * local.cols + c],
-                });
-            }
-        }
+        let (mean, width) = measure::surface_scales(scene);
+        let tops = measure::column_tops(built, mean, width);
+        let surface = porosity_map::surface_columns(&tops, region.min.x, width, region.min.y);
+        let porosity_rows = porosity_map::porosity_rows(&region, &local, &surface);
         write_table(&out.join("porosity_local.csv"), "", &porosity_rows)?;
         let path = out.join("porosity_local.png");
         if !(region.size().y > 0.0 && region.size().x > 0.0) {
@@ -237,22 +246,8 @@ pub fn write_final_outputs(
             // and there is no picture to draw.
             return write_rest_of_outputs(scene, pvd, out);
         }
-        let spec = crate::chart::HeatmapSpec {
-            title: format!(
-                "local porosity, windows of {:.0} mm, t = {:.3} s",
-                window * 1e3,
-                world.time()
-            ),
-            value_label: "porosity".into(),
-            rows: local.rows,
-            cols: local.cols,
-            values: local.values.clone(),
-            world_min: region.min,
-            world_max: region.max,
-            value_range: Some((0.0, 0.5)),
-            width_px: 800,
-        };
-        crate::chart::heatmap(&path, &spec).map_err(|e| output_error(&path, e))?;
+        porosity_map::write_porosity_map(&path, &porosity_rows, world.time())
+            .map_err(|e| output_error(&path, e))?;
     }
     write_rest_of_outputs(scene, pvd, out)
 }

@@ -33,8 +33,12 @@ pub struct DrawnBody {
     /// The scalar the body is coloured by (unit given by [`ColorBy`]); ignored for fixed bodies.
     /// A non-finite value is drawn in a neutral "no data" colour.
     pub value: f64,
-    /// Fixed bodies (walls, floor, sleepers held in place) are drawn grey.
+    /// Bodies that are not free (walls, floor, fixed and driven bodies) are drawn grey and
+    /// have no value.
     pub fixed: bool,
+    /// Of those, the driven ones (a vibrating box, a body or sleeper on a prescribed motion)
+    /// are drawn in [`DRIVEN_BODY_RGB`] instead of grey.
+    pub driven: bool,
 }
 
 /// One contact for the force-chain picture: the two bodies' centroids and the force magnitude (N).
@@ -185,6 +189,11 @@ pub const MAX_IMAGE_SIDE_PX: u32 = 16_384;
 
 /// Colour of fixed bodies (walls) in the coloured frames.
 pub const FIXED_BODY_RGB: [u8; 3] = [150, 150, 150];
+/// Colour of driven bodies (prescribed motion: a vibrating box, a driven sleeper) in the
+/// coloured frames.
+pub const DRIVEN_BODY_RGB: [u8; 3] = [96, 126, 170];
+/// Colour of driven bodies in the force-chain picture.
+pub const CHAIN_DRIVEN_FILL_RGB: [u8; 3] = [190, 205, 228];
 /// Colour of bodies whose value is not finite.
 pub const NO_DATA_RGB: [u8; 3] = [230, 200, 210];
 
@@ -856,7 +865,9 @@ pub fn draw_frame(
     // A thin dark outline separates touching stones of similar colour.
     let outline_width = (view.width_px as f32 / 1200.0).clamp(0.6, 2.0);
     for body in bodies {
-        let fill = if body.fixed {
+        let fill = if body.driven {
+            DRIVEN_BODY_RGB
+        } else if body.fixed {
             FIXED_BODY_RGB
         } else {
             color_for_value(body.value, range)
@@ -936,7 +947,9 @@ pub fn draw_force_chains(
 
     let outline_width = (view.width_px as f32 / 1000.0).clamp(0.75, 2.5);
     for body in bodies {
-        let fill = if body.fixed {
+        let fill = if body.driven {
+            CHAIN_DRIVEN_FILL_RGB
+        } else if body.fixed {
             CHAIN_FIXED_FILL_RGB
         } else {
             CHAIN_STONE_FILL_RGB
@@ -1076,6 +1089,156 @@ where
         }
     }
     write_atomic(path, &encoded).map_err(|source| io_error(path, source))
+}
+
+/// How [`write_animation`] makes an animation from a run's frames (`[output]` `gif_width`,
+/// `gif_frame_step`, `gif_colors`, docs/scene-format.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GifOptions {
+    /// Width of the animation, px; wider frames are scaled down (aspect kept).
+    pub width_px: u32,
+    /// Every how many frames one is kept (the last frame always is).
+    pub frame_step: usize,
+    /// Colours of the one palette of all frames, at most 255 (one index is transparency).
+    pub colors: u32,
+    /// Time each kept frame is shown, ms (GIF stores centiseconds).
+    pub delay_ms: u32,
+}
+
+/// Samples of the NeuQuant palette training: 1 is best and slowest, 30 fastest.
+const PALETTE_SAMPLE_FACTOR: i32 = 10;
+
+/// Writes an animated GIF (looping forever) from PNG frame files, small: the kept frames
+/// ([`GifOptions::frame_step`]) scaled to [`GifOptions::width_px`], one palette of
+/// [`GifOptions::colors`] colours trained (NeuQuant) on the first, middle and last frames, and
+/// every frame after the first stored as the rectangle of pixels that changed, the unchanged
+/// ones transparent (the settled bed of a compaction run changes little between samples).
+/// Returns the size of the file, bytes. Written atomically.
+pub fn write_animation<P: AsRef<Path>>(
+    frame_paths: &[P],
+    options: &GifOptions,
+    path: &Path,
+) -> Result<u64, RenderError> {
+    let step = options.frame_step.max(1);
+    let mut kept: Vec<&Path> = frame_paths.iter().step_by(step).map(AsRef::as_ref).collect();
+    if let Some(last) = frame_paths.last()
+        && !(frame_paths.len() - 1).is_multiple_of(step)
+    {
+        kept.push(last.as_ref());
+    }
+    if kept.is_empty() {
+        return Err(RenderError::NoFrames);
+    }
+    let load = |frame_path: &Path| -> Result<RgbaImage, RenderError> {
+        let image = image::ImageReader::open(frame_path)
+            .map_err(|source| io_error(frame_path, source))?
+            .with_guessed_format()
+            .map_err(|source| io_error(frame_path, source))?
+            .decode()?
+            .into_rgba8();
+        let (w, h) = image.dimensions();
+        if w <= options.width_px {
+            return Ok(image);
+        }
+        let height = ((f64::from(h) * f64::from(options.width_px) / f64::from(w)).round() as u32).max(1);
+        Ok(image::imageops::resize(
+            &image,
+            options.width_px,
+            height,
+            image::imageops::FilterType::Triangle,
+        ))
+    };
+    let colors = options.colors.clamp(2, 255) as usize;
+    let mut training = Vec::new();
+    for k in [0, kept.len() / 2, kept.len() - 1] {
+        training.extend_from_slice(load(kept[k])?.as_raw());
+    }
+    let quantiser = color_quant::NeuQuant::new(PALETTE_SAMPLE_FACTOR, colors, &training);
+    let mut palette = quantiser.color_map_rgb();
+    let transparent = (palette.len() / 3) as u8;
+    palette.extend_from_slice(&[255, 255, 255]);
+    let delay = (options.delay_ms / 10).min(u32::from(u16::MAX)) as u16;
+
+    let gif_error = |e: gif::EncodingError| RenderError::InvalidView(format!("GIF encoding: {e}"));
+    let first = load(kept[0])?;
+    let (w, h) = first.dimensions();
+    let (Ok(gif_width), Ok(gif_height)) = (u16::try_from(w), u16::try_from(h)) else {
+        return Err(RenderError::InvalidView(format!(
+            "{w} x {h} px is too large for a GIF"
+        )));
+    };
+    let mut encoded = Vec::new();
+    {
+        let mut encoder =
+            gif::Encoder::new(&mut encoded, gif_width, gif_height, &palette).map_err(gif_error)?;
+        encoder.set_repeat(gif::Repeat::Infinite).map_err(gif_error)?;
+        let mut previous: Vec<u8> = Vec::new();
+        let mut cache = std::collections::HashMap::<[u8; 4], u8>::new();
+        for (index, frame_path) in kept.iter().enumerate() {
+            let image = if index == 0 {
+                first.clone()
+            } else {
+                load(frame_path)?
+            };
+            if image.dimensions() != (w, h) {
+                return Err(RenderError::FrameSizeMismatch {
+                    index,
+                    expected: (w, h),
+                    found: image.dimensions(),
+                });
+            }
+            let indices: Vec<u8> = image
+                .pixels()
+                .map(|p| *cache.entry(p.0).or_insert_with(|| quantiser.index_of(&p.0) as u8))
+                .collect();
+            let mut frame = gif::Frame {
+                delay,
+                dispose: gif::DisposalMethod::Keep,
+                ..gif::Frame::default()
+            };
+            if previous.is_empty() {
+                frame.width = gif_width;
+                frame.height = gif_height;
+                frame.buffer = std::borrow::Cow::Owned(indices.clone());
+            } else {
+                // The rectangle of changed pixels (one transparent pixel when none changed).
+                let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+                for y in 0..h {
+                    for x in 0..w {
+                        let i = (y * w + x) as usize;
+                        if indices[i] != previous[i] {
+                            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+                        }
+                    }
+                }
+                if x0 >= x1 {
+                    (x0, y0, x1, y1) = (0, 0, 1, 1);
+                }
+                let mut buffer = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let i = (y * w + x) as usize;
+                        buffer.push(if indices[i] == previous[i] {
+                            transparent
+                        } else {
+                            indices[i]
+                        });
+                    }
+                }
+                // Within the u16 image size, so these fit.
+                frame.left = x0 as u16;
+                frame.top = y0 as u16;
+                frame.width = (x1 - x0) as u16;
+                frame.height = (y1 - y0) as u16;
+                frame.transparent = Some(transparent);
+                frame.buffer = std::borrow::Cow::Owned(buffer);
+            }
+            encoder.write_frame(&frame).map_err(gif_error)?;
+            previous = indices;
+        }
+    }
+    write_atomic(path, &encoded).map_err(|source| io_error(path, source))?;
+    Ok(encoded.len() as u64)
 }
 
 fn io_error(path: &Path, source: io::Error) -> RenderError {

@@ -6,7 +6,7 @@
 //! directory as it was.
 
 use crate::build::Role;
-use crate::render::{self, DrawnBody, DrawnContact, FrameView};
+use crate::render::{self, DrawnBody, FrameView};
 use crate::rows::{self, ContactRow, ShapeRow, StateRow, TableError};
 use crate::run::{RunError, output_error};
 use ballast_geom::Vec2;
@@ -77,6 +77,9 @@ fn check_contacts(path: &Path, contacts: &[ContactRow], bodies: usize) -> Result
 /// by contact force), the force-chain picture of the final state and, optionally, a GIF.
 /// Returns the number of frames.
 pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, RunError> {
+    let settings = crate::settings::RunSettings::read(dir)?;
+    // The scene's `color` unless the command line asks for force.
+    let by_force = by_force || settings.as_ref().is_some_and(|s| s.color == "force");
     let shapes: Vec<ShapeRow> = rows::read_table(&dir.join("shapes.csv"))?;
     let mut states: Vec<PathBuf> = std::fs::read_dir(dir.join("states"))
         .map_err(|e| output_error(&dir.join("states"), e))?
@@ -115,7 +118,7 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
                 .rows
                 .iter()
                 .zip(&shapes)
-                .filter(|(_, s)| !s.fixed)
+                .filter(|(_, s)| !s.fixed && !s.driven)
                 .map(|(r, _)| value(r))
         })
         .filter(|v| v.is_finite())
@@ -140,7 +143,8 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
                         .map(|v| pose.transform_point(*v))
                         .collect(),
                     value: value(r),
-                    fixed: shape.fixed,
+                    fixed: shape.fixed || shape.driven,
+                    driven: shape.driven,
                 }
             })
             .collect()
@@ -165,20 +169,13 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
     }
     if gif && !paths.is_empty() {
         let path = dir.join("animation.gif");
-        render::write_gif_from_files(&paths, 80, &path).map_err(|e| output_error(&path, e))?;
+        let options = settings.map(|s| s.gif).unwrap_or_default().options(80);
+        render::write_animation(&paths, &options, &path).map_err(|e| output_error(&path, e))?;
     }
     // Force chains of the final state.
     if let Some((state, contacts)) = final_state {
         let bodies = draw(&state.rows);
-        let position = |i: usize| Vec2::new(state.rows[i].x, state.rows[i].y);
-        let contacts: Vec<DrawnContact> = contacts
-            .iter()
-            .map(|c| DrawnContact {
-                from: position(c.from),
-                to: position(c.to),
-                force: c.force,
-            })
-            .collect();
+        let contacts = crate::force_chains::force_chain_segments(&shapes, &state.rows, &contacts);
         if let Some(v) = view.or_else(|| FrameView::fit(&bodies, 0.03, 800)) {
             let path = dir.join("force_chains.png");
             render::render_force_chains(&bodies, &contacts, &v, state.t, &path)

@@ -84,10 +84,13 @@ pub struct ShapeRow {
     pub id: i64,
     /// What it is.
     pub role: Role,
-    /// Whether it is not dynamic (walls, fixed and prescribed bodies).
+    /// Whether it never moves (walls of a box that does not vibrate, fixed bodies).
     pub fixed: bool,
     /// Body-frame vertices, m.
     pub vertices: Outline,
+    /// Whether it moves on a prescribed path (the walls of a vibrating box, bodies and sleepers
+    /// with a `motion`).
+    pub driven: bool,
 }
 
 /// One row of a state file: the pose, velocity and summed contact force of a world body.
@@ -156,6 +159,12 @@ pub struct ContactRow {
     /// Magnitude of the contact force, N.
     #[serde(serialize_with = "plain")]
     pub force: f64,
+    /// Contact point (the vertex of the vertex body), x, m.
+    #[serde(serialize_with = "plain")]
+    pub x: f64,
+    /// Contact point, y, m.
+    #[serde(serialize_with = "plain")]
+    pub y: f64,
 }
 
 /// One row of `track.csv`: a tracked body at one sample.
@@ -208,6 +217,9 @@ pub struct PorosityRow {
     /// Porosity of the window.
     #[serde(serialize_with = "plain")]
     pub porosity: f64,
+    /// Whether the window is in the bed: at most half of it above the free surface
+    /// (docs/porosity.md); the picture leaves the others white.
+    pub in_bed: bool,
 }
 
 /// A row type of one CSV file, with the header line of that file.
@@ -217,7 +229,7 @@ pub trait Table: Serialize + DeserializeOwned {
 }
 
 impl Table for ShapeRow {
-    const HEADER: &'static [&'static str] = &["world_index", "id", "role", "fixed", "vertices"];
+    const HEADER: &'static [&'static str] = &["world_index", "id", "role", "fixed", "vertices", "driven"];
 }
 
 impl Table for StateRow {
@@ -229,7 +241,7 @@ impl Table for BodyRow {
 }
 
 impl Table for ContactRow {
-    const HEADER: &'static [&'static str] = &["from", "to", "force"];
+    const HEADER: &'static [&'static str] = &["from", "to", "force", "x", "y"];
 }
 
 impl Table for TrackRow {
@@ -237,7 +249,9 @@ impl Table for TrackRow {
 }
 
 impl Table for PorosityRow {
-    const HEADER: &'static [&'static str] = &["row", "col", "x_min", "y_min", "x_max", "y_max", "porosity"];
+    const HEADER: &'static [&'static str] = &[
+        "row", "col", "x_min", "y_min", "x_max", "y_max", "porosity", "in_bed",
+    ];
 }
 
 /// A table that could not be written or read.
@@ -456,6 +470,7 @@ mod tests {
             id: -1,
             role: Role::Wall,
             fixed: true,
+            driven: false,
             vertices: Outline(vec![
                 Vec2::new(0.1, -0.2),
                 Vec2::new(1e-9, 3.0),
@@ -476,6 +491,8 @@ mod tests {
             from: 3,
             to: 0,
             force: 12.5,
+            x: 0.25,
+            y: -0.001,
         }]);
         round_trip(&[TrackRow {
             t: -0.01,
@@ -495,11 +512,12 @@ mod tests {
             x_max: 0.2,
             y_max: 0.3,
             porosity: 0.375,
+            in_bed: true,
         }]);
         // No rows: the header alone, as `contacts.csv` of a bed without contacts.
         assert_eq!(
             table_bytes::<ContactRow>("", &[]).expect("write"),
-            b"from,to,force\n"
+            b"from,to,force,x,y\n"
         );
     }
 
@@ -510,10 +528,15 @@ mod tests {
             from: 1,
             to: 2,
             force: 3.0,
+            x: 0.5,
+            y: 0.25,
         };
         let small = ContactRow { force: 1e-7, ..row };
         let text = String::from_utf8(table_bytes("", &[row, small]).expect("write")).expect("utf-8");
-        assert_eq!(text, "from,to,force\n1,2,3\n1,2,0.0000001\n");
+        assert_eq!(
+            text,
+            "from,to,force,x,y\n1,2,3,0.5,0.25\n1,2,0.0000001,0.5,0.25\n"
+        );
     }
 
     fn error_of(text: &str) -> String {
@@ -547,7 +570,7 @@ mod tests {
         );
         let outline = parse_table::<ShapeRow>(
             Path::new("shapes.csv"),
-            "world_index,id,role,fixed,vertices\n0,-1,wall,true,0 0;1 x;1 1\n",
+            "world_index,id,role,fixed,vertices,driven\n0,-1,wall,true,0 0;1 x;1 1,false\n",
             0,
         )
         .expect_err("a bad vertex");

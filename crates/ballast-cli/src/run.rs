@@ -650,10 +650,12 @@ fn finish(
         seed: scene.simulation.seed,
         status,
     };
+    crate::settings::RunSettings::of(scene).write(out)?;
     outputs::write_final_outputs(scene, &built, &tracker.samples, &tracker.track, &tracker.pvd, out)?;
     let json = serde_json::to_vec_pretty(&summary).map_err(|e| output_error(out, e))?;
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
+    crate::report::write_pages(out)?;
     match fault {
         Some(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.to_path_buf())),
         None => Ok(summary),

@@ -1,9 +1,12 @@
 //! VTK XML output for ParaView: one PolyData file (`.vtp`) per snapshot and a collection file
 //! (`.pvd`) that lists the snapshots with their times.
 //!
-//! Each stone is one polygon cell (`<Polys>`); points are the stone's world vertices with
-//! z = 0, not shared between stones. Cell data: `id` (Int64), `velocity` (Float64, 3
-//! components, z = 0, m/s), `angular_velocity` (Float64, rad/s) and `force` (Float64, N).
+//! Each body is one polygon cell (`<Polys>`); points are the body's world vertices with
+//! z = 0, not shared between bodies. The walls of the box follow the bodies as cells of their
+//! own ([`write_vtp_with_walls`]), so the box is visible in ParaView (and moves when it
+//! vibrates). Cell data: `id` (Int64, -1 for a wall), `wall` (Int64, 1 for a wall, 0 for a
+//! body), `velocity` (Float64, 3 components, z = 0, m/s), `angular_velocity` (Float64, rad/s)
+//! and `force` (Float64, N; 0 for walls).
 //! The format is the "VTK XML file formats" specification of Kitware (VTKFile type="PolyData",
 //! version 1.0), in ASCII: numbers are written with Rust's shortest round-trip representation
 //! in scientific notation, so values read back bit for bit. Files are written atomically.
@@ -77,12 +80,49 @@ pub enum VtkError {
     },
 }
 
+/// One wall of the box as written to VTK.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VtkWall {
+    /// World vertices (m), in order around the outline.
+    pub vertices: Vec<Vec2>,
+    /// Velocity of the wall (m/s): zero unless the box vibrates.
+    pub velocity: Vec2,
+}
+
 /// Writes the bodies as one VTK XML PolyData file (`.vtp`), atomically.
 ///
 /// Nothing is written if any body is invalid (fewer than 3 vertices, non-finite values, id
 /// above `i64::MAX`).
 pub fn write_vtp(path: &Path, bodies: &[VtkBody]) -> Result<(), VtkError> {
+    write_vtp_with_walls(path, bodies, &[])
+}
+
+/// [`write_vtp`] with the walls of the box after the bodies (`id` -1, `wall` 1).
+pub fn write_vtp_with_walls(path: &Path, bodies: &[VtkBody], walls: &[VtkWall]) -> Result<(), VtkError> {
     validate(bodies)?;
+    let wall_bodies: Vec<VtkBody> = walls
+        .iter()
+        .map(|w| VtkBody {
+            vertices: w.vertices.clone(),
+            id: 0,
+            velocity: w.velocity,
+            angular_velocity: 0.0,
+            force: 0.0,
+        })
+        .collect();
+    validate(&wall_bodies)?;
+    let ids: Vec<i64> = bodies
+        .iter()
+        .map(|b| b.id as i64)
+        .chain(walls.iter().map(|_| -1))
+        .collect();
+    let is_wall: Vec<bool> = bodies
+        .iter()
+        .map(|_| false)
+        .chain(walls.iter().map(|_| true))
+        .collect();
+    let all: Vec<VtkBody> = bodies.iter().cloned().chain(wall_bodies).collect();
+    let bodies = &all[..];
     let point_count: usize = bodies.iter().map(|body| body.vertices.len()).sum();
     write_atomic_with(path, |out| -> io::Result<()> {
         writeln!(out, r#"<?xml version="1.0"?>"#)?;
@@ -143,8 +183,16 @@ pub fn write_vtp(path: &Path, bodies: &[VtkBody]) -> Result<(), VtkError> {
             out,
             r#"        <DataArray type="Int64" Name="id" format="ascii">"#
         )?;
-        for body in bodies {
-            writeln!(out, "          {}", body.id)?;
+        for id in &ids {
+            writeln!(out, "          {id}")?;
+        }
+        writeln!(out, "        </DataArray>")?;
+        writeln!(
+            out,
+            r#"        <DataArray type="Int64" Name="wall" format="ascii">"#
+        )?;
+        for wall in &is_wall {
+            writeln!(out, "          {}", u8::from(*wall))?;
         }
         writeln!(out, "        </DataArray>")?;
         writeln!(

@@ -67,21 +67,25 @@ fn scene() -> (Vec<DrawnBody>, FrameView) {
             ],
             value: 0.0,
             fixed: true,
+            driven: false,
         },
         DrawnBody {
             vertices: square(Vec2::new(0.2, 0.1), 0.1),
             value: 0.0,
             fixed: false,
+            driven: false,
         },
         DrawnBody {
             vertices: square(Vec2::new(0.5, 0.1), 0.1),
             value: 2.0,
             fixed: false,
+            driven: false,
         },
         DrawnBody {
             vertices: regular_polygon(Vec2::new(0.8, 0.12), 0.12, 6, 0.2),
             value: 1.0,
             fixed: false,
+            driven: false,
         },
     ];
     let view = FrameView::new(Vec2::new(-0.05, -0.05), Vec2::new(1.05, 0.5), 660);
@@ -186,6 +190,7 @@ fn failed_render_leaves_no_file() {
             vertices: vec![Vec2::ZERO],
             value: 0.0,
             fixed: false,
+            driven: false,
         }],
         None,
         &view,
@@ -323,6 +328,7 @@ fn force_chain_widths_scale_with_force() {
                 vertices: square(Vec2::new(0.1 + 0.2 * col as f64, 0.1 + 0.2 * row as f64), 0.1),
                 value: 0.0,
                 fixed: false,
+                driven: false,
             })
         })
         .collect();
@@ -564,6 +570,9 @@ fn heatmap_orientation_and_colour_bar() {
         world_max: Vec2::new(2.0, 1.0),
         value_range: None,
         width_px: 900,
+        row_edges: Vec::new(),
+        masked: Vec::new(),
+        masked_label: None,
     };
     heatmap(&path, &spec).expect("heatmap");
     let image = image::open(&path).expect("decode").to_rgba8();

@@ -18,6 +18,7 @@ mod model;
 mod raw;
 mod stability;
 mod validate;
+pub mod warnings;
 
 use std::path::Path;
 

@@ -138,6 +138,23 @@ pub struct Output {
     pub porosity_window: f64,
     /// Write an animated GIF of the frames (default false).
     pub gif: bool,
+    /// Width of the GIF, px (default [`Output::DEFAULT_GIF_WIDTH`]); frames are scaled down.
+    pub gif_width: u32,
+    /// Every how many frames one goes into the GIF (default 1: all).
+    pub gif_frame_step: usize,
+    /// Colours of the GIF's one palette (default [`Output::DEFAULT_GIF_COLORS`]).
+    pub gif_colors: u32,
+}
+
+impl Output {
+    /// Default `gif_width`, px.
+    pub const DEFAULT_GIF_WIDTH: u32 = 560;
+    /// Default `gif_colors`.
+    pub const DEFAULT_GIF_COLORS: u32 = 64;
+    /// Allowed `gif_width`, px.
+    pub const GIF_WIDTH_RANGE: (u32, u32) = (64, 4096);
+    /// Allowed `gif_colors` (one palette entry is kept for transparency).
+    pub const GIF_COLORS_RANGE: (u32, u32) = (2, 255);
 }
 
 /// One `[[material]]`, resolved.

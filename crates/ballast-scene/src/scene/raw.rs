@@ -57,6 +57,9 @@ pub(crate) struct RawOutput {
     pub vtk: Option<bool>,
     pub porosity_window: Option<f64>,
     pub gif: Option<bool>,
+    pub gif_width: Option<i64>,
+    pub gif_frame_step: Option<i64>,
+    pub gif_colors: Option<i64>,
 }
 
 /// One `[[material]]`.

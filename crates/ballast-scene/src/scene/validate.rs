@@ -970,12 +970,24 @@ fn grading(path: &KeyPath, sieves_mm: &[f64], passing_percent: &[f64]) -> Check<
         }
     }
     if passing_percent[0] != 0.0 {
+        // A real sieve result (EN 13450) often has a few % through its smallest sieve: the
+        // curve needs one more, smaller sieve that passes nothing.
+        let smaller = smaller_sieve(sieves_mm[0]);
+        let list = |first: f64, rest: &[f64]| {
+            std::iter::once(first)
+                .chain(rest.iter().copied())
+                .map(show)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         return Err(problem(
             &passing_path.index(0),
             ErrorKind::InvalidValue,
             format!(
-                "the smallest sieve must pass 0 % (it is the smallest stone size), got {}",
-                show(passing_percent[0])
+                "the smallest sieve must pass 0 % (it is the smallest stone size), got {}: for a                  sieve result with stones through its smallest sieve, add a smaller sieve at 0 %,                  e.g. sieves_mm = [{}], passing_percent = [{}]",
+                show(passing_percent[0]),
+                list(smaller, sieves_mm),
+                list(0.0, passing_percent)
             ),
         ));
     }
@@ -994,6 +1006,20 @@ fn grading(path: &KeyPath, sieves_mm: &[f64], passing_percent: &[f64]) -> Check<
         sieves: sieves_mm.iter().map(|s| s * 1e-3).collect(),
         passing: passing_percent.iter().map(|p| p * 1e-2).collect(),
     })
+}
+
+/// The sieve of the EN 933-2 / EN 13450 series (mm) just below `smallest_mm`, or half of it
+/// below the series.
+fn smaller_sieve(smallest_mm: f64) -> f64 {
+    const SERIES_MM: [f64; 13] = [
+        0.5, 1.0, 2.0, 4.0, 8.0, 11.2, 16.0, 22.4, 31.5, 40.0, 50.0, 63.0, 80.0,
+    ];
+    SERIES_MM
+        .iter()
+        .rev()
+        .copied()
+        .find(|s| *s < smallest_mm)
+        .unwrap_or(0.5 * smallest_mm)
 }
 
 fn stone_shape(path: &KeyPath, raw: Option<&super::raw::RawShape>) -> Check<StoneShape> {
@@ -1256,7 +1282,51 @@ fn output(
         vtk: flag(|r| r.vtk),
         porosity_window,
         gif: flag(|r| r.gif),
+        gif_width: integer_in(
+            &path.key("gif_width"),
+            raw.and_then(|r| r.gif_width),
+            Output::DEFAULT_GIF_WIDTH,
+            Output::GIF_WIDTH_RANGE,
+            "px",
+        )?,
+        gif_frame_step: integer_in(
+            &path.key("gif_frame_step"),
+            raw.and_then(|r| r.gif_frame_step),
+            1,
+            (1, u32::MAX),
+            "frames",
+        )? as usize,
+        gif_colors: integer_in(
+            &path.key("gif_colors"),
+            raw.and_then(|r| r.gif_colors),
+            Output::DEFAULT_GIF_COLORS,
+            Output::GIF_COLORS_RANGE,
+            "colours",
+        )?,
     })
+}
+
+/// An integer key within `[low, high]`, `default` when absent.
+fn integer_in(
+    path: &KeyPath,
+    value: Option<i64>,
+    default: u32,
+    (low, high): (u32, u32),
+    unit: &str,
+) -> Check<u32> {
+    match value {
+        None => Ok(default),
+        Some(v) if (i64::from(low)..=i64::from(high)).contains(&v) => Ok(v as u32),
+        Some(v) => Err(problem(
+            path,
+            ErrorKind::InvalidValue,
+            if high == u32::MAX {
+                format!("{v} must be at least {low} {unit}")
+            } else {
+                format!("{v} must be from {low} to {high} {unit}")
+            },
+        )),
+    }
 }
 
 /// A body or wall present at t = 0, for the overlap check.

@@ -1,0 +1,130 @@
+//! `ballast check` prints every warning `ballast run` prints (issue 14, point 3): the same
+//! lines, from the one list of `ballast_scene::scene::warnings`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn ballast(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ballast"))
+        .args(args)
+        .output()
+        .expect("run ballast")
+}
+
+/// The `warning:` lines of a command's stderr.
+fn warning_lines(output: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&output.stderr)
+        .lines()
+        .filter(|l| l.starts_with("warning: "))
+        .map(str::to_owned)
+        .collect()
+}
+
+/// Checks `scene` and runs it briefly; returns the warnings of both.
+fn check_and_run(dir: &Path, name: &str, scene: &str) -> (Vec<String>, Vec<String>) {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, scene).expect("write scene");
+    let check = ballast(&["check".as_ref(), path.as_os_str()]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let out = dir.join(name);
+    let run = ballast(&[
+        "run".as_ref(),
+        path.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert_ne!(
+        run.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (warning_lines(&check), warning_lines(&run))
+}
+
+const MATERIALS: &str = r#"
+[[material]]
+name = "granite"
+density = 2700.0
+normal_stiffness = 2.0e9
+restitution = 0.3
+friction = 0.6
+sensitivity_depth = 0.05
+
+[[material]]
+name = "steel"
+density = 7800.0
+normal_stiffness = 2.0e8
+restitution = 0.5
+friction = 0.3
+"#;
+
+#[test]
+fn check_prints_the_warnings_of_run() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let park = format!(
+        r#"
+[simulation]
+duration = 0.01
+dt = 0.005
+integrator = "park"
+{MATERIALS}
+[container]
+width = 0.5
+height = 0.3
+wall_thickness = 0.05
+material = "granite"
+
+[container.vibration]
+mode = "vertical"
+amplitude = 0.002
+frequency = 20.0
+phase = 1.0
+start = 0.5
+
+[[body]]
+vertices = [[0.2, 0.0], [0.3, 0.0], [0.3, 0.1], [0.2, 0.1]]
+material = "granite"
+"#
+    );
+    let (check, run) = check_and_run(dir.path(), "park", &park);
+    assert_eq!(check, run);
+    for expected in [
+        "material `steel` is not used",
+        "dt * omega = ",
+        "more than a quarter of the smallest body",
+        "`phase` is only used by mode = \"combined\"",
+        "the vibration starts at 0.5 s, not before the end",
+    ] {
+        assert!(
+            check.iter().any(|w| w.contains(expected)),
+            "no warning with `{expected}` in {check:#?}"
+        );
+    }
+
+    let explicit = format!(
+        r#"
+[simulation]
+duration = 0.001
+integrator = "explicit"
+jacobian = "full"
+{MATERIALS}
+[[body]]
+vertices = [[0.2, 0.0], [0.3, 0.0], [0.3, 0.1], [0.2, 0.1]]
+material = "steel"
+"#
+    );
+    let (check, run) = check_and_run(dir.path(), "explicit", &explicit);
+    assert_eq!(check, run);
+    assert!(
+        check
+            .iter()
+            .any(|w| w.contains("the explicit integrator uses no Jacobian")),
+        "{check:#?}"
+    );
+}
