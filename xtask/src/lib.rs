@@ -8,6 +8,7 @@ pub mod golden;
 pub mod oracle;
 pub mod perf;
 pub mod report;
+pub mod report_check;
 pub mod scenes;
 pub mod soak;
 pub mod stability;

@@ -3,7 +3,8 @@
 
 use clap::{Parser, Subcommand};
 use xtask::{
-    bench, bench_contact, fuzz, golden, oracle, perf::lammps, soak, stability, validate, work_precision,
+    bench, bench_contact, fuzz, golden, oracle, perf::lammps, report_check, soak, stability, validate,
+    work_precision,
 };
 
 #[derive(Parser)]
@@ -35,6 +36,8 @@ enum Task {
     Soak(soak::Args),
     /// Every example at CI's duration, outputs compared with tests/golden/examples.sha256.
     Golden(golden::Args),
+    /// The run page report.html of a short run in headless Chromium (installed if missing).
+    ReportCheck(report_check::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -49,5 +52,6 @@ fn main() -> anyhow::Result<()> {
         Task::Fuzz(args) => fuzz::run(args),
         Task::Soak(args) => soak::run(args),
         Task::Golden(args) => golden::run(args),
+        Task::ReportCheck(args) => report_check::run(args),
     }
 }

@@ -189,11 +189,12 @@ pub const MAX_IMAGE_SIDE_PX: u32 = 16_384;
 
 /// Colour of fixed bodies (walls) in the coloured frames.
 pub const FIXED_BODY_RGB: [u8; 3] = [150, 150, 150];
-/// Colour of driven bodies (prescribed motion: a vibrating box, a driven sleeper) in the
+/// Colour of driven bodies (prescribed motion: a vibrating box, a driven sleeper; brick, outside
+/// the viridis scale of the free bodies) in the
 /// coloured frames.
-pub const DRIVEN_BODY_RGB: [u8; 3] = [96, 126, 170];
+pub const DRIVEN_BODY_RGB: [u8; 3] = [176, 112, 84];
 /// Colour of driven bodies in the force-chain picture.
-pub const CHAIN_DRIVEN_FILL_RGB: [u8; 3] = [190, 205, 228];
+pub const CHAIN_DRIVEN_FILL_RGB: [u8; 3] = [232, 204, 190];
 /// Colour of bodies whose value is not finite.
 pub const NO_DATA_RGB: [u8; 3] = [230, 200, 210];
 

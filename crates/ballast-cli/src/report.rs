@@ -25,6 +25,9 @@ pub const REPORT_FILE: &str = "report.html";
 /// warns: contacts deeper than `d` are lost (docs/near-level.md).
 pub const PENETRATION_WARNING_SHARE: f64 = 0.5;
 
+/// Keys of `summary.json` the page leaves out: they depend on the machine and the clock.
+pub const MACHINE_KEYS: [&str; 2] = ["wall_time_s", "threads"];
+
 /// Writes `timeseries.png` and `report.html` into `dir` from the files there.
 pub fn write_pages(dir: &Path) -> Result<(), RunError> {
     crate::timeseries_plot::write_timeseries_plot(dir)?;
@@ -108,6 +111,16 @@ pub fn run_warnings(summary: Option<&Value>, settings: Option<&RunSettings>) -> 
     warnings
 }
 
+/// `x` rounded to six significant digits.
+fn significant(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let digits = 5 - x.abs().log10().floor() as i32;
+    let scale = 10f64.powi(digits);
+    (x * scale).round() / scale
+}
+
 fn table_row(html: &mut String, key: &str, value: &str) {
     let _ = writeln!(
         html,
@@ -120,6 +133,10 @@ fn table_row(html: &mut String, key: &str, value: &str) {
 fn value_text(value: &Value) -> String {
     match value {
         Value::String(s) => s.clone(),
+        // Six significant digits are plenty on a page; summary.json keeps every digit.
+        Value::Number(n) if n.is_f64() => n
+            .as_f64()
+            .map_or_else(|| n.to_string(), |x| format!("{}", significant(x))),
         Value::Null => "-".to_owned(),
         other => other.to_string(),
     }
@@ -261,7 +278,9 @@ pub fn report_html(dir: &Path) -> Result<String, RunError> {
 
     if let Some(Value::Object(map)) = &summary {
         html.push_str("<h2>Summary</h2>\n<table>\n");
-        for (key, value) in map {
+        // The wall-clock time and the thread count stay in summary.json: the page depends on
+        // the simulation only, so that it compares byte for byte (`cargo xtask golden`).
+        for (key, value) in map.iter().filter(|(k, _)| !MACHINE_KEYS.contains(&k.as_str())) {
             table_row(&mut html, key, &value_text(value));
         }
         html.push_str("</table>\n");

@@ -165,7 +165,7 @@ impl RunSettings {
                 .sieves
                 .iter()
                 .zip(&f.grading.passing)
-                .map(|(s, p)| format!("{} mm: {p} %", s * 1e3))
+                .map(|(s, p)| format!("{:.1} mm: {:.1} %", s * 1e3, p * 1e2))
                 .collect();
             format!(
                 "{:?} fill, {target}, mean size {:.1} mm (sieves {}), settling at most {} s",

@@ -984,7 +984,9 @@ fn grading(path: &KeyPath, sieves_mm: &[f64], passing_percent: &[f64]) -> Check<
             &passing_path.index(0),
             ErrorKind::InvalidValue,
             format!(
-                "the smallest sieve must pass 0 % (it is the smallest stone size), got {}: for a                  sieve result with stones through its smallest sieve, add a smaller sieve at 0 %,                  e.g. sieves_mm = [{}], passing_percent = [{}]",
+                "the smallest sieve must pass 0 % (it is the smallest stone size), got {}: for a \
+                 sieve result with stones through its smallest sieve, add a smaller sieve at 0 %, \
+                 e.g. sieves_mm = [{}], passing_percent = [{}]",
                 show(passing_percent[0]),
                 list(smaller, sieves_mm),
                 list(0.0, passing_percent)

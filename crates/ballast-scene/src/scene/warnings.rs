@@ -42,8 +42,9 @@ pub mod plausible {
     pub const AMPLITUDE: (f64, f64) = (1e-5, 0.05);
     /// Vibration frequency, Hz (0.1 Hz to 500 Hz).
     pub const FREQUENCY: (f64, f64) = (0.1, 500.0);
-    /// Peak acceleration of a vibration, m/s^2: at most 50 g (compaction runs at 1 to 10 g).
-    pub const PEAK_ACCELERATION: f64 = 50.0 * 9.81;
+    /// Peak acceleration of a vibration, m/s^2: at most 100 g (tampers and compactors run at
+    /// 5 to 60 g; the seed paper's 7 mm at 45 Hz is 57 g).
+    pub const PEAK_ACCELERATION: f64 = 100.0 * 9.81;
     /// Density of a material, kg/m^3 (wood to steel and beyond).
     pub const DENSITY: (f64, f64) = (300.0, 20_000.0);
 }
@@ -109,7 +110,9 @@ fn vibration_warnings(key: &str, v: &super::model::Vibration, warnings: &mut Vec
     let peak = v.peak_acceleration();
     if peak > plausible::PEAK_ACCELERATION && !amplitude_flagged {
         warnings.push(format!(
-            "key `{key}`: a peak acceleration A (2 pi f)^2 = {} m/s^2 ({} g) is far above what              ballast is shaken with (at most {} m/s^2 = 50 g): check `amplitude` (m) and              `frequency` (Hz)",
+            "key `{key}`: a peak acceleration A (2 pi f)^2 = {} m/s^2 ({} g) is far above what \
+             ballast is shaken with (at most {} m/s^2 = 100 g): check `amplitude` (m) and \
+             `frequency` (Hz)",
             short(peak),
             short(peak / 9.81),
             short(plausible::PEAK_ACCELERATION)
