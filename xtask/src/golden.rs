@@ -105,7 +105,8 @@ fn digests_of(name: &str, out: &Path) -> anyhow::Result<BTreeMap<String, String>
 }
 
 /// Runs one example into `out` (emptied first).
-fn run_example(path: &Path, out: &Path) -> anyhow::Result<()> {
+/// Runs the example at `path` at CI's duration into `out` (emptied first), in this process.
+pub fn run_example(path: &Path, out: &Path) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
     let scene = scene::parse_scene(&text, &path.display().to_string()).map_err(|e| anyhow::anyhow!("{e}"))?;
     if out.exists() {

@@ -10,8 +10,6 @@
 //! so in one line and stops without failing.
 
 use anyhow::{Context, bail, ensure};
-use ballast_cli::run::{self, RunOptions};
-use ballast_scene::scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -78,28 +76,6 @@ fn install_chromium() -> Result<(), String> {
         Ok(s) if s.success() => Ok(()),
         _ => Err("`apt-get install -y chromium` failed".to_owned()),
     }
-}
-
-fn run_main_example(out: &Path) -> anyhow::Result<()> {
-    let path = workspace_root().join("examples/vibro-vertical.toml");
-    let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
-    let scene = scene::parse_scene(&text, &path.display().to_string()).map_err(|e| anyhow::anyhow!("{e}"))?;
-    if out.exists() {
-        std::fs::remove_dir_all(out).with_context(|| out.display().to_string())?;
-    }
-    let options = RunOptions {
-        out_dir: out.to_path_buf(),
-        quiet: true,
-        duration: Some(crate::golden::DURATION),
-        max_fill_time: Some(crate::golden::MAX_FILL_TIME),
-        checkpoint_every: None,
-    };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(scene.simulation.threads)
-        .build()?;
-    pool.install(|| run::run(&scene, &path, &options))
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(())
 }
 
 /// The common arguments of a headless Chromium run (no sandbox: CI containers run as root).
@@ -169,7 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "report-check: running examples/vibro-vertical.toml (short) into {}",
         run_dir.display()
     );
-    run_main_example(&run_dir)?;
+    crate::golden::run_example(&workspace_root().join("examples/vibro-vertical.toml"), &run_dir)?;
     let page = run_dir.join(ballast_cli::report::REPORT_FILE).canonicalize()?;
     let url = format!("file://{}", page.display());
 

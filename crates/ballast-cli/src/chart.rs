@@ -278,7 +278,7 @@ where
     let line_width = ((font / 8.0).round() as u32).max(2);
     for (k, ((panel, area), pts)) in spec.panels.iter().zip(&areas).zip(points).enumerate() {
         let y_range = if pts.is_empty() {
-            (0.0, 1.0)
+            if panel.log_y { (0.1, 10.0) } else { (0.0, 1.0) }
         } else {
             let (lo, hi) = pts
                 .iter()

@@ -52,14 +52,7 @@ pub fn escape(text: &str) -> String {
 }
 
 fn read_summary(dir: &Path) -> Result<Option<Value>, RunError> {
-    let path = dir.join("summary.json");
-    match std::fs::read(&path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(output_error(&path, e)),
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .map(Some)
-            .map_err(|e| output_error(&path, e)),
-    }
+    crate::settings::read_json(&dir.join("summary.json"))
 }
 
 /// The warnings of the page, one sentence each, from the summary and the settings.

@@ -222,13 +222,15 @@ impl RunSettings {
 
     /// Reads `settings.json` of `dir`; `None` when there is none (a run of an older version).
     pub fn read(dir: &Path) -> Result<Option<Self>, RunError> {
-        let path = dir.join(SETTINGS_FILE);
-        match std::fs::read(&path) {
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(output_error(&path, e)),
-            Ok(bytes) => serde_json::from_slice(&bytes)
-                .map(Some)
-                .map_err(|e| output_error(&path, e)),
-        }
+        read_json(&dir.join(SETTINGS_FILE))
+    }
+}
+
+/// Reads the JSON file at `path`; `None` when there is none.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>, RunError> {
+    match std::fs::read(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(output_error(path, e)),
+        Ok(bytes) => serde_json::from_slice(&bytes).map(Some).map_err(|e| output_error(path, e)),
     }
 }
