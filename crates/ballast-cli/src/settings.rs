@@ -231,6 +231,8 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T
     match std::fs::read(path) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(output_error(path, e)),
-        Ok(bytes) => serde_json::from_slice(&bytes).map(Some).map_err(|e| output_error(path, e)),
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| output_error(path, e)),
     }
 }
