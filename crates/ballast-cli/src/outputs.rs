@@ -93,6 +93,27 @@ pub fn write_state(out: &Path, built: &Built, evaluation: &Evaluation, index: us
     Ok(write_table(&path, &rows::time_line(built.world.time()), &rows)?)
 }
 
+/// Adds `shift`, s, to the time line of the state files `states/00000.csv` up to (not
+/// including) `count` that exist (the fill's, once its end fixes the clock).
+pub fn restamp_states(out: &Path, count: usize, shift: f64) -> Result<(), RunError> {
+    for index in 0..count {
+        let path = out.join("states").join(format!("{index:05}.csv"));
+        if !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| output_error(&path, e))?;
+        let (first, rest) = text.split_once('\n').unwrap_or((&text, ""));
+        let t: f64 = first
+            .strip_prefix(rows::TIME_PREFIX)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| output_error(&path, "line 1: missing time header `# t = T`"))?;
+        let mut bytes = rows::time_line(t + shift).into_bytes();
+        bytes.extend_from_slice(rest.as_bytes());
+        crate::atomic::write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
+    }
+    Ok(())
+}
+
 /// `vtk/NNNNN.vtp` of one sample; returns its name relative to `out` for the collection.
 pub fn write_vtk_frame(
     out: &Path,

@@ -1,9 +1,13 @@
 //! `ballast run`: fill, settle, place sleepers, run the main phase, sample and write outputs.
 //!
-//! Time: the fill runs at negative times, from `-settle_max_time` until the bed has settled
-//! (total kinetic energy below `settle_kinetic_energy`) or `t = 0`; the clock then jumps to 0
-//! and the main phase runs for `duration`. Vibrations are zero before their `start >= 0`, so
-//! the box is still while it is being filled.
+//! Time: one clock, continuous and monotonic, on which the fill ends at `t = 0`. The fill
+//! steps the world from `-settle_max_time` until the bed has settled (total kinetic energy
+//! below `settle_kinetic_energy`) or the allowance is used up at `t = 0` (checked every step, so
+//! it never runs past 0); its samples are then restamped by minus the clock at its end, so that
+//! they run from `-fill_time` (the fill's actual duration) to at most 0, and the main phase runs
+//! from 0 for `duration`. The world's clock stays below 0 during the whole fill and vibrations
+//! are zero before their `start >= 0`, so the box is at rest while it is being filled and at
+//! main-phase `t = 0` (`u(0) = 0`).
 //!
 //! The loop is three units: the [`FillController`] (sampling, the settle rule, topping up a
 //! height target), the [`MainPhase`] (fixed steps of `h` from 0 to `duration`, samples,
@@ -87,7 +91,7 @@ pub(crate) fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
 /// One row of `timeseries.csv`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Sample {
-    /// Time, s (negative while filling).
+    /// Time, s: from `-fill_time` to 0 while filling, then from 0 to `duration`.
     pub t: f64,
     /// `fill` or `main`.
     pub phase: String,
@@ -213,6 +217,8 @@ struct RunState {
     phase: Phase,
     fill_time: f64,
     fill_porosity: f64,
+    /// Whether the fill ended by the settle rule (`None` without a fill, or while filling).
+    fill_settled: Option<bool>,
 }
 
 impl RunState {
@@ -284,6 +290,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         phase,
         fill_time: 0.0,
         fill_porosity: f64::NAN,
+        fill_settled: None,
     };
     state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
     if let Phase::Main { .. } = state.phase {
@@ -328,6 +335,23 @@ fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -
     write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
     // Keep the time series on disk in step with the checkpoint.
     write_timeseries(out, &state.tracker.samples)
+}
+
+/// Restamps what the fill sampled so far (time series, tracked bodies, VTK collection, state
+/// files) by `shift`, s: the fill's samples are taken on the world clock, which starts at
+/// `-settle_max_time`; shifted by minus the clock at the fill's end, they run from minus the
+/// fill's actual duration to at most 0, where the main phase continues the same clock.
+fn restamp_fill(tracker: &mut Tracker, shift: f64, out: &Path) -> Result<(), RunError> {
+    for sample in &mut tracker.samples {
+        sample.t += shift;
+    }
+    for row in &mut tracker.track {
+        row.t += shift;
+    }
+    for (t, _) in &mut tracker.pvd {
+        *t += shift;
+    }
+    outputs::restamp_states(out, tracker.frame_index, shift)
 }
 
 /// From the settled fill (or the initial state) to the start of the main phase: sleepers,
@@ -396,10 +420,11 @@ impl Progress {
         }
     }
 
-    fn filling(&self, built: &Built) {
+    /// The fill's own clock: `elapsed` seconds of at most `allowance` (its rows are stamped
+    /// once it has ended, so that it ends at t = 0).
+    fn filling(&self, elapsed: f64, allowance: f64, built: &Built) {
         self.bar.set_message(format!(
-            "filling  t = {:.3} s  KE = {:.3e} J",
-            built.world.time(),
+            "filling  {elapsed:.3} s (at most {allowance} s)  KE = {:.3e} J",
             built.world.kinetic_energy()
         ));
         self.bar.tick();
@@ -497,15 +522,30 @@ impl FillController {
             return Ok(Err(e));
         }
         let t = state.built.world.time();
-        if t >= self.next_sample - 1e-12 {
+        // The allowance is used up at t = 0 (checked every step, so that the fill never runs
+        // past 0, where the vibrations start).
+        let capped = t > -0.5 * h;
+        let finished = if capped {
+            true
+        } else {
+            t >= self.next_check && self.check(scene, fill, &mut state.built, t)?
+        };
+        // The state at the end of the fill is the main phase's first sample (t = 0).
+        if !finished && t >= self.next_sample - 1e-12 {
             sample(scene, &state.built, &mut state.tracker, "fill", out)?;
             self.next_sample += scene.output.every.max(h);
         }
-        let finished = t >= self.next_check && self.check(scene, fill, &mut state.built, t)?;
-        progress.filling(&state.built);
+        progress.filling(t + fill.settle_max_time, fill.settle_max_time, &state.built);
         state.phase = Phase::Fill(*self);
         if finished {
-            state.fill_time = state.built.world.time() + fill.settle_max_time;
+            state.fill_time = t + fill.settle_max_time;
+            state.fill_settled = Some(measure::is_settled(
+                state.built.world.kinetic_energy(),
+                fill.settle_kinetic_energy,
+                state.fill_time,
+                self.min_fall_time,
+            ));
+            restamp_fill(&mut state.tracker, -t, out)?;
             state.built.world.set_time(0.0);
             integrator.restart();
             start_main_phase(scene, state, out)?;
@@ -526,7 +566,6 @@ impl FillController {
         t: f64,
     ) -> Result<bool, RunError> {
         self.next_check += Self::CHECK_EVERY;
-        let h = scene.simulation.dt;
         let elapsed = t + fill.settle_max_time;
         let settled = measure::is_settled(
             built.world.kinetic_energy(),
@@ -534,7 +573,7 @@ impl FillController {
             elapsed,
             self.min_fall_time,
         );
-        if !(settled || t >= -h) {
+        if !settled {
             return Ok(false);
         }
         if let scene::FillTarget::Height(target) = fill.target {

@@ -1,0 +1,254 @@
+//! The correctness of a run as a user reads it from the output directory (issue 14): one clock
+//! that ends the fill at t = 0, energy books in which placing a body is not dissipation, the
+//! flag of a fill that never settled, and `--duration` moving every default derived from the
+//! duration. Each test runs the real binary on a small scene written into a fresh directory.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// A 0.3 m box of 40 lattice-filled stones, vibrated vertically (3 mm, 40 Hz, no ramp, from
+/// t = 0), Park with the block Jacobian, 0.1 s main phase, sampled every 0.01 s. The fill has
+/// 2 s to settle and needs about 0.5 s.
+const VIBRATED: &str = r#"
+[simulation]
+duration = 0.1
+dt = 2.5e-4
+integrator = "park"
+jacobian = "block"
+seed = 11
+threads = 1
+
+[output]
+every = 0.01
+vtk = true
+track = [1]
+
+[[material]]
+name = "granite"
+density = 2700.0
+thickness = 1.0
+normal_stiffness = 1.0e7
+restitution = 0.4
+friction = 0.6
+sensitivity_depth = 0.002
+
+[container]
+width = 0.3
+height = 0.3
+wall_thickness = 0.03
+
+[container.vibration]
+mode = "vertical"
+amplitude = 0.003
+frequency = 40.0
+start = 0.0
+
+[fill]
+method = "lattice"
+count = 40
+settle_max_time = 2.0
+
+[fill.grading]
+sieves_mm = [19.0, 25.0, 31.5]
+passing_percent = [0.0, 50.0, 100.0]
+
+[fill.shape]
+vertices = [5, 8]
+"#;
+
+const AMPLITUDE: f64 = 0.003;
+const FREQUENCY: f64 = 40.0;
+
+/// Writes `text` as `dir/NAME.toml`.
+fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).expect("write scene");
+    path
+}
+
+/// `ballast ARGS...`.
+fn ballast(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ballast"))
+        .args(args)
+        .output()
+        .expect("the ballast binary runs")
+}
+
+/// `ballast run SCENE --out OUT --quiet EXTRA...`, which must succeed.
+fn run_ok(scene: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let output = ballast(&args);
+    assert!(
+        output.status.success(),
+        "ballast {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+fn summary(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+fn number(summary: &Value, key: &str) -> f64 {
+    summary[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary.json: `{key}` is not a number: {}", summary[key]))
+}
+
+/// The rows of a CSV file (after `skip` lines) as maps from column name to text.
+fn csv_rows(path: &Path, skip: usize) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines().skip(skip);
+    let header: Vec<String> = lines
+        .next()
+        .expect("header")
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_owned))
+                .collect()
+        })
+        .collect()
+}
+
+fn field(row: &BTreeMap<String, String>, name: &str) -> f64 {
+    row.get(name)
+        .unwrap_or_else(|| panic!("no column `{name}`"))
+        .parse()
+        .unwrap_or_else(|e| panic!("`{name}` = {:?}: {e}", row[name]))
+}
+
+fn times(rows: &[BTreeMap<String, String>]) -> Vec<f64> {
+    rows.iter().map(|r| field(r, "t")).collect()
+}
+
+fn assert_increasing(label: &str, t: &[f64]) {
+    for pair in t.windows(2) {
+        assert!(
+            pair[1] > pair[0],
+            "{label}: time runs backwards or stalls: {pair:?} in {t:?}"
+        );
+    }
+}
+
+/// The times of `timeseries.csv`, `track.csv`, `ballast.pvd` and `states/*.csv` are one
+/// increasing clock; the fill's rows run from `-fill_time` to at most 0 and the main phase's
+/// from 0; the box is at rest at t = 0 and then at `u(t) = A sin(omega t)`. Returns the fill
+/// time.
+fn assert_one_clock(dir: &Path, label: &str) -> f64 {
+    let fill_time = number(&summary(dir), "fill_time");
+    let series = csv_rows(&dir.join("timeseries.csv"), 0);
+    let t = times(&series);
+    assert_increasing(&format!("{label}: timeseries.csv"), &t);
+    let every = 0.01;
+    let fill: Vec<f64> = series
+        .iter()
+        .filter(|r| r["phase"] == "fill")
+        .map(|r| field(r, "t"))
+        .collect();
+    assert!(fill.len() > 5, "{label}: {} fill rows", fill.len());
+    assert!(
+        fill[0] >= -fill_time - 1e-9 && fill[0] <= -fill_time + every,
+        "{label}: the first fill row is at {}, the fill took {fill_time} s",
+        fill[0]
+    );
+    assert!(
+        *fill.last().unwrap() <= 0.0,
+        "{label}: the last fill row is at {} > 0",
+        fill.last().unwrap()
+    );
+    let main: Vec<&BTreeMap<String, String>> = series.iter().filter(|r| r["phase"] == "main").collect();
+    assert_eq!(
+        field(main[0], "t"),
+        0.0,
+        "{label}: the main phase starts at t = 0"
+    );
+    // The vibration's phase is the clock's: at rest at 0, then A sin(omega t).
+    let omega = std::f64::consts::TAU * FREQUENCY;
+    for row in &main {
+        let (t, y) = (field(row, "t"), field(row, "box_y"));
+        let expected = AMPLITUDE * (omega * t).sin();
+        assert!(
+            (y - expected).abs() < 1e-9,
+            "{label}: box_y = {y} m at t = {t} s, expected u(t) = {expected} m"
+        );
+    }
+    for row in series.iter().filter(|r| r["phase"] == "fill") {
+        assert_eq!(field(row, "box_y"), 0.0, "{label}: the box moved while filling");
+    }
+    // The other files on the same clock.
+    assert_increasing(
+        &format!("{label}: track.csv"),
+        &times(&csv_rows(&dir.join("track.csv"), 0)),
+    );
+    assert_eq!(
+        times(&csv_rows(&dir.join("track.csv"), 0)),
+        t,
+        "{label}: track.csv and timeseries.csv"
+    );
+    let pvd = std::fs::read_to_string(dir.join("ballast.pvd")).expect("ballast.pvd");
+    let pvd_times: Vec<f64> = pvd
+        .split("timestep=\"")
+        .skip(1)
+        .map(|rest| rest.split('"').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(pvd_times, t, "{label}: ballast.pvd and timeseries.csv");
+    let mut state_files: Vec<PathBuf> = std::fs::read_dir(dir.join("states"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    state_files.sort();
+    let state_times: Vec<f64> = state_files
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(p).unwrap();
+            text.lines()
+                .next()
+                .unwrap()
+                .strip_prefix("# t = ")
+                .unwrap()
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(state_times, t, "{label}: states/*.csv and timeseries.csv");
+    fill_time
+}
+
+#[test]
+fn the_fill_ends_at_zero_on_one_clock_settled_or_capped() {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = write_scene(temp.path(), "vibrated", VIBRATED);
+    let settled = temp.path().join("settled");
+    run_ok(&scene, &settled, &[]);
+    let fill_time = assert_one_clock(&settled, "settled fill");
+    assert!(
+        fill_time < 1.0,
+        "the fill took {fill_time} s of its 2 s: the test needs a fill that settles early"
+    );
+    // Capped at 0.057 s, a time the fill's settle checks (every 0.01 s) do not land on.
+    let capped = temp.path().join("capped");
+    run_ok(&scene, &capped, &["--max-fill-time", "0.057"]);
+    let fill_time = assert_one_clock(&capped, "capped fill");
+    assert!(
+        (fill_time - 0.057).abs() < 2.5e-4,
+        "the capped fill took {fill_time} s, not its 0.057 s"
+    );
+}
