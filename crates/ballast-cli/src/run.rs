@@ -183,8 +183,13 @@ struct Tracker {
     retries: u64,
     max_contacts: usize,
     max_penetration: f64,
+    /// Work of driven bodies, applied loads and exciters so far, J.
     energy_input: f64,
+    /// Kinetic plus potential energy at the start, J.
     initial_energy: f64,
+    /// Kinetic plus potential energy brought in by bodies placed during the run (stones of a
+    /// top-up round, sleepers), J: a placed body enters the books, it is not dissipation.
+    placed_energy: f64,
     sleeper_rest: Vec<(usize, f64)>,
     frame_index: usize,
     pvd: Vec<(f64, String)>,
@@ -264,6 +269,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         max_penetration: 0.0,
         energy_input: 0.0,
         initial_energy: 0.0,
+        placed_energy: 0.0,
         sleeper_rest: Vec::new(),
         frame_index: 0,
         pvd: Vec::new(),
@@ -292,7 +298,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         fill_porosity: f64::NAN,
         fill_settled: None,
     };
-    state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
+    state.tracker.initial_energy = mechanical_energy(&state.built);
     if let Phase::Main { .. } = state.phase {
         start_main_phase(&scene, &mut state, out)?;
     }
@@ -358,7 +364,9 @@ fn restamp_fill(tracker: &mut Tracker, shift: f64, out: &Path) -> Result<(), Run
 /// the main clock at 0 and the first sample.
 fn start_main_phase(scene: &Scene, state: &mut RunState, out: &Path) -> Result<(), RunError> {
     let built = &mut state.built;
+    let before = mechanical_energy(built);
     build::place_sleepers(scene, built)?;
+    state.tracker.placed_energy += mechanical_energy(built) - before;
     if !scene.sleepers.is_empty() {
         built.world.invalidate_contacts();
         write_shapes(out, built)?;
@@ -528,7 +536,8 @@ impl FillController {
         let finished = if capped {
             true
         } else {
-            t >= self.next_check && self.check(scene, fill, &mut state.built, t)?
+            t >= self.next_check
+                && self.check(scene, fill, &mut state.built, &mut state.tracker.placed_energy, t)?
         };
         // The state at the end of the fill is the main phase's first sample (t = 0).
         if !finished && t >= self.next_sample - 1e-12 {
@@ -557,12 +566,14 @@ impl FillController {
 
     /// The settle rule at time `t`: whether the fill is finished. A bed at rest before the
     /// stones have had time to fall is not settled; a fill by height whose settled bed is too
-    /// low gets more stones (up to [`Self::MAX_ROUNDS`] times) and goes on.
+    /// low gets more stones (up to [`Self::MAX_ROUNDS`] times, their energy added to
+    /// `placed_energy`) and goes on.
     fn check(
         &mut self,
         scene: &Scene,
         fill: &scene::Fill,
         built: &mut Built,
+        placed_energy: &mut f64,
         t: f64,
     ) -> Result<bool, RunError> {
         self.next_check += Self::CHECK_EVERY;
@@ -582,7 +593,9 @@ impl FillController {
             if height < target && self.rounds < Self::MAX_ROUNDS && t < Self::LAST_ROUND_BEFORE {
                 self.rounds += 1;
                 let missing = ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
+                let before = mechanical_energy(built);
                 build::add_stones(scene, built, missing.max(1), height + fill.grading.largest())?;
+                *placed_energy += mechanical_energy(built) - before;
                 self.min_fall_time =
                     elapsed + measure::free_fall_time(height, scene.simulation.gravity.length());
                 built.world.invalidate_contacts();
@@ -724,6 +737,11 @@ fn describe_fault(e: &StepError, ids: &build::BodyIds) -> String {
     }
 }
 
+/// Kinetic plus potential energy of the dynamic bodies, J.
+fn mechanical_energy(built: &Built) -> f64 {
+    built.world.kinetic_energy() + built.world.potential_energy()
+}
+
 /// One accepted step (with retries) and the bookkeeping of energy input and counters.
 fn advance(
     built: &mut Built,
@@ -814,7 +832,7 @@ fn sample(
         box_x,
         box_y,
         sleeper_settlement,
-        dissipated_energy: tracker.initial_energy + tracker.energy_input - stored,
+        dissipated_energy: tracker.initial_energy + tracker.placed_energy + tracker.energy_input - stored,
         steps: tracker.steps,
     });
     for &id in &scene.output.track {

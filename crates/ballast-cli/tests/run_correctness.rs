@@ -252,3 +252,66 @@ fn the_fill_ends_at_zero_on_one_clock_settled_or_capped() {
         "the capped fill took {fill_time} s, not its 0.057 s"
     );
 }
+
+/// The vibrated scene without its vibration and with a free 40.5 kg sleeper (0.15 m x 0.1 m of
+/// granite) placed on the bed at t = 0, sampled every 5 ms.
+fn sleeper_scene() -> String {
+    let text = VIBRATED.replace("every = 0.01\nvtk = true\ntrack = [1]\n", "every = 0.005\n");
+    let (before, vibration) = text.split_once("[container.vibration]").expect("a vibration");
+    let (_, fill) = vibration.split_once("[fill]").expect("a fill");
+    format!("{before}[fill]{fill}\n[[sleeper]]\nwidth = 0.15\nheight = 0.1\nx = 0.15\n")
+}
+
+/// `dissipated_energy` of `timeseries.csv` never decreases: by round-off and the O(h) error of
+/// the books (the input is a rectangle rule, the stored elastic energy that of the linear law)
+/// at most 0.1 % of its final value; it starts at 0. Returns (last fill row, first main row).
+fn assert_books_never_gain(dir: &Path, label: &str) -> (f64, f64) {
+    let series = csv_rows(&dir.join("timeseries.csv"), 0);
+    let dissipated: Vec<f64> = series.iter().map(|r| field(r, "dissipated_energy")).collect();
+    let last = *dissipated.last().unwrap();
+    assert!(
+        last > 1.0,
+        "{label}: only {last} J dissipated: the test needs a real run"
+    );
+    let tolerance = 1e-3 * last;
+    for (k, pair) in dissipated.windows(2).enumerate() {
+        assert!(
+            pair[1] >= pair[0] - tolerance,
+            "{label}: dissipated energy falls from {} J to {} J at t = {} s",
+            pair[0],
+            pair[1],
+            series[k + 1]["t"]
+        );
+    }
+    assert!(
+        dissipated[0].abs() <= tolerance,
+        "{label}: starts at {} J",
+        dissipated[0]
+    );
+    let main = series
+        .iter()
+        .position(|r| r["phase"] == "main")
+        .expect("a main phase");
+    (dissipated[main - 1], dissipated[main])
+}
+
+#[test]
+fn placing_a_sleeper_adds_its_energy_to_the_books_and_dissipation_never_decreases() {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = write_scene(temp.path(), "sleeper", &sleeper_scene());
+    for (label, extra) in [("settled", &[][..]), ("capped", &["--max-fill-time", "0.05"][..])] {
+        let out = temp.path().join(label);
+        run_ok(&scene, &out, extra);
+        let (fill_end, main_start) = assert_books_never_gain(&out, label);
+        // The sleeper's m g y (40.5 kg about 0.2 m up: 80 J) is not dissipated at t = 0.
+        assert!(
+            (main_start - fill_end).abs() < 1.0,
+            "{label}: placing the sleeper changed the dissipated energy from {fill_end} J to {main_start} J"
+        );
+    }
+    // A vibrated box (work done by a driven body) keeps the same books.
+    let vibrated = write_scene(temp.path(), "vibrated", VIBRATED);
+    let out = temp.path().join("vibrated");
+    run_ok(&vibrated, &out, &[]);
+    assert_books_never_gain(&out, "vibrated");
+}
