@@ -140,6 +140,14 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Porosity after filling.
     pub fill_porosity: f64,
+    /// Whether the fill ended by the settle rule (`false`: cut by `settle_max_time` or
+    /// `--max-fill-time` with the bed still moving; `null` without a fill).
+    pub fill_settled: Option<bool>,
+    /// Kinetic energy of the dynamic bodies at the end of the fill, J (`null` without a fill).
+    pub fill_kinetic_energy: Option<f64>,
+    /// What the run warned about while running (a fill cut short, sleepers on an unsettled
+    /// bed), one line each, as printed.
+    pub warnings: Vec<String>,
     /// Porosity at the end.
     pub final_porosity: f64,
     /// Bed height at the end, m.
@@ -224,6 +232,10 @@ struct RunState {
     fill_porosity: f64,
     /// Whether the fill ended by the settle rule (`None` without a fill, or while filling).
     fill_settled: Option<bool>,
+    /// Kinetic energy at the end of the fill, J.
+    fill_kinetic_energy: Option<f64>,
+    /// The run's warnings so far (printed when they arose).
+    warnings: Vec<String>,
 }
 
 impl RunState {
@@ -297,10 +309,14 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         fill_time: 0.0,
         fill_porosity: f64::NAN,
         fill_settled: None,
+        fill_kinetic_energy: None,
+        warnings: Vec::new(),
     };
     state.tracker.initial_energy = mechanical_energy(&state.built);
     if let Phase::Main { .. } = state.phase {
-        start_main_phase(&scene, &mut state, out)?;
+        // Without a fill there is nothing to warn about and no progress yet.
+        let progress = Progress::new(true, state.duration, 0, Instant::now());
+        start_main_phase(&scene, &mut state, out, &progress)?;
     }
     drive(&scene, state, integrator, options)
 }
@@ -362,7 +378,21 @@ fn restamp_fill(tracker: &mut Tracker, shift: f64, out: &Path) -> Result<(), Run
 
 /// From the settled fill (or the initial state) to the start of the main phase: sleepers,
 /// the main clock at 0 and the first sample.
-fn start_main_phase(scene: &Scene, state: &mut RunState, out: &Path) -> Result<(), RunError> {
+fn start_main_phase(
+    scene: &Scene,
+    state: &mut RunState,
+    out: &Path,
+    progress: &Progress,
+) -> Result<(), RunError> {
+    if !scene.sleepers.is_empty() && state.fill_settled == Some(false) {
+        progress.warn(
+            &mut state.warnings,
+            format!(
+                "the sleepers are placed on a bed that has not settled (kinetic energy {:.3e} J)",
+                state.fill_kinetic_energy.unwrap_or(f64::NAN)
+            ),
+        );
+    }
     let built = &mut state.built;
     let before = mechanical_energy(built);
     build::place_sleepers(scene, built)?;
@@ -430,6 +460,12 @@ impl Progress {
 
     /// The fill's own clock: `elapsed` seconds of at most `allowance` (its rows are stamped
     /// once it has ended, so that it ends at t = 0).
+    /// Prints `warning` (one line on stderr, also when quiet) and keeps it for the summary.
+    fn warn(&self, warnings: &mut Vec<String>, warning: String) {
+        self.bar.suspend(|| eprintln!("warning: {warning}"));
+        warnings.push(warning);
+    }
+
     fn filling(&self, elapsed: f64, allowance: f64, built: &Built) {
         self.bar.set_message(format!(
             "filling  {elapsed:.3} s (at most {allowance} s)  KE = {:.3e} J",
@@ -548,16 +584,33 @@ impl FillController {
         state.phase = Phase::Fill(*self);
         if finished {
             state.fill_time = t + fill.settle_max_time;
-            state.fill_settled = Some(measure::is_settled(
-                state.built.world.kinetic_energy(),
+            let kinetic_energy = state.built.world.kinetic_energy();
+            let settled = measure::is_settled(
+                kinetic_energy,
                 fill.settle_kinetic_energy,
                 state.fill_time,
                 self.min_fall_time,
-            ));
+            );
+            state.fill_settled = Some(settled);
+            state.fill_kinetic_energy = Some(kinetic_energy);
+            if !settled {
+                let cap = match state.max_fill_time {
+                    Some(cap) if cap <= fill.settle_max_time => "--max-fill-time",
+                    _ => "fill.settle_max_time",
+                };
+                progress.warn(
+                    &mut state.warnings,
+                    format!(
+                        "the fill was cut at {} s ({cap}) before the bed settled: kinetic energy \
+                         {kinetic_energy:.3e} J, settled below {:.3e} J (fill.settle_kinetic_energy)",
+                        fill.settle_max_time, fill.settle_kinetic_energy
+                    ),
+                );
+            }
             restamp_fill(&mut state.tracker, -t, out)?;
             state.built.world.set_time(0.0);
             integrator.restart();
-            start_main_phase(scene, state, out)?;
+            start_main_phase(scene, state, out, progress)?;
         } else if state.checkpoint_due(t, 0.0) {
             write_checkpoint(state, integrator, out)?;
         }
@@ -666,6 +719,9 @@ fn finish(
         tracker,
         fill_time,
         fill_porosity,
+        fill_settled,
+        fill_kinetic_energy,
+        warnings,
         scene_path,
         ..
     } = state;
@@ -683,6 +739,9 @@ fn finish(
         fill_time,
         wall_time_s: started.elapsed().as_secs_f64(),
         fill_porosity,
+        fill_settled,
+        fill_kinetic_energy,
+        warnings,
         final_porosity: last.as_ref().map_or(f64::NAN, |s| s.porosity),
         final_bed_height: last.as_ref().map_or(f64::NAN, |s| s.bed_height),
         max_penetration: tracker.max_penetration,

@@ -315,3 +315,84 @@ fn placing_a_sleeper_adds_its_energy_to_the_books_and_dissipation_never_decrease
     run_ok(&vibrated, &out, &[]);
     assert_books_never_gain(&out, "vibrated");
 }
+
+/// `text` with `from` replaced by `to`, which must occur.
+fn replaced(text: &str, from: &str, to: &str) -> String {
+    assert!(text.contains(from), "scene text lacks `{from}`");
+    text.replacen(from, to, 1)
+}
+
+fn warning_lines(output: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&output.stderr)
+        .lines()
+        .filter(|l| l.starts_with("warning: "))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn a_fill_that_never_settled_is_flagged_and_warned_about() {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = write_scene(temp.path(), "sleeper", &sleeper_scene());
+    let settled = temp.path().join("settled");
+    let output = run_ok(&scene, &settled, &[]);
+    assert_eq!(
+        warning_lines(&output),
+        Vec::<String>::new(),
+        "a settled fill warns"
+    );
+    let summary_settled = summary(&settled);
+    assert_eq!(summary_settled["fill_settled"], Value::Bool(true));
+    let settled_energy = number(&summary_settled, "fill_kinetic_energy");
+
+    // Cut by --max-fill-time, and by the scene's own settle_max_time.
+    let cut_scene = write_scene(
+        temp.path(),
+        "cut",
+        &replaced(
+            &sleeper_scene(),
+            "settle_max_time = 2.0",
+            "settle_max_time = 0.05",
+        ),
+    );
+    for (label, scene, extra, cap) in [
+        (
+            "capped",
+            &scene,
+            &["--max-fill-time", "0.05"][..],
+            "--max-fill-time",
+        ),
+        ("cut", &cut_scene, &[][..], "fill.settle_max_time"),
+    ] {
+        let out = temp.path().join(label);
+        let output = run_ok(scene, &out, extra);
+        let warnings = warning_lines(&output);
+        assert_eq!(warnings.len(), 2, "{label}: {warnings:?}");
+        assert!(
+            warnings[0].starts_with("warning: the fill was cut at 0.05 s (")
+                && warnings[0].contains(cap)
+                && warnings[0].contains("before the bed settled"),
+            "{label}: {}",
+            warnings[0]
+        );
+        assert!(
+            warnings[1].contains("sleepers are placed on a bed that has not settled"),
+            "{label}: {}",
+            warnings[1]
+        );
+        let s = summary(&out);
+        assert_eq!(s["fill_settled"], Value::Bool(false), "{label}");
+        let energy = number(&s, "fill_kinetic_energy");
+        assert!(
+            energy > 100.0 * settled_energy,
+            "{label}: kinetic energy at the end of the fill {energy} J, settled {settled_energy} J"
+        );
+        let kept: Vec<String> = s["warnings"]
+            .as_array()
+            .expect("warnings")
+            .iter()
+            .map(|w| format!("warning: {}", w.as_str().unwrap()))
+            .collect();
+        assert_eq!(kept, warnings, "{label}: summary.json keeps the printed warnings");
+    }
+}
