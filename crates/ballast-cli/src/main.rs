@@ -27,21 +27,26 @@ enum Command {
     Run {
         /// The scene file (TOML).
         scene: PathBuf,
-        /// Output directory (default: out/<scene name>).
+        /// Output directory (default: out/<scene name>). A run owns it: a directory holding
+        /// another run's outputs is refused unless --force.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Clear another run's outputs from the output directory first (only the files ballast
+        /// writes; anything else there is left alone).
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
         /// Override the scene's main-phase duration, s.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Cap the fill's settling time, s (a quick look at a scene, or CI).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         max_fill_time: Option<f64>,
         /// Write a checkpoint (DIR/checkpoint.bin, atomically) every this many seconds of
         /// simulated time; `ballast resume DIR` continues from it.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         checkpoint_every: Option<f64>,
     },
     /// Continue a run from the checkpoint in its output directory.
@@ -83,15 +88,12 @@ fn main() -> ExitCode {
         Command::Run {
             scene: path,
             out,
+            force,
             quiet,
             duration,
             max_fill_time,
             checkpoint_every,
         } => {
-            let scene = match load(&path) {
-                Ok(s) => s,
-                Err(code) => return code,
-            };
             for (flag, value) in [
                 ("--duration", duration),
                 ("--max-fill-time", max_fill_time),
@@ -104,6 +106,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             }
+            let scene = match load(&path) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
             for w in &scene.warnings {
                 eprintln!("warning: {w}");
             }
@@ -119,6 +125,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
+            if let Err(e) = ballast_cli::outputs::claim_output_dir(&out_dir, force) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
             let options = RunOptions {
                 out_dir: out_dir.clone(),
                 quiet,
@@ -134,6 +144,15 @@ fn main() -> ExitCode {
             )
         }
         Command::Resume { dir, quiet } => {
+            if !dir.is_dir() {
+                let what = if dir.exists() {
+                    "not a directory"
+                } else {
+                    "no such output directory"
+                };
+                eprintln!("error: {}: {what}", dir.display());
+                return ExitCode::from(2);
+            }
             let checkpoint = dir.join(run::CHECKPOINT_FILE);
             if !checkpoint.exists() {
                 eprintln!(

@@ -12,7 +12,8 @@ use crate::run::{RunError, Sample, output_error};
 use crate::scene::{self, Scene};
 use crate::vtk::{self, VtkBody};
 use ballast_integrate::Evaluation;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
 
 /// Sum of contact force magnitudes on each world body (the paper's "contact power factor").
 pub fn body_force_magnitudes(built: &Built, evaluation: &Evaluation) -> Vec<f64> {
@@ -287,5 +288,186 @@ fn write_rest_of_outputs(scene: &Scene, pvd: &[(f64, String)], out: &Path) -> Re
     if scene.output.frames {
         crate::replay::render_directory(out, scene.output.color == scene::ColorBy::Force, scene.output.gif)?;
     }
+    Ok(())
+}
+
+/// The files the program writes at the top of an output directory. `timeseries.png` and
+/// `report.html` are listed ahead of the pictures that will write them, so that a folder
+/// holding them counts as another run's. The checkpoint's old name (`checkpoint.bin`, bincode)
+/// is kept so that `--force` clears it too.
+pub const OUTPUT_FILES: &[&str] = &[
+    "summary.json",
+    "timeseries.csv",
+    "bodies.csv",
+    "track.csv",
+    "contacts.csv",
+    "final_state.csv",
+    "shapes.csv",
+    "porosity_local.csv",
+    "porosity_local.png",
+    "force_chains.png",
+    "animation.gif",
+    "timeseries.png",
+    "report.html",
+    "ballast.pvd",
+    crate::run::CHECKPOINT_FILE,
+    "checkpoint.bin",
+];
+
+/// The folders the program writes numbered files into (`NNNNN.EXT`).
+pub const OUTPUT_FOLDERS: &[(&str, &str)] = &[("states", "csv"), ("frames", "png"), ("vtk", "vtp")];
+
+/// Why an output directory cannot be used.
+#[derive(Debug, Error)]
+pub enum OutputDirError {
+    /// The path exists and is not a directory.
+    #[error("{}: --out is a file, not a directory", path.display())]
+    NotADirectory {
+        /// The user's `--out`.
+        path: PathBuf,
+    },
+    /// The directory could not be created.
+    #[error("{}: cannot create the output directory: {message}", path.display())]
+    Create {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+    /// The directory cannot be written into.
+    #[error("{}: the output directory is not writable: {message}", path.display())]
+    NotWritable {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+    /// The directory holds another run's outputs.
+    #[error(
+        "{}: holds the outputs of another run ({}); choose another --out, or add --force to clear them",
+        path.display(), listed(found)
+    )]
+    OtherRun {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// Some of the outputs found, relative to `path`.
+        found: Vec<String>,
+    },
+    /// An output of the other run could not be removed (with `--force`).
+    #[error("{}: cannot remove the other run's output: {message}", path.display())]
+    Clear {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+}
+
+/// The first few of `found`, and how many more.
+fn listed(found: &[String]) -> String {
+    const SHOWN: usize = 3;
+    let mut text = found.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+    if found.len() > SHOWN {
+        text.push_str(&format!(" and {} more", found.len() - SHOWN));
+    }
+    text
+}
+
+/// Whether `name` is a file the program writes in the folder `folder` (`None`: the top of the
+/// output directory): a listed output, a numbered file of an output folder, or the temporary
+/// file of an atomic write of one.
+fn is_program_output(folder: Option<&str>, name: &str) -> bool {
+    let target = name
+        .strip_prefix(crate::atomic::TEMP_PREFIX)
+        .and_then(|rest| rest.split_once(crate::atomic::TEMP_MARKER))
+        .map_or(name, |(target, _)| target);
+    match folder {
+        None => OUTPUT_FILES.contains(&target),
+        Some(folder) => OUTPUT_FOLDERS.iter().any(|(f, ext)| {
+            *f == folder
+                && target
+                    .strip_suffix(ext)
+                    .and_then(|s| s.strip_suffix('.'))
+                    .is_some_and(|stem| !stem.is_empty() && stem.bytes().all(|b| b.is_ascii_digit()))
+        }),
+    }
+}
+
+/// The program's outputs in `dir`, relative to it, sorted (files of the output folders after
+/// the top-level ones).
+pub fn program_outputs(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut found = Vec::new();
+    let names = |folder: &Path| -> std::io::Result<Vec<String>> {
+        let mut names: Vec<String> = std::fs::read_dir(folder)?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        Ok(names)
+    };
+    for name in names(dir)? {
+        if is_program_output(None, &name) {
+            found.push(PathBuf::from(name));
+        }
+    }
+    for (folder, _) in OUTPUT_FOLDERS {
+        let path = dir.join(folder);
+        if path.is_dir() {
+            for name in names(&path)? {
+                if is_program_output(Some(folder), &name) {
+                    found.push(Path::new(folder).join(name));
+                }
+            }
+        }
+    }
+    Ok(found)
+}
+
+/// Makes `dir` the output directory of a new run: creates it, or, if it exists, checks that it
+/// is a writable directory holding no other run's outputs. With `force`, another run's outputs
+/// are removed first: only the files the program writes ([`OUTPUT_FILES`], the numbered files of
+/// [`OUTPUT_FOLDERS`] and their temporary files), and those folders once empty; anything else
+/// in the directory is left alone.
+pub fn claim_output_dir(dir: &Path, force: bool) -> Result<(), OutputDirError> {
+    let path = dir.to_path_buf();
+    if dir.exists() && !dir.is_dir() {
+        return Err(OutputDirError::NotADirectory { path });
+    }
+    if !dir.exists() {
+        std::fs::create_dir_all(dir).map_err(|e| OutputDirError::Create {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let not_writable = |e: std::io::Error| OutputDirError::NotWritable {
+        path: path.clone(),
+        message: e.to_string(),
+    };
+    let found = program_outputs(dir).map_err(not_writable)?;
+    if !found.is_empty() {
+        if !force {
+            return Err(OutputDirError::OtherRun {
+                path,
+                found: found.iter().map(|p| p.display().to_string()).collect(),
+            });
+        }
+        for file in &found {
+            let file = dir.join(file);
+            std::fs::remove_file(&file).map_err(|e| OutputDirError::Clear {
+                path: file.clone(),
+                message: e.to_string(),
+            })?;
+        }
+        for (folder, _) in OUTPUT_FOLDERS {
+            // Only when empty: a folder that holds the user's own files stays.
+            let _ = std::fs::remove_dir(dir.join(folder));
+        }
+    }
+    // Writable? (A read-only directory would otherwise fail at the first output, naming an
+    // internal temporary file.)
+    let probe = dir.join(format!(".ballast-probe.{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(not_writable)?;
+    std::fs::remove_file(&probe).map_err(not_writable)?;
     Ok(())
 }

@@ -1096,3 +1096,204 @@ fn render_makes_frames_from_a_run_output() {
     assert!(stdout.starts_with(&format!("{states} frames in")), "{stdout}");
     assert_eq!(entries(&out.join("frames")).len(), states);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The output directory belongs to one run; unusable paths and flags exit 2 (issue 14)
+
+/// `retry-cured.toml` with frames and VTK, sampled every 0.05 s for `duration` seconds.
+fn frames_scene(dir: &Path, name: &str, duration: &str) -> PathBuf {
+    let text = replaced(
+        &scene_text("retry-cured.toml"),
+        "every = 0.002\n",
+        "every = 0.05\nframes = true\nvtk = true\n",
+    );
+    let text = replaced(&text, "duration = 0.2", &format!("duration = {duration}"));
+    write_scene(dir, name, &text)
+}
+
+/// The names of the program's numbered outputs in `out/folder`.
+fn numbered(out: &Path, folder: &str) -> Vec<String> {
+    entries(&out.join(folder))
+        .into_iter()
+        .filter(|n| n.starts_with(|c: char| c.is_ascii_digit()))
+        .collect()
+}
+
+#[test]
+fn an_output_directory_of_another_run_is_refused_unless_force_which_clears_only_its_outputs() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let long = frames_scene(tmp.path(), "long.toml", "0.2");
+    let short = frames_scene(tmp.path(), "short.toml", "0.1");
+    let out = tmp.path().join("out");
+    let output = run_scene(&long, &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let long_states = numbered(&out, "states").len();
+    // The user's own files in the folder and in one of its subfolders.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    std::fs::write(out.join("frames/keep.txt"), "mine too").unwrap();
+    let summary_before = std::fs::read(out.join("summary.json")).unwrap();
+
+    let refused = run_scene(&short, &out);
+    assert_eq!(refused.status.code(), Some(2), "{}", stderr_of(&refused));
+    let stderr = stderr_of(&refused);
+    let errors = error_lines(&stderr);
+    assert_eq!(errors.len(), 1, "{stderr}");
+    assert!(
+        errors[0].starts_with(&format!(
+            "error: {}: holds the outputs of another run",
+            out.display()
+        )) && errors[0].contains("--force"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("summary.json")).unwrap(),
+        summary_before,
+        "a refused run touched the other run's outputs"
+    );
+
+    let cwd = out.parent().unwrap();
+    let forced = ballast(
+        cwd,
+        &[
+            "run".as_ref(),
+            short.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+            "--force".as_ref(),
+        ],
+    );
+    assert!(forced.status.success(), "{}", stderr_of(&forced));
+    // Only the new run's frames, states and VTK files: none left over from the longer run.
+    let samples = read_csv(&out.join("timeseries.csv")).1.len();
+    assert!(
+        samples < long_states,
+        "{samples} samples, the longer run had {long_states}"
+    );
+    for folder in ["states", "frames", "vtk"] {
+        assert_eq!(numbered(&out, folder).len(), samples, "{folder}/ after --force");
+    }
+    assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(out.join("frames/keep.txt")).unwrap(),
+        "mine too"
+    );
+    // And `render` draws this run only.
+    let rendered = ballast(cwd, &["render".as_ref(), out.as_os_str()]);
+    assert!(rendered.status.success(), "{}", stderr_of(&rendered));
+    assert!(stdout_of(&rendered).starts_with(&format!("{samples} frames in")));
+}
+
+/// A directory that cannot be written into, even by root: read-only permissions and, where
+/// root ignores them, the immutable attribute. Returns a guard that makes it writable again.
+struct ReadOnlyDir(PathBuf);
+
+impl ReadOnlyDir {
+    fn new(path: PathBuf) -> Self {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::create_dir(&path).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o555)).unwrap();
+        let guard = Self(path);
+        if guard.writable() {
+            let status = Command::new("chattr").arg("+i").arg(&guard.0).status();
+            assert!(
+                status.is_ok_and(|s| s.success()) && !guard.writable(),
+                "cannot make {} read-only (root without chattr): the test would not test",
+                guard.0.display()
+            );
+        }
+        guard
+    }
+
+    fn writable(&self) -> bool {
+        let probe = self.0.join("probe");
+        let ok = std::fs::write(&probe, b"").is_ok();
+        let _ = std::fs::remove_file(probe);
+        ok
+    }
+}
+
+impl Drop for ReadOnlyDir {
+    fn drop(&mut self) {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = Command::new("chattr").arg("-i").arg(&self.0).status();
+        let _ = std::fs::set_permissions(&self.0, std::fs::Permissions::from_mode(0o755));
+    }
+}
+
+#[test]
+fn unusable_paths_and_bad_flags_exit_2_with_one_line_naming_the_users_path() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let good = scene_path("retry-cured.toml");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "not a directory").unwrap();
+    let read_only = ReadOnlyDir::new(dir.join("read-only"));
+    let missing = dir.join("no-such-run");
+    let run_into = |out: &Path, extra: &[&str]| {
+        let mut args: Vec<&std::ffi::OsStr> = vec![
+            "run".as_ref(),
+            good.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+        ];
+        args.extend(extra.iter().map(|a| std::ffi::OsStr::new(*a)));
+        ballast(dir, &args)
+    };
+    let fresh = dir.join("fresh");
+    let cases: Vec<(&str, Output, String)> = vec![
+        (
+            "--out is a file",
+            run_into(&file, &[]),
+            format!("error: {}: --out is a file, not a directory", file.display()),
+        ),
+        (
+            "--out is read-only",
+            run_into(&read_only.0, &[]),
+            format!(
+                "error: {}: the output directory is not writable",
+                read_only.0.display()
+            ),
+        ),
+        (
+            "--duration -1 (as two words)",
+            run_into(&fresh, &["--duration", "-1"]),
+            "error: --duration: must be a positive number of seconds, got -1".to_owned(),
+        ),
+        (
+            "--max-fill-time -0.5",
+            run_into(&fresh, &["--max-fill-time", "-0.5"]),
+            "error: --max-fill-time: must be a positive number of seconds, got -0.5".to_owned(),
+        ),
+        (
+            "resume on a missing folder",
+            ballast(dir, &["resume".as_ref(), missing.as_os_str()]),
+            format!("error: {}: no such output directory", missing.display()),
+        ),
+        (
+            "resume on a file",
+            ballast(dir, &["resume".as_ref(), file.as_os_str()]),
+            format!("error: {}: not a directory", file.display()),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (what, output, expected) in &cases {
+        let stderr = stderr_of(output);
+        if output.status.code() != Some(2) {
+            failures.push(format!("{what}: exit code {:?}: {stderr}", output.status.code()));
+        }
+        let lines: Vec<&str> = stderr.lines().collect();
+        if lines.len() != 1 || !lines[0].starts_with(expected.as_str()) {
+            failures.push(format!(
+                "{what}: expected one line `{expected}...`, got {stderr:?}"
+            ));
+        }
+        if stderr.contains(".tmp.") || stderr.contains("probe") {
+            failures.push(format!("{what}: names an internal file: {stderr}"));
+        }
+    }
+    assert!(!fresh.exists(), "a refused flag created the output directory");
+    assert!(!missing.exists(), "resume created the directory");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
