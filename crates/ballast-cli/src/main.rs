@@ -38,7 +38,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Override the scene's main-phase duration, s.
+        /// Override the scene's main-phase duration, s. Every default derived from the
+        /// duration follows: a vibration's `stop`, `output.every` (duration / 100), and the
+        /// automatic step of a scene without contacts.
         #[arg(long, allow_negative_numbers = true)]
         duration: Option<f64>,
         /// Cap the fill's settling time, s (a quick look at a scene, or CI).
@@ -75,8 +77,8 @@ enum Command {
     },
 }
 
-fn load(path: &Path) -> Result<Scene, ExitCode> {
-    scene::load_scene(path).map_err(|e| {
+fn load(path: &Path, duration: Option<f64>) -> Result<Scene, ExitCode> {
+    scene::load_scene_with_duration(path, duration).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(2)
     })
@@ -106,7 +108,7 @@ fn main() -> ExitCode {
                     return ExitCode::from(2);
                 }
             }
-            let scene = match load(&path) {
+            let scene = match load(&path, duration) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
@@ -171,7 +173,7 @@ fn main() -> ExitCode {
             }
         }
         Command::Check { scene: path } => {
-            let scene = match load(&path) {
+            let scene = match load(&path, None) {
                 Ok(s) => s,
                 Err(code) => return code,
             };

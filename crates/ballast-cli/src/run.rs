@@ -66,6 +66,9 @@ pub enum RunError {
     /// The scene could not be built.
     #[error("{0}")]
     Build(#[from] build::BuildError),
+    /// The scene is not valid with the duration override.
+    #[error("{0}")]
+    Scene(#[from] scene::SceneError),
     /// A checkpoint could not be read (bad input: exit code 2).
     #[error("{path}: not a usable checkpoint: {message}")]
     Checkpoint {
@@ -266,6 +269,20 @@ fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
 pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Summary, RunError> {
     let out = &options.out_dir;
     let scene_text = std::fs::read_to_string(scene_path).map_err(|e| output_error(scene_path, e))?;
+    // A duration override moves every default derived from the duration: the scene is
+    // validated again with it (unless the caller already did, as `ballast run` does).
+    let overridden;
+    let scene = match options.duration {
+        Some(duration) if duration != scene.simulation.duration => {
+            overridden = scene::parse_scene_with_duration(
+                &scene_text,
+                &scene_path.display().to_string(),
+                Some(duration),
+            )?;
+            &overridden
+        }
+        _ => scene,
+    };
     std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
     let scene = effective_scene(scene, options.max_fill_time);
     let mut built = build::build(&scene)?;
@@ -335,8 +352,9 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
             "cannot decode it ({e}); was it written by this version of ballast?"
         ))
     })?;
-    let file_scene = scene::parse_scene(&state.scene_text, &state.scene_path)
-        .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
+    let file_scene =
+        scene::parse_scene_with_duration(&state.scene_text, &state.scene_path, Some(state.duration))
+            .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
     let scene = effective_scene(&file_scene, state.max_fill_time);
     let mut integrator = build::integrator_of(&scene);
     integrator.restore_history(state.history.clone());

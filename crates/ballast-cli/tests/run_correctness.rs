@@ -396,3 +396,44 @@ fn a_fill_that_never_settled_is_flagged_and_warned_about() {
         assert_eq!(kept, warnings, "{label}: summary.json keeps the printed warnings");
     }
 }
+
+#[test]
+fn duration_override_moves_the_vibration_stop_and_the_sampling_interval() {
+    let temp = tempfile::tempdir().unwrap();
+    // No `every`: the default is duration / 100; the vibration has no `stop`: the default is
+    // the end of the simulation.
+    let text = replaced(VIBRATED, "every = 0.01\n", "");
+    let scene = write_scene(temp.path(), "defaults", &text);
+    let out = temp.path().join("longer");
+    run_ok(&scene, &out, &["--duration", "0.2", "--max-fill-time", "0.02"]);
+    let series = csv_rows(&out.join("timeseries.csv"), 0);
+    let main: Vec<&BTreeMap<String, String>> = series.iter().filter(|r| r["phase"] == "main").collect();
+    assert_eq!(
+        main.len(),
+        101,
+        "sampled every 0.2 s / 100 from 0 to 0.2 s, not every 0.1 s / 100"
+    );
+    let omega = std::f64::consts::TAU * FREQUENCY;
+    let mut shaken_after_old_end = 0;
+    for row in &main {
+        let (t, y) = (field(row, "t"), field(row, "box_y"));
+        let expected = AMPLITUDE * (omega * t).sin();
+        assert!(
+            (y - expected).abs() < 1e-9,
+            "box_y = {y} m at t = {t} s, expected {expected} m: the vibration stopped early"
+        );
+        if t > 0.1 && y.abs() > 1e-4 {
+            shaken_after_old_end += 1;
+        }
+    }
+    assert!(
+        shaken_after_old_end > 10,
+        "the box shakes after the scene's own duration"
+    );
+    let help = ballast(&["run", "--help"]);
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        help.contains("Every default derived from the") && help.contains("`stop`"),
+        "--help says what --duration moves: {help}"
+    );
+}

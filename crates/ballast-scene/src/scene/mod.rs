@@ -44,20 +44,40 @@ use locate::{KeyPath, SpanIndex, nearest};
 
 /// Reads and validates the scene file at `path`.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
+    load_scene_with_duration(path, None)
+}
+
+/// Reads and validates the scene file at `path` as if its `simulation.duration` were
+/// `duration` (when given, as `ballast run --duration` does), so that every default derived
+/// from the duration follows: a vibration's `stop`, `output.every`, the automatic step of a
+/// scene without contacts, and the checks against the duration.
+pub fn load_scene_with_duration(path: &Path, duration: Option<f64>) -> Result<Scene, SceneError> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
         file: file.clone(),
         source,
     })?;
-    parse_scene(&text, &file)
+    parse_scene_with_duration(&text, &file, duration)
 }
 
 /// Parses and validates scene text; `file_name` is only used in error messages.
 pub fn parse_scene(text: &str, file_name: &str) -> Result<Scene, SceneError> {
+    parse_scene_with_duration(text, file_name, None)
+}
+
+/// [`parse_scene`] with the duration overridden, as [`load_scene_with_duration`].
+pub fn parse_scene_with_duration(
+    text: &str,
+    file_name: &str,
+    duration: Option<f64>,
+) -> Result<Scene, SceneError> {
     let document = DeTable::parse(text).map_err(|e| syntax_error(&e, text, file_name))?;
     let index = SpanIndex::build(document.get_ref());
-    let raw = raw::RawScene::deserialize(toml::de::Deserializer::from(document))
+    let mut raw = raw::RawScene::deserialize(toml::de::Deserializer::from(document))
         .map_err(|e| deserialize_error(&e, &index, text, file_name))?;
+    if let (Some(duration), Some(simulation)) = (duration, raw.simulation.as_mut()) {
+        simulation.duration = duration;
+    }
     validate::validate(raw).map_err(|p| {
         let position = index
             .span_of(&p.path)
