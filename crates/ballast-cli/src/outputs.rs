@@ -7,7 +7,9 @@ use crate::atomic::write_atomic_from_vec;
 use crate::build::Built;
 use crate::measure;
 use crate::porosity::local_porosity;
-use crate::rows::{self, BodyRow, ContactRow, Outline, PorosityRow, ShapeRow, StateRow, write_table};
+use crate::rows::{
+    self, BodyRef, BodyRow, ContactRow, Outline, PorosityRow, ShapeRow, StateRow, write_table,
+};
 use crate::run::{RunError, Sample, output_error};
 use crate::scene::{self, Scene};
 use crate::vtk::{self, VtkBody};
@@ -45,9 +47,28 @@ pub fn current_evaluation(built: &Built, h: f64) -> Evaluation {
     evaluation
 }
 
-/// `shapes.csv`: scene id, role and body-frame vertices of every body (walls with id -1), so
-/// that `ballast render` can redraw saved states.
-pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
+/// How the output files name each world body: its scene id, or for a wall its name (the k-th
+/// wall of the world is the k-th of `container.walls`).
+pub fn body_refs(scene: &Scene, built: &Built) -> Vec<BodyRef> {
+    let mut walls = scene
+        .container
+        .iter()
+        .flat_map(|c| c.walls.iter().map(|w| w.name));
+    built
+        .ids
+        .scene_of_world
+        .iter()
+        .map(|id| match id {
+            Some(id) => BodyRef::Body(*id),
+            None => BodyRef::Wall(walls.next().unwrap_or("wall").to_owned()),
+        })
+        .collect()
+}
+
+/// `shapes.csv`: scene id (walls by name), role and body-frame vertices of every body, so that
+/// `ballast render` can redraw saved states.
+pub fn write_shapes(out: &Path, scene: &Scene, built: &Built) -> Result<(), RunError> {
+    let refs = body_refs(scene, built);
     let rows: Vec<ShapeRow> = built
         .world
         .bodies()
@@ -55,7 +76,7 @@ pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
         .enumerate()
         .map(|(i, body)| ShapeRow {
             world_index: i,
-            id: built.ids.scene_of_world[i].map_or(-1, i64::from),
+            id: refs[i].clone(),
             role: built.ids.role[i],
             fixed: !body.is_dynamic(),
             vertices: Outline(body.shape.vertices().to_vec()),
@@ -65,8 +86,9 @@ pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
 }
 
 /// The rows of a state file: pose, velocity and contact force of every world body.
-fn state_rows(built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
+fn state_rows(scene: &Scene, built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
     let force = body_force_magnitudes(built, evaluation);
+    let refs = body_refs(scene, built);
     built
         .world
         .states()
@@ -81,16 +103,23 @@ fn state_rows(built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
             vy: s.velocity.y,
             omega: s.angular_velocity,
             force: force[i],
+            id: refs[i].clone(),
         })
         .collect()
 }
 
 /// `states/NNNNN.csv`: the state of every body at one sample.
-pub fn write_state(out: &Path, built: &Built, evaluation: &Evaluation, index: usize) -> Result<(), RunError> {
+pub fn write_state(
+    out: &Path,
+    scene: &Scene,
+    built: &Built,
+    evaluation: &Evaluation,
+    index: usize,
+) -> Result<(), RunError> {
     let dir = out.join("states");
     std::fs::create_dir_all(&dir).map_err(|e| output_error(&dir, e))?;
     let path = dir.join(format!("{index:05}.csv"));
-    let rows = state_rows(built, evaluation);
+    let rows = state_rows(scene, built, evaluation);
     Ok(write_table(&path, &rows::time_line(built.world.time()), &rows)?)
 }
 
@@ -188,8 +217,11 @@ fn body_rows(built: &Built) -> Vec<BodyRow> {
         .collect()
 }
 
-/// `contacts.csv`: the active contacts of the final state, for the force-chain picture.
-fn contact_rows(built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
+/// `contacts.csv`: the active contacts of the final state, for the force-chain picture: the
+/// bodies by id (walls by name) and the contact point (the vertex).
+fn contact_rows(scene: &Scene, built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
+    let refs = body_refs(scene, built);
+    let world = &built.world;
     built
         .world
         .elements()
@@ -197,10 +229,17 @@ fn contact_rows(built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
         .iter()
         .zip(&evaluation.contact_forces)
         .filter(|(_, f)| f.normal_force > 0.0)
-        .map(|(e, f)| ContactRow {
-            from: e.key.vertex_body as usize,
-            to: e.key.edge_body as usize,
-            force: f.force.length(),
+        .map(|(e, f)| {
+            let body = e.key.vertex_body as usize;
+            let vertex = world.bodies()[body].shape.vertices()[e.key.vertex as usize];
+            let point = world.pose(body).transform_point(vertex);
+            ContactRow {
+                from: refs[body].clone(),
+                to: refs[e.key.edge_body as usize].clone(),
+                force: f.force.length(),
+                x: point.x,
+                y: point.y,
+            }
         })
         .collect()
 }
@@ -222,14 +261,18 @@ pub fn write_final_outputs(
         write_table(&out.join("track.csv"), "", track)?;
     }
     let evaluation = current_evaluation(built, scene.simulation.dt);
-    write_table(&out.join("contacts.csv"), "", &contact_rows(built, &evaluation))?;
+    write_table(
+        &out.join("contacts.csv"),
+        "",
+        &contact_rows(scene, built, &evaluation),
+    )?;
     // `ballast render` lists `states/` even when no sample wrote a state there.
     let states = out.join("states");
     std::fs::create_dir_all(&states).map_err(|e| output_error(&states, e))?;
     write_table(
         &out.join("final_state.csv"),
         &rows::time_line(world.time()),
-        &state_rows(built, &evaluation),
+        &state_rows(scene, built, &evaluation),
     )?;
     if scene.fill.is_some() {
         let (_, height) = measure::bed_region(scene, built);

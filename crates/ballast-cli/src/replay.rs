@@ -7,9 +7,10 @@
 
 use crate::build::Role;
 use crate::render::{self, DrawnBody, DrawnContact, FrameView};
-use crate::rows::{self, ContactRow, ShapeRow, StateRow, TableError};
+use crate::rows::{self, BodyRef, ContactRow, ShapeRow, StateRow, TableError};
 use crate::run::{RunError, output_error};
 use ballast_geom::Vec2;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// One saved state: its time and one row per world body.
@@ -54,17 +55,26 @@ fn speed(r: &StateRow) -> f64 {
     (r.vx * r.vx + r.vy * r.vy).sqrt()
 }
 
+/// The row of each body of a state, by the id (or wall name) the files give it.
+fn rows_by_ref(rows: &[StateRow]) -> HashMap<&BodyRef, usize> {
+    rows.iter().enumerate().map(|(k, r)| (&r.id, k)).collect()
+}
+
 /// Checks that every contact of `contacts.csv` joins two bodies of the final state.
-fn check_contacts(path: &Path, contacts: &[ContactRow], bodies: usize) -> Result<(), RunError> {
+fn check_contacts(
+    path: &Path,
+    contacts: &[ContactRow],
+    bodies: &HashMap<&BodyRef, usize>,
+) -> Result<(), RunError> {
     for (k, c) in contacts.iter().enumerate() {
-        for (field, index) in [("from", c.from), ("to", c.to)] {
-            if index >= bodies {
+        for (field, body) in [("from", &c.from), ("to", &c.to)] {
+            if !bodies.contains_key(body) {
                 return Err(TableError::Row {
                     path: path.to_path_buf(),
                     row: k as u64 + 1,
                     line: k as u64 + 2,
                     field: field.to_owned(),
-                    message: format!("no body {index} in final_state.csv ({bodies} bodies)"),
+                    message: format!("no body `{body}` in final_state.csv ({} bodies)", bodies.len()),
                 }
                 .into());
             }
@@ -97,7 +107,7 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
         } else {
             Vec::new()
         };
-        check_contacts(&contacts_path, &contacts, state.rows.len())?;
+        check_contacts(&contacts_path, &contacts, &rows_by_ref(&state.rows))?;
         Some((state, contacts))
     } else {
         None
@@ -170,12 +180,21 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
     // Force chains of the final state.
     if let Some((state, contacts)) = final_state {
         let bodies = draw(&state.rows);
-        let position = |i: usize| Vec2::new(state.rows[i].x, state.rows[i].y);
+        let by_ref = rows_by_ref(&state.rows);
+        // Stone to stone from centroid to centroid; a wall's end at the contact point (a
+        // wall's centroid is far from where it is touched).
+        let end = |body: &BodyRef, c: &ContactRow| match body {
+            BodyRef::Wall(_) => Vec2::new(c.x, c.y),
+            BodyRef::Body(_) => {
+                let r = &state.rows[by_ref[body]];
+                Vec2::new(r.x, r.y)
+            }
+        };
         let contacts: Vec<DrawnContact> = contacts
             .iter()
             .map(|c| DrawnContact {
-                from: position(c.from),
-                to: position(c.to),
+                from: end(&c.from, c),
+                to: end(&c.to, c),
                 force: c.force,
             })
             .collect();

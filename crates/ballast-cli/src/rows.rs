@@ -74,14 +74,52 @@ impl<'de> Deserialize<'de> for Outline {
     }
 }
 
+/// A body as the output files name it: its scene id (`[[body]]` entries, then sleepers, then
+/// stones, as `docs/scene-format.md` numbers them), or, for a wall of the box, the wall's name
+/// (`floor`, `left`, `right`). Written as the bare number or name.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BodyRef {
+    /// A body with a scene id.
+    Body(u32),
+    /// A wall of the box, by name.
+    Wall(String),
+}
+
+impl fmt::Display for BodyRef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Body(id) => write!(f, "{id}"),
+            Self::Wall(name) => f.write_str(name),
+        }
+    }
+}
+
+impl Serialize for BodyRef {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for BodyRef {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(deserializer)?;
+        // A number is an id (one that no body has is found by the reader's checks); a word is
+        // a wall's name.
+        Ok(match text.parse::<u32>() {
+            Ok(id) => Self::Body(id),
+            Err(_) => Self::Wall(text),
+        })
+    }
+}
+
 /// One row of `shapes.csv`: every world body, walls included, so that saved states can be
 /// redrawn.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ShapeRow {
     /// Index of the body in the world (the row of the state files).
     pub world_index: usize,
-    /// Scene id (-1 for a wall).
-    pub id: i64,
+    /// Scene id, or the wall's name.
+    pub id: BodyRef,
     /// What it is.
     pub role: Role,
     /// Whether it is not dynamic (walls, fixed and prescribed bodies).
@@ -91,7 +129,7 @@ pub struct ShapeRow {
 }
 
 /// One row of a state file: the pose, velocity and summed contact force of a world body.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StateRow {
     /// Index of the body in the world.
     pub world_index: usize,
@@ -116,6 +154,8 @@ pub struct StateRow {
     /// Sum of the contact force magnitudes on the body, N.
     #[serde(serialize_with = "plain")]
     pub force: f64,
+    /// Scene id, or the wall's name (last, so that the numbers keep their columns).
+    pub id: BodyRef,
 }
 
 /// One row of `bodies.csv`: the final state of a body with a scene id.
@@ -147,15 +187,21 @@ pub struct BodyRow {
 }
 
 /// One row of `contacts.csv`: an active contact element of the final state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ContactRow {
-    /// World index of the vertex body.
-    pub from: usize,
-    /// World index of the edge body.
-    pub to: usize,
+    /// The body owning the vertex.
+    pub from: BodyRef,
+    /// The body owning the edge.
+    pub to: BodyRef,
     /// Magnitude of the contact force, N.
     #[serde(serialize_with = "plain")]
     pub force: f64,
+    /// The contact point (the vertex), x, m.
+    #[serde(serialize_with = "plain")]
+    pub x: f64,
+    /// The contact point (the vertex), y, m.
+    #[serde(serialize_with = "plain")]
+    pub y: f64,
 }
 
 /// One row of `track.csv`: a tracked body at one sample.
@@ -221,7 +267,17 @@ impl Table for ShapeRow {
 }
 
 impl Table for StateRow {
-    const HEADER: &'static [&'static str] = &["world_index", "x", "y", "angle", "vx", "vy", "omega", "force"];
+    const HEADER: &'static [&'static str] = &[
+        "world_index",
+        "x",
+        "y",
+        "angle",
+        "vx",
+        "vy",
+        "omega",
+        "force",
+        "id",
+    ];
 }
 
 impl Table for BodyRow {
@@ -229,7 +285,7 @@ impl Table for BodyRow {
 }
 
 impl Table for ContactRow {
-    const HEADER: &'static [&'static str] = &["from", "to", "force"];
+    const HEADER: &'static [&'static str] = &["from", "to", "force", "x", "y"];
 }
 
 impl Table for TrackRow {
@@ -426,6 +482,11 @@ mod tests {
             vy: n(4),
             omega: n(5),
             force: n(6),
+            id: if k == 0 {
+                BodyRef::Wall("floor".into())
+            } else {
+                BodyRef::Body(k as u32)
+            },
         }
     }
 
@@ -453,7 +514,7 @@ mod tests {
         assert_eq!(bits(&back), bits(&states), "bitwise");
         round_trip(&[ShapeRow {
             world_index: 0,
-            id: -1,
+            id: BodyRef::Wall("left".into()),
             role: Role::Wall,
             fixed: true,
             vertices: Outline(vec![
@@ -472,11 +533,22 @@ mod tests {
             omega: 2.5,
             area: 0.0004,
         }]);
-        round_trip(&[ContactRow {
-            from: 3,
-            to: 0,
-            force: 12.5,
-        }]);
+        round_trip(&[
+            ContactRow {
+                from: BodyRef::Body(3),
+                to: BodyRef::Wall("floor".into()),
+                force: 12.5,
+                x: 0.25,
+                y: -0.001,
+            },
+            ContactRow {
+                from: BodyRef::Wall("right".into()),
+                to: BodyRef::Body(0),
+                force: 1e-3,
+                x: 1.0,
+                y: 0.5,
+            },
+        ]);
         round_trip(&[TrackRow {
             t: -0.01,
             id: 2,
@@ -499,7 +571,7 @@ mod tests {
         // No rows: the header alone, as `contacts.csv` of a bed without contacts.
         assert_eq!(
             table_bytes::<ContactRow>("", &[]).expect("write"),
-            b"from,to,force\n"
+            b"from,to,force,x,y\n"
         );
     }
 
@@ -507,13 +579,21 @@ mod tests {
     #[test]
     fn numbers_are_written_as_display_writes_them() {
         let row = ContactRow {
-            from: 1,
-            to: 2,
+            from: BodyRef::Body(1),
+            to: BodyRef::Wall("floor".into()),
             force: 3.0,
+            x: 0.5,
+            y: 0.0,
         };
-        let small = ContactRow { force: 1e-7, ..row };
+        let small = ContactRow {
+            force: 1e-7,
+            ..row.clone()
+        };
         let text = String::from_utf8(table_bytes("", &[row, small]).expect("write")).expect("utf-8");
-        assert_eq!(text, "from,to,force\n1,2,3\n1,2,0.0000001\n");
+        assert_eq!(
+            text,
+            "from,to,force,x,y\n1,floor,3,0.5,0\n1,floor,0.0000001,0.5,0\n"
+        );
     }
 
     fn error_of(text: &str) -> String {
@@ -525,10 +605,10 @@ mod tests {
 
     #[test]
     fn a_damaged_row_names_the_file_the_row_and_the_field() {
-        let header = "world_index,x,y,angle,vx,vy,omega,force\n";
-        let good = "0,0,0,0,0,0,0,0\n";
+        let header = "world_index,x,y,angle,vx,vy,omega,force,id\n";
+        let good = "0,0,0,0,0,0,0,0,floor\n";
         assert_eq!(
-            error_of(&format!("{header}{good}1,0,0.5,0,x,0,0,0\n")),
+            error_of(&format!("{header}{good}1,0,0.5,0,x,0,0,0,3\n")),
             "out/states/00003.csv: row 2 (line 4), field `vx`: not a number"
         );
         // Cut short in the middle of a row.
@@ -537,17 +617,17 @@ mod tests {
             "out/states/00003.csv: row 2 (line 4), field `angle`: missing (the row is cut short)"
         );
         assert_eq!(
-            error_of(&format!("{header}-1,0,0,0,0,0,0,0\n")),
+            error_of(&format!("{header}-1,0,0,0,0,0,0,0,3\n")),
             "out/states/00003.csv: row 1 (line 3), field `world_index`: not an integer"
         );
         assert_eq!(
             error_of("world_index,x,y\n0,0,0\n"),
-            "out/states/00003.csv: line 2: expected the header `world_index,x,y,angle,vx,vy,omega,force`, \
+            "out/states/00003.csv: line 2: expected the header `world_index,x,y,angle,vx,vy,omega,force,id`, \
              found `world_index,x,y`"
         );
         let outline = parse_table::<ShapeRow>(
             Path::new("shapes.csv"),
-            "world_index,id,role,fixed,vertices\n0,-1,wall,true,0 0;1 x;1 1\n",
+            "world_index,id,role,fixed,vertices\n0,floor,wall,true,0 0;1 x;1 1\n",
             0,
         )
         .expect_err("a bad vertex");

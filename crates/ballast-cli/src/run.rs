@@ -303,7 +303,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         frame_index: 0,
         pvd: Vec::new(),
     };
-    write_shapes(out, &built)?;
+    write_shapes(out, &scene, &built)?;
     let phase = match &scene.fill {
         Some(fill) => Phase::Fill(FillController::start(&scene, fill, &mut built)),
         None => Phase::Main(MainPhase {
@@ -417,7 +417,7 @@ fn start_main_phase(
     state.tracker.placed_energy += mechanical_energy(built) - before;
     if !scene.sleepers.is_empty() {
         built.world.invalidate_contacts();
-        write_shapes(out, built)?;
+        write_shapes(out, scene, built)?;
     }
     for (i, role) in built.ids.role.iter().enumerate() {
         if *role == Role::Sleeper {
@@ -928,7 +928,7 @@ fn sample(
         }
     }
     if scene.output.frames || scene.output.vtk {
-        outputs::write_state(out, built, &evaluation, tracker.frame_index)?;
+        outputs::write_state(out, scene, built, &evaluation, tracker.frame_index)?;
     }
     if scene.output.vtk {
         let name = outputs::write_vtk_frame(out, built, &evaluation, tracker.frame_index)?;

@@ -437,3 +437,65 @@ fn duration_override_moves_the_vibration_stop_and_the_sampling_interval() {
         "--help says what --duration moves: {help}"
     );
 }
+
+#[test]
+fn contacts_and_final_state_name_bodies_by_id_and_walls_by_name() {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = write_scene(temp.path(), "sleeper", &sleeper_scene());
+    let out = temp.path().join("out");
+    run_ok(&scene, &out, &["--duration", "0.02"]);
+    // bodies.csv: by scene id; the sleeper is id 0 (no [[body]] entries), the stones 1..=40.
+    let bodies: BTreeMap<String, (f64, f64)> = csv_rows(&out.join("bodies.csv"), 0)
+        .iter()
+        .map(|r| (r["id"].clone(), (field(r, "x"), field(r, "y"))))
+        .collect();
+    assert_eq!(bodies.len(), 41);
+    let walls = ["floor", "left", "right"];
+    // final_state.csv: every body's row carries its id (walls their names), at the position
+    // bodies.csv gives that id.
+    let state = csv_rows(&out.join("final_state.csv"), 1);
+    let mut named_walls = Vec::new();
+    for row in &state {
+        let id = &row["id"];
+        match bodies.get(id) {
+            Some(&(x, y)) => assert_eq!(
+                (field(row, "x"), field(row, "y")),
+                (x, y),
+                "final_state.csv and bodies.csv disagree on body {id}"
+            ),
+            None => {
+                assert!(
+                    walls.contains(&id.as_str()),
+                    "final_state.csv: unknown body `{id}`"
+                );
+                named_walls.push(id.clone());
+            }
+        }
+    }
+    assert_eq!(named_walls, walls, "the walls by name");
+    // contacts.csv: both ends by id or wall name; the sleeper (id 0) rests on stones; every
+    // contact with the floor is at the floor's top face (y = 0), not at its centroid.
+    let contacts = csv_rows(&out.join("contacts.csv"), 0);
+    assert!(contacts.len() > 20, "{} contacts", contacts.len());
+    let mut on_floor = 0;
+    let mut on_sleeper = 0;
+    for c in &contacts {
+        for end in [&c["from"], &c["to"]] {
+            assert!(
+                bodies.contains_key(end) || walls.contains(&end.as_str()),
+                "contacts.csv: `{end}` is neither a body id nor a wall"
+            );
+        }
+        if c["to"] == "floor" || c["from"] == "floor" {
+            on_floor += 1;
+            assert!(field(c, "y").abs() < 0.002, "a floor contact at y = {}", c["y"]);
+        }
+        if c["to"] == "0" || c["from"] == "0" {
+            on_sleeper += 1;
+        }
+    }
+    assert!(
+        on_floor > 0 && on_sleeper > 0,
+        "floor {on_floor}, sleeper {on_sleeper}"
+    );
+}
