@@ -336,8 +336,7 @@ fn write_rest_of_outputs(scene: &Scene, pvd: &[(f64, String)], out: &Path) -> Re
 
 /// The files the program writes at the top of an output directory. `timeseries.png` and
 /// `report.html` are listed ahead of the pictures that will write them, so that a folder
-/// holding them counts as another run's. The checkpoint's old name (`checkpoint.bin`, bincode)
-/// is kept so that `--force` clears it too.
+/// holding them counts as another run's.
 pub const OUTPUT_FILES: &[&str] = &[
     "summary.json",
     "timeseries.csv",
@@ -354,7 +353,6 @@ pub const OUTPUT_FILES: &[&str] = &[
     "report.html",
     "ballast.pvd",
     crate::run::CHECKPOINT_FILE,
-    "checkpoint.bin",
 ];
 
 /// The folders the program writes numbered files into (`NNNNN.EXT`).

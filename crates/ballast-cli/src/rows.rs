@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// Writes an `f64` as `Display` does (`1`, not `1.0`; `0.0001`, not `1e-4`) in text formats;
-/// binary ones (the checkpoint's bincode) get the number itself.
+/// binary ones (the checkpoint's postcard) get the number itself.
 fn plain<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
     if serializer.is_human_readable() {
         serializer.collect_str(value)

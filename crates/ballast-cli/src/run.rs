@@ -256,6 +256,66 @@ impl RunState {
 /// File name of the checkpoint in the output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 
+/// The first bytes of a checkpoint file.
+pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
+
+/// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
+/// that state changes shape, so that an older or newer checkpoint is refused in one line
+/// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
+pub const CHECKPOINT_FORMAT: u32 = 1;
+
+/// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
+/// writing program's version (one length byte, then UTF-8), then the run state in postcard
+/// (`docs/reliability.md` says why postcard).
+fn encode_checkpoint(state: &RunState) -> Result<Vec<u8>, postcard::Error> {
+    let version = env!("CARGO_PKG_VERSION").as_bytes();
+    let mut bytes = CHECKPOINT_MAGIC.to_vec();
+    bytes.extend_from_slice(&CHECKPOINT_FORMAT.to_le_bytes());
+    bytes.push(version.len() as u8);
+    bytes.extend_from_slice(version);
+    bytes.extend_from_slice(&postcard::to_allocvec(state)?);
+    Ok(bytes)
+}
+
+/// Reads what [`encode_checkpoint`] wrote; the error says in one phrase what is wrong.
+fn decode_checkpoint(bytes: &[u8]) -> Result<RunState, String> {
+    let Some(rest) = bytes.strip_prefix(CHECKPOINT_MAGIC.as_slice()) else {
+        return Err(
+            "not a ballast checkpoint (damaged, or written before checkpoints had a format \
+             version); rerun the scene"
+                .to_owned(),
+        );
+    };
+    let damaged = |what: &str| format!("damaged checkpoint: {what}");
+    let (format, rest) = rest
+        .split_first_chunk::<4>()
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let (&length, rest) = rest
+        .split_first()
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let (version, payload) = rest
+        .split_at_checked(usize::from(length))
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let version = String::from_utf8_lossy(version);
+    let format = u32::from_le_bytes(*format);
+    if format != CHECKPOINT_FORMAT {
+        return Err(format!(
+            "checkpoint format {format} (written by ballast {version}); this ballast ({}) reads \
+             format {CHECKPOINT_FORMAT}: rerun the scene, or resume with the ballast that wrote it",
+            env!("CARGO_PKG_VERSION")
+        ));
+    }
+    let (state, trailing) = postcard::take_from_bytes::<RunState>(payload)
+        .map_err(|e| damaged(&format!("the run state does not decode ({e})")))?;
+    if !trailing.is_empty() {
+        return Err(damaged(&format!(
+            "{} bytes after the end of the run state",
+            trailing.len()
+        )));
+    }
+    Ok(state)
+}
+
 /// The scene as run: the file's scene with the command line's caps applied.
 fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
     let mut capped = scene.clone();
@@ -347,11 +407,7 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
         message,
     };
     let bytes = std::fs::read(&path).map_err(|e| bad(e.to_string()))?;
-    let state: RunState = bincode::deserialize(&bytes).map_err(|e| {
-        bad(format!(
-            "cannot decode it ({e}); was it written by this version of ballast?"
-        ))
-    })?;
+    let state = decode_checkpoint(&bytes).map_err(bad)?;
     let file_scene =
         scene::parse_scene_with_duration(&state.scene_text, &state.scene_path, Some(state.duration))
             .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
@@ -371,7 +427,7 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
 fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -> Result<(), RunError> {
     state.history = integrator.history();
     let path = out.join(CHECKPOINT_FILE);
-    let bytes = bincode::serialize(&*state).map_err(|e| output_error(&path, e))?;
+    let bytes = encode_checkpoint(state).map_err(|e| output_error(&path, e))?;
     write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
     // Keep the time series on disk in step with the checkpoint.
     write_timeseries(out, &state.tracker.samples)

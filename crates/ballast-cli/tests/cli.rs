@@ -1297,3 +1297,103 @@ fn unusable_paths_and_bad_flags_exit_2_with_one_line_naming_the_users_path() {
     assert!(!missing.exists(), "resume created the directory");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+// ---------------------------------------------------------------------------------------------
+// The checkpoint format (issue 14)
+
+#[test]
+fn a_checkpoint_of_another_format_or_damaged_gets_one_line_and_exit_2() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let text = replaced(
+        &scene_text("checkpoint.toml"),
+        "duration = 0.3",
+        "duration = 0.05",
+    );
+    let scene = write_scene(tmp.path(), "checkpoint.toml", &text);
+    let out = tmp.path().join("out");
+    let cwd = out.parent().unwrap();
+    let output = ballast(
+        cwd,
+        &[
+            "run".as_ref(),
+            scene.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+            "--checkpoint-every".as_ref(),
+            "0.02".as_ref(),
+        ],
+    );
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let checkpoint = std::fs::read(out.join("checkpoint.bin")).expect("a checkpoint");
+    let magic = ballast_cli::run::CHECKPOINT_MAGIC.as_slice();
+    assert!(
+        checkpoint.starts_with(magic),
+        "the checkpoint starts with its magic"
+    );
+    let format_at = magic.len();
+    assert_eq!(
+        checkpoint[format_at..format_at + 4],
+        ballast_cli::run::CHECKPOINT_FORMAT.to_le_bytes(),
+        "the format version follows the magic"
+    );
+    // The intact checkpoint resumes.
+    let intact = tmp.path().join("intact");
+    std::fs::create_dir(&intact).unwrap();
+    std::fs::write(intact.join("checkpoint.bin"), &checkpoint).unwrap();
+    let resumed = ballast(cwd, &["resume".as_ref(), intact.as_os_str(), "--quiet".as_ref()]);
+    assert!(resumed.status.success(), "{}", stderr_of(&resumed));
+
+    let mut other_format = checkpoint.clone();
+    other_format[format_at..format_at + 4].copy_from_slice(&99u32.to_le_bytes());
+    let mut trailing = checkpoint.clone();
+    trailing.extend_from_slice(b"junk");
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "another format",
+            other_format,
+            "checkpoint format 99 (written by ballast",
+        ),
+        (
+            "cut short",
+            checkpoint[..checkpoint.len() / 2].to_vec(),
+            "damaged checkpoint",
+        ),
+        (
+            "cut in its header",
+            checkpoint[..magic.len() + 2].to_vec(),
+            "damaged checkpoint: cut short in its header",
+        ),
+        (
+            "trailing bytes",
+            trailing,
+            "damaged checkpoint: 4 bytes after the end",
+        ),
+        (
+            "no header (bincode)",
+            checkpoint[magic.len() + 4..].to_vec(),
+            "not a ballast checkpoint",
+        ),
+    ];
+    let mut failures = Vec::new();
+    for (what, bytes, expected) in cases {
+        let dir = tmp.path().join(what.replace(' ', "-"));
+        std::fs::create_dir(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        std::fs::write(&path, bytes).unwrap();
+        let output = ballast(cwd, &["resume".as_ref(), dir.as_os_str(), "--quiet".as_ref()]);
+        let stderr = stderr_of(&output);
+        if output.status.code() != Some(2) {
+            failures.push(format!("{what}: exit code {:?}: {stderr}", output.status.code()));
+        }
+        let lines: Vec<&str> = stderr.lines().collect();
+        let start = format!("error: {}: not a usable checkpoint: {expected}", path.display());
+        if lines.len() != 1 || !lines[0].starts_with(&start) {
+            failures.push(format!("{what}: expected one line `{start}...`, got {stderr:?}"));
+        }
+        if dir.join("summary.json").exists() {
+            failures.push(format!("{what}: outputs were written"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -196,7 +196,7 @@ fn positions_of(haystack: &[u8], value: f64) -> Vec<usize> {
 }
 
 /// The checkpoint with the tracked body's x velocity raised by 0.05 m/s wherever it is stored
-/// (the world's state, and Park's velocity history, which bincode writes as plain
+/// (the world's state, and Park's velocity history, which postcard writes as plain
 /// little-endian f64). The sample is found as the latest tracked row whose x, y and vx all
 /// occur in the checkpoint: the state the checkpoint was written at.
 fn with_changed_velocity(checkpoint: &[u8], rows: &[[f64; 4]]) -> (Vec<u8>, f64) {
