@@ -5,8 +5,9 @@
 //! centroid lies under the middle of the box).
 
 use crate::render::DrawnContact;
-use crate::rows::{ContactRow, ShapeRow, StateRow};
+use crate::rows::{BodyRef, ContactRow, ShapeRow, StateRow};
 use ballast_geom::Vec2;
+use std::collections::HashMap;
 
 /// The segment of one contact between bodies `a` and `b` touching at `point`: centroid to
 /// centroid when both are free, else from the free body's centroid to `point` (from `point`
@@ -20,28 +21,32 @@ pub fn contact_segment(a: (Vec2, bool), b: (Vec2, bool), point: Vec2) -> (Vec2, 
 }
 
 /// The drawn contacts of a saved final state: `shapes` and `state` by world index (the rows of
-/// `shapes.csv` and `final_state.csv`), `contacts` the rows of `contacts.csv` (indices checked
-/// by the reader).
+/// `shapes.csv` and `final_state.csv`), `contacts` the rows of `contacts.csv`, whose ends name
+/// bodies by scene id or wall name (checked by the reader; a contact naming a body the shapes
+/// do not hold is not drawn).
 pub fn force_chain_segments(
     shapes: &[ShapeRow],
     state: &[StateRow],
     contacts: &[ContactRow],
 ) -> Vec<DrawnContact> {
-    let end = |i: usize| {
-        (
-            Vec2::new(state[i].x, state[i].y),
-            !shapes[i].fixed && !shapes[i].driven,
-        )
+    let index: HashMap<&BodyRef, usize> = shapes.iter().enumerate().map(|(i, s)| (&s.id, i)).collect();
+    let end = |body: &BodyRef| {
+        index.get(body).map(|&i| {
+            (
+                Vec2::new(state[i].x, state[i].y),
+                !shapes[i].fixed && !shapes[i].driven,
+            )
+        })
     };
     contacts
         .iter()
-        .map(|c| {
-            let (from, to) = contact_segment(end(c.from), end(c.to), Vec2::new(c.x, c.y));
-            DrawnContact {
+        .filter_map(|c| {
+            let (from, to) = contact_segment(end(&c.from)?, end(&c.to)?, Vec2::new(c.x, c.y));
+            Some(DrawnContact {
                 from,
                 to,
                 force: c.force,
-            }
+            })
         })
         .collect()
 }

@@ -8,12 +8,13 @@ use crate::build::Built;
 use crate::measure;
 use crate::porosity::local_porosity;
 use crate::porosity_map;
-use crate::rows::{self, BodyRow, ContactRow, Outline, ShapeRow, StateRow, write_table};
+use crate::rows::{self, BodyRef, BodyRow, ContactRow, Outline, ShapeRow, StateRow, write_table};
 use crate::run::{RunError, Sample, output_error};
 use crate::scene::{self, Scene};
 use crate::vtk::{self, VtkBody};
 use ballast_integrate::Evaluation;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
 
 /// Sum of contact force magnitudes on each world body (the paper's "contact power factor").
 pub fn body_force_magnitudes(built: &Built, evaluation: &Evaluation) -> Vec<f64> {
@@ -45,9 +46,28 @@ pub fn current_evaluation(built: &Built, h: f64) -> Evaluation {
     evaluation
 }
 
-/// `shapes.csv`: scene id, role and body-frame vertices of every body (walls with id -1), so
-/// that `ballast render` can redraw saved states.
-pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
+/// How the output files name each world body: its scene id, or for a wall its name (the k-th
+/// wall of the world is the k-th of `container.walls`).
+pub fn body_refs(scene: &Scene, built: &Built) -> Vec<BodyRef> {
+    let mut walls = scene
+        .container
+        .iter()
+        .flat_map(|c| c.walls.iter().map(|w| w.name));
+    built
+        .ids
+        .scene_of_world
+        .iter()
+        .map(|id| match id {
+            Some(id) => BodyRef::Body(*id),
+            None => BodyRef::Wall(walls.next().unwrap_or("wall").to_owned()),
+        })
+        .collect()
+}
+
+/// `shapes.csv`: scene id (walls by name), role and body-frame vertices of every body, so that
+/// `ballast render` can redraw saved states.
+pub fn write_shapes(out: &Path, scene: &Scene, built: &Built) -> Result<(), RunError> {
+    let refs = body_refs(scene, built);
     let rows: Vec<ShapeRow> = built
         .world
         .bodies()
@@ -55,7 +75,7 @@ pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
         .enumerate()
         .map(|(i, body)| ShapeRow {
             world_index: i,
-            id: built.ids.scene_of_world[i].map_or(-1, i64::from),
+            id: refs[i].clone(),
             role: built.ids.role[i],
             fixed: matches!(body.kind, ballast_integrate::BodyKind::Fixed),
             driven: matches!(body.kind, ballast_integrate::BodyKind::Driven(_)),
@@ -66,8 +86,9 @@ pub fn write_shapes(out: &Path, built: &Built) -> Result<(), RunError> {
 }
 
 /// The rows of a state file: pose, velocity and contact force of every world body.
-fn state_rows(built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
+fn state_rows(scene: &Scene, built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
     let force = body_force_magnitudes(built, evaluation);
+    let refs = body_refs(scene, built);
     built
         .world
         .states()
@@ -82,17 +103,45 @@ fn state_rows(built: &Built, evaluation: &Evaluation) -> Vec<StateRow> {
             vy: s.velocity.y,
             omega: s.angular_velocity,
             force: force[i],
+            id: refs[i].clone(),
         })
         .collect()
 }
 
 /// `states/NNNNN.csv`: the state of every body at one sample.
-pub fn write_state(out: &Path, built: &Built, evaluation: &Evaluation, index: usize) -> Result<(), RunError> {
+pub fn write_state(
+    out: &Path,
+    scene: &Scene,
+    built: &Built,
+    evaluation: &Evaluation,
+    index: usize,
+) -> Result<(), RunError> {
     let dir = out.join("states");
     std::fs::create_dir_all(&dir).map_err(|e| output_error(&dir, e))?;
     let path = dir.join(format!("{index:05}.csv"));
-    let rows = state_rows(built, evaluation);
+    let rows = state_rows(scene, built, evaluation);
     Ok(write_table(&path, &rows::time_line(built.world.time()), &rows)?)
+}
+
+/// Adds `shift`, s, to the time line of the state files `states/00000.csv` up to (not
+/// including) `count` that exist (the fill's, once its end fixes the clock).
+pub fn restamp_states(out: &Path, count: usize, shift: f64) -> Result<(), RunError> {
+    for index in 0..count {
+        let path = out.join("states").join(format!("{index:05}.csv"));
+        if !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| output_error(&path, e))?;
+        let (first, rest) = text.split_once('\n').unwrap_or((&text, ""));
+        let t: f64 = first
+            .strip_prefix(rows::TIME_PREFIX)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| output_error(&path, "line 1: missing time header `# t = T`"))?;
+        let mut bytes = rows::time_line(t + shift).into_bytes();
+        bytes.extend_from_slice(rest.as_bytes());
+        crate::atomic::write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
+    }
+    Ok(())
 }
 
 /// `vtk/NNNNN.vtp` of one sample; returns its name relative to `out` for the collection.
@@ -179,8 +228,11 @@ fn body_rows(built: &Built) -> Vec<BodyRow> {
         .collect()
 }
 
-/// `contacts.csv`: the active contacts of the final state, for the force-chain picture.
-fn contact_rows(built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
+/// `contacts.csv`: the active contacts of the final state, for the force-chain picture: the
+/// bodies by id (walls by name) and the contact point (the vertex).
+fn contact_rows(scene: &Scene, built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
+    let refs = body_refs(scene, built);
+    let world = &built.world;
     built
         .world
         .elements()
@@ -189,13 +241,12 @@ fn contact_rows(built: &Built, evaluation: &Evaluation) -> Vec<ContactRow> {
         .zip(&evaluation.contact_forces)
         .filter(|(_, f)| f.normal_force > 0.0)
         .map(|(e, f)| {
-            let point = built
-                .world
-                .pose(e.key.vertex_body as usize)
-                .transform_point(e.geometry.vertex_local);
+            let body = e.key.vertex_body as usize;
+            let vertex = world.bodies()[body].shape.vertices()[e.key.vertex as usize];
+            let point = world.pose(body).transform_point(vertex);
             ContactRow {
-                from: e.key.vertex_body as usize,
-                to: e.key.edge_body as usize,
+                from: refs[body].clone(),
+                to: refs[e.key.edge_body as usize].clone(),
                 force: f.force.length(),
                 x: point.x,
                 y: point.y,
@@ -221,14 +272,18 @@ pub fn write_final_outputs(
         write_table(&out.join("track.csv"), "", track)?;
     }
     let evaluation = current_evaluation(built, scene.simulation.dt);
-    write_table(&out.join("contacts.csv"), "", &contact_rows(built, &evaluation))?;
+    write_table(
+        &out.join("contacts.csv"),
+        "",
+        &contact_rows(scene, built, &evaluation),
+    )?;
     // `ballast render` lists `states/` even when no sample wrote a state there.
     let states = out.join("states");
     std::fs::create_dir_all(&states).map_err(|e| output_error(&states, e))?;
     write_table(
         &out.join("final_state.csv"),
         &rows::time_line(world.time()),
-        &state_rows(built, &evaluation),
+        &state_rows(scene, built, &evaluation),
     )?;
     if scene.fill.is_some() {
         let (_, height) = measure::bed_region(scene, built);
@@ -261,5 +316,185 @@ fn write_rest_of_outputs(scene: &Scene, pvd: &[(f64, String)], out: &Path) -> Re
     if scene.output.frames {
         crate::replay::render_directory(out, scene.output.color == scene::ColorBy::Force, scene.output.gif)?;
     }
+    Ok(())
+}
+
+/// The files the program writes at the top of an output directory. `timeseries.png` and
+/// `report.html` are listed ahead of the pictures that will write them, so that a folder
+/// holding them counts as another run's.
+pub const OUTPUT_FILES: &[&str] = &[
+    "summary.json",
+    "timeseries.csv",
+    "bodies.csv",
+    "track.csv",
+    "contacts.csv",
+    "final_state.csv",
+    "shapes.csv",
+    "porosity_local.csv",
+    "porosity_local.png",
+    "force_chains.png",
+    "animation.gif",
+    "timeseries.png",
+    "report.html",
+    "settings.json",
+    "ballast.pvd",
+    crate::run::CHECKPOINT_FILE,
+];
+
+/// The folders the program writes numbered files into (`NNNNN.EXT`).
+pub const OUTPUT_FOLDERS: &[(&str, &str)] = &[("states", "csv"), ("frames", "png"), ("vtk", "vtp")];
+
+/// Why an output directory cannot be used.
+#[derive(Debug, Error)]
+pub enum OutputDirError {
+    /// The path exists and is not a directory.
+    #[error("{}: --out is a file, not a directory", path.display())]
+    NotADirectory {
+        /// The user's `--out`.
+        path: PathBuf,
+    },
+    /// The directory could not be created.
+    #[error("{}: cannot create the output directory: {message}", path.display())]
+    Create {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+    /// The directory cannot be written into.
+    #[error("{}: the output directory is not writable: {message}", path.display())]
+    NotWritable {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+    /// The directory holds another run's outputs.
+    #[error(
+        "{}: holds the outputs of another run ({}); choose another --out, or add --force to clear them",
+        path.display(), listed(found)
+    )]
+    OtherRun {
+        /// The user's `--out`.
+        path: PathBuf,
+        /// Some of the outputs found, relative to `path`.
+        found: Vec<String>,
+    },
+    /// An output of the other run could not be removed (with `--force`).
+    #[error("{}: cannot remove the other run's output: {message}", path.display())]
+    Clear {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        message: String,
+    },
+}
+
+/// The first few of `found`, and how many more.
+fn listed(found: &[String]) -> String {
+    const SHOWN: usize = 3;
+    let mut text = found.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+    if found.len() > SHOWN {
+        text.push_str(&format!(" and {} more", found.len() - SHOWN));
+    }
+    text
+}
+
+/// Whether `name` is a file the program writes in the folder `folder` (`None`: the top of the
+/// output directory): a listed output, a numbered file of an output folder, or the temporary
+/// file of an atomic write of one.
+fn is_program_output(folder: Option<&str>, name: &str) -> bool {
+    let target = name
+        .strip_prefix(crate::atomic::TEMP_PREFIX)
+        .and_then(|rest| rest.split_once(crate::atomic::TEMP_MARKER))
+        .map_or(name, |(target, _)| target);
+    match folder {
+        None => OUTPUT_FILES.contains(&target),
+        Some(folder) => OUTPUT_FOLDERS.iter().any(|(f, ext)| {
+            *f == folder
+                && target
+                    .strip_suffix(ext)
+                    .and_then(|s| s.strip_suffix('.'))
+                    .is_some_and(|stem| !stem.is_empty() && stem.bytes().all(|b| b.is_ascii_digit()))
+        }),
+    }
+}
+
+/// The program's outputs in `dir`, relative to it, sorted (files of the output folders after
+/// the top-level ones).
+pub fn program_outputs(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut found = Vec::new();
+    let names = |folder: &Path| -> std::io::Result<Vec<String>> {
+        let mut names: Vec<String> = std::fs::read_dir(folder)?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        Ok(names)
+    };
+    for name in names(dir)? {
+        if is_program_output(None, &name) {
+            found.push(PathBuf::from(name));
+        }
+    }
+    for (folder, _) in OUTPUT_FOLDERS {
+        let path = dir.join(folder);
+        if path.is_dir() {
+            for name in names(&path)? {
+                if is_program_output(Some(folder), &name) {
+                    found.push(Path::new(folder).join(name));
+                }
+            }
+        }
+    }
+    Ok(found)
+}
+
+/// Makes `dir` the output directory of a new run: creates it, or, if it exists, checks that it
+/// is a writable directory holding no other run's outputs. With `force`, another run's outputs
+/// are removed first: only the files the program writes ([`OUTPUT_FILES`], the numbered files of
+/// [`OUTPUT_FOLDERS`] and their temporary files), and those folders once empty; anything else
+/// in the directory is left alone.
+pub fn claim_output_dir(dir: &Path, force: bool) -> Result<(), OutputDirError> {
+    let path = dir.to_path_buf();
+    if dir.exists() && !dir.is_dir() {
+        return Err(OutputDirError::NotADirectory { path });
+    }
+    if !dir.exists() {
+        std::fs::create_dir_all(dir).map_err(|e| OutputDirError::Create {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let not_writable = |e: std::io::Error| OutputDirError::NotWritable {
+        path: path.clone(),
+        message: e.to_string(),
+    };
+    let found = program_outputs(dir).map_err(not_writable)?;
+    if !found.is_empty() {
+        if !force {
+            return Err(OutputDirError::OtherRun {
+                path,
+                found: found.iter().map(|p| p.display().to_string()).collect(),
+            });
+        }
+        for file in &found {
+            let file = dir.join(file);
+            std::fs::remove_file(&file).map_err(|e| OutputDirError::Clear {
+                path: file.clone(),
+                message: e.to_string(),
+            })?;
+        }
+        for (folder, _) in OUTPUT_FOLDERS {
+            // Only when empty: a folder that holds the user's own files stays.
+            let _ = std::fs::remove_dir(dir.join(folder));
+        }
+    }
+    // Writable? (A read-only directory would otherwise fail at the first output, naming an
+    // internal temporary file.)
+    let probe = dir.join(format!(".ballast-probe.{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(not_writable)?;
+    std::fs::remove_file(&probe).map_err(not_writable)?;
     Ok(())
 }

@@ -1,9 +1,13 @@
 //! `ballast run`: fill, settle, place sleepers, run the main phase, sample and write outputs.
 //!
-//! Time: the fill runs at negative times, from `-settle_max_time` until the bed has settled
-//! (total kinetic energy below `settle_kinetic_energy`) or `t = 0`; the clock then jumps to 0
-//! and the main phase runs for `duration`. Vibrations are zero before their `start >= 0`, so
-//! the box is still while it is being filled.
+//! Time: one clock, continuous and monotonic, on which the fill ends at `t = 0`. The fill
+//! steps the world from `-settle_max_time` until the bed has settled (total kinetic energy
+//! below `settle_kinetic_energy`) or the allowance is used up at `t = 0` (checked every step, so
+//! it never runs past 0); its samples are then restamped by minus the clock at its end, so that
+//! they run from `-fill_time` (the fill's actual duration) to at most 0, and the main phase runs
+//! from 0 for `duration`. The world's clock stays below 0 during the whole fill and vibrations
+//! are zero before their `start >= 0`, so the box is at rest while it is being filled and at
+//! main-phase `t = 0` (`u(0) = 0`).
 //!
 //! The loop is three units: the [`FillController`] (sampling, the settle rule, topping up a
 //! height target), the [`MainPhase`] (fixed steps of `h` from 0 to `duration`, samples,
@@ -62,6 +66,9 @@ pub enum RunError {
     /// The scene could not be built.
     #[error("{0}")]
     Build(#[from] build::BuildError),
+    /// The scene is not valid with the duration override.
+    #[error("{0}")]
+    Scene(#[from] scene::SceneError),
     /// A checkpoint could not be read (bad input: exit code 2).
     #[error("{path}: not a usable checkpoint: {message}")]
     Checkpoint {
@@ -87,7 +94,7 @@ pub(crate) fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
 /// One row of `timeseries.csv`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Sample {
-    /// Time, s (negative while filling).
+    /// Time, s: from `-fill_time` to 0 while filling, then from 0 to `duration`.
     pub t: f64,
     /// `fill` or `main`.
     pub phase: String,
@@ -136,6 +143,14 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Porosity after filling.
     pub fill_porosity: f64,
+    /// Whether the fill ended by the settle rule (`false`: cut by `settle_max_time` or
+    /// `--max-fill-time` with the bed still moving; `null` without a fill).
+    pub fill_settled: Option<bool>,
+    /// Kinetic energy of the dynamic bodies at the end of the fill, J (`null` without a fill).
+    pub fill_kinetic_energy: Option<f64>,
+    /// What the run warned about while running (a fill cut short, sleepers on an unsettled
+    /// bed), one line each, as printed.
+    pub warnings: Vec<String>,
     /// Porosity at the end.
     pub final_porosity: f64,
     /// Bed height at the end, m.
@@ -179,8 +194,13 @@ struct Tracker {
     retries: u64,
     max_contacts: usize,
     max_penetration: f64,
+    /// Work of driven bodies, applied loads and exciters so far, J.
     energy_input: f64,
+    /// Kinetic plus potential energy at the start, J.
     initial_energy: f64,
+    /// Kinetic plus potential energy brought in by bodies placed during the run (stones of a
+    /// top-up round, sleepers), J: a placed body enters the books, it is not dissipation.
+    placed_energy: f64,
     sleeper_rest: Vec<(usize, f64)>,
     frame_index: usize,
     pvd: Vec<(f64, String)>,
@@ -213,6 +233,12 @@ struct RunState {
     phase: Phase,
     fill_time: f64,
     fill_porosity: f64,
+    /// Whether the fill ended by the settle rule (`None` without a fill, or while filling).
+    fill_settled: Option<bool>,
+    /// Kinetic energy at the end of the fill, J.
+    fill_kinetic_energy: Option<f64>,
+    /// The run's warnings so far (printed when they arose).
+    warnings: Vec<String>,
 }
 
 impl RunState {
@@ -230,6 +256,66 @@ impl RunState {
 /// File name of the checkpoint in the output directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
 
+/// The first bytes of a checkpoint file.
+pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
+
+/// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
+/// that state changes shape, so that an older or newer checkpoint is refused in one line
+/// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
+pub const CHECKPOINT_FORMAT: u32 = 1;
+
+/// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
+/// writing program's version (one length byte, then UTF-8), then the run state in postcard
+/// (`docs/reliability.md` says why postcard).
+fn encode_checkpoint(state: &RunState) -> Result<Vec<u8>, postcard::Error> {
+    let version = env!("CARGO_PKG_VERSION").as_bytes();
+    let mut bytes = CHECKPOINT_MAGIC.to_vec();
+    bytes.extend_from_slice(&CHECKPOINT_FORMAT.to_le_bytes());
+    bytes.push(version.len() as u8);
+    bytes.extend_from_slice(version);
+    bytes.extend_from_slice(&postcard::to_allocvec(state)?);
+    Ok(bytes)
+}
+
+/// Reads what [`encode_checkpoint`] wrote; the error says in one phrase what is wrong.
+fn decode_checkpoint(bytes: &[u8]) -> Result<RunState, String> {
+    let Some(rest) = bytes.strip_prefix(CHECKPOINT_MAGIC.as_slice()) else {
+        return Err(
+            "not a ballast checkpoint (damaged, or written before checkpoints had a format \
+             version); rerun the scene"
+                .to_owned(),
+        );
+    };
+    let damaged = |what: &str| format!("damaged checkpoint: {what}");
+    let (format, rest) = rest
+        .split_first_chunk::<4>()
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let (&length, rest) = rest
+        .split_first()
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let (version, payload) = rest
+        .split_at_checked(usize::from(length))
+        .ok_or_else(|| damaged("cut short in its header"))?;
+    let version = String::from_utf8_lossy(version);
+    let format = u32::from_le_bytes(*format);
+    if format != CHECKPOINT_FORMAT {
+        return Err(format!(
+            "checkpoint format {format} (written by ballast {version}); this ballast ({}) reads \
+             format {CHECKPOINT_FORMAT}: rerun the scene, or resume with the ballast that wrote it",
+            env!("CARGO_PKG_VERSION")
+        ));
+    }
+    let (state, trailing) = postcard::take_from_bytes::<RunState>(payload)
+        .map_err(|e| damaged(&format!("the run state does not decode ({e})")))?;
+    if !trailing.is_empty() {
+        return Err(damaged(&format!(
+            "{} bytes after the end of the run state",
+            trailing.len()
+        )));
+    }
+    Ok(state)
+}
+
 /// The scene as run: the file's scene with the command line's caps applied.
 fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
     let mut capped = scene.clone();
@@ -243,6 +329,20 @@ fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
 pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Summary, RunError> {
     let out = &options.out_dir;
     let scene_text = std::fs::read_to_string(scene_path).map_err(|e| output_error(scene_path, e))?;
+    // A duration override moves every default derived from the duration: the scene is
+    // validated again with it (unless the caller already did, as `ballast run` does).
+    let overridden;
+    let scene = match options.duration {
+        Some(duration) if duration != scene.simulation.duration => {
+            overridden = scene::parse_scene_with_duration(
+                &scene_text,
+                &scene_path.display().to_string(),
+                Some(duration),
+            )?;
+            &overridden
+        }
+        _ => scene,
+    };
     std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
     let scene = effective_scene(scene, options.max_fill_time);
     let mut built = build::build(&scene)?;
@@ -258,11 +358,12 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         max_penetration: 0.0,
         energy_input: 0.0,
         initial_energy: 0.0,
+        placed_energy: 0.0,
         sleeper_rest: Vec::new(),
         frame_index: 0,
         pvd: Vec::new(),
     };
-    write_shapes(out, &built)?;
+    write_shapes(out, &scene, &built)?;
     let phase = match &scene.fill {
         Some(fill) => Phase::Fill(FillController::start(&scene, fill, &mut built)),
         None => Phase::Main(MainPhase {
@@ -284,10 +385,15 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         phase,
         fill_time: 0.0,
         fill_porosity: f64::NAN,
+        fill_settled: None,
+        fill_kinetic_energy: None,
+        warnings: Vec::new(),
     };
-    state.tracker.initial_energy = state.built.world.kinetic_energy() + state.built.world.potential_energy();
+    state.tracker.initial_energy = mechanical_energy(&state.built);
     if let Phase::Main { .. } = state.phase {
-        start_main_phase(&scene, &mut state, out)?;
+        // Without a fill there is nothing to warn about and no progress yet.
+        let progress = Progress::new(true, state.duration, 0, Instant::now());
+        start_main_phase(&scene, &mut state, out, &progress)?;
     }
     drive(&scene, state, integrator, options)
 }
@@ -301,13 +407,10 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
         message,
     };
     let bytes = std::fs::read(&path).map_err(|e| bad(e.to_string()))?;
-    let state: RunState = bincode::deserialize(&bytes).map_err(|e| {
-        bad(format!(
-            "cannot decode it ({e}); was it written by this version of ballast?"
-        ))
-    })?;
-    let file_scene = scene::parse_scene(&state.scene_text, &state.scene_path)
-        .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
+    let state = decode_checkpoint(&bytes).map_err(bad)?;
+    let file_scene =
+        scene::parse_scene_with_duration(&state.scene_text, &state.scene_path, Some(state.duration))
+            .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
     let scene = effective_scene(&file_scene, state.max_fill_time);
     let mut integrator = build::integrator_of(&scene);
     integrator.restore_history(state.history.clone());
@@ -324,20 +427,53 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
 fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -> Result<(), RunError> {
     state.history = integrator.history();
     let path = out.join(CHECKPOINT_FILE);
-    let bytes = bincode::serialize(&*state).map_err(|e| output_error(&path, e))?;
+    let bytes = encode_checkpoint(state).map_err(|e| output_error(&path, e))?;
     write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
     // Keep the time series on disk in step with the checkpoint.
     write_timeseries(out, &state.tracker.samples)
 }
 
+/// Restamps what the fill sampled so far (time series, tracked bodies, VTK collection, state
+/// files) by `shift`, s: the fill's samples are taken on the world clock, which starts at
+/// `-settle_max_time`; shifted by minus the clock at the fill's end, they run from minus the
+/// fill's actual duration to at most 0, where the main phase continues the same clock.
+fn restamp_fill(tracker: &mut Tracker, shift: f64, out: &Path) -> Result<(), RunError> {
+    for sample in &mut tracker.samples {
+        sample.t += shift;
+    }
+    for row in &mut tracker.track {
+        row.t += shift;
+    }
+    for (t, _) in &mut tracker.pvd {
+        *t += shift;
+    }
+    outputs::restamp_states(out, tracker.frame_index, shift)
+}
+
 /// From the settled fill (or the initial state) to the start of the main phase: sleepers,
 /// the main clock at 0 and the first sample.
-fn start_main_phase(scene: &Scene, state: &mut RunState, out: &Path) -> Result<(), RunError> {
+fn start_main_phase(
+    scene: &Scene,
+    state: &mut RunState,
+    out: &Path,
+    progress: &Progress,
+) -> Result<(), RunError> {
+    if !scene.sleepers.is_empty() && state.fill_settled == Some(false) {
+        progress.warn(
+            &mut state.warnings,
+            format!(
+                "the sleepers are placed on a bed that has not settled (kinetic energy {:.3e} J)",
+                state.fill_kinetic_energy.unwrap_or(f64::NAN)
+            ),
+        );
+    }
     let built = &mut state.built;
+    let before = mechanical_energy(built);
     build::place_sleepers(scene, built)?;
+    state.tracker.placed_energy += mechanical_energy(built) - before;
     if !scene.sleepers.is_empty() {
         built.world.invalidate_contacts();
-        write_shapes(out, built)?;
+        write_shapes(out, scene, built)?;
     }
     for (i, role) in built.ids.role.iter().enumerate() {
         if *role == Role::Sleeper {
@@ -396,10 +532,17 @@ impl Progress {
         }
     }
 
-    fn filling(&self, built: &Built) {
+    /// The fill's own clock: `elapsed` seconds of at most `allowance` (its rows are stamped
+    /// once it has ended, so that it ends at t = 0).
+    /// Prints `warning` (one line on stderr, also when quiet) and keeps it for the summary.
+    fn warn(&self, warnings: &mut Vec<String>, warning: String) {
+        self.bar.suspend(|| eprintln!("warning: {warning}"));
+        warnings.push(warning);
+    }
+
+    fn filling(&self, elapsed: f64, allowance: f64, built: &Built) {
         self.bar.set_message(format!(
-            "filling  t = {:.3} s  KE = {:.3e} J",
-            built.world.time(),
+            "filling  {elapsed:.3} s (at most {allowance} s)  KE = {:.3e} J",
             built.world.kinetic_energy()
         ));
         self.bar.tick();
@@ -497,18 +640,51 @@ impl FillController {
             return Ok(Err(e));
         }
         let t = state.built.world.time();
-        if t >= self.next_sample - 1e-12 {
+        // The allowance is used up at t = 0 (checked every step, so that the fill never runs
+        // past 0, where the vibrations start).
+        let capped = t > -0.5 * h;
+        let finished = if capped {
+            true
+        } else {
+            t >= self.next_check
+                && self.check(scene, fill, &mut state.built, &mut state.tracker.placed_energy, t)?
+        };
+        // The state at the end of the fill is the main phase's first sample (t = 0).
+        if !finished && t >= self.next_sample - 1e-12 {
             sample(scene, &state.built, &mut state.tracker, "fill", out)?;
             self.next_sample += scene.output.every.max(h);
         }
-        let finished = t >= self.next_check && self.check(scene, fill, &mut state.built, t)?;
-        progress.filling(&state.built);
+        progress.filling(t + fill.settle_max_time, fill.settle_max_time, &state.built);
         state.phase = Phase::Fill(*self);
         if finished {
-            state.fill_time = state.built.world.time() + fill.settle_max_time;
+            state.fill_time = t + fill.settle_max_time;
+            let kinetic_energy = state.built.world.kinetic_energy();
+            let settled = measure::is_settled(
+                kinetic_energy,
+                fill.settle_kinetic_energy,
+                state.fill_time,
+                self.min_fall_time,
+            );
+            state.fill_settled = Some(settled);
+            state.fill_kinetic_energy = Some(kinetic_energy);
+            if !settled {
+                let cap = match state.max_fill_time {
+                    Some(cap) if cap <= fill.settle_max_time => "--max-fill-time",
+                    _ => "fill.settle_max_time",
+                };
+                progress.warn(
+                    &mut state.warnings,
+                    format!(
+                        "the fill was cut at {} s ({cap}) before the bed settled: kinetic energy \
+                         {kinetic_energy:.3e} J, settled below {:.3e} J (fill.settle_kinetic_energy)",
+                        fill.settle_max_time, fill.settle_kinetic_energy
+                    ),
+                );
+            }
+            restamp_fill(&mut state.tracker, -t, out)?;
             state.built.world.set_time(0.0);
             integrator.restart();
-            start_main_phase(scene, state, out)?;
+            start_main_phase(scene, state, out, progress)?;
         } else if state.checkpoint_due(t, 0.0) {
             write_checkpoint(state, integrator, out)?;
         }
@@ -517,16 +693,17 @@ impl FillController {
 
     /// The settle rule at time `t`: whether the fill is finished. A bed at rest before the
     /// stones have had time to fall is not settled; a fill by height whose settled bed is too
-    /// low gets more stones (up to [`Self::MAX_ROUNDS`] times) and goes on.
+    /// low gets more stones (up to [`Self::MAX_ROUNDS`] times, their energy added to
+    /// `placed_energy`) and goes on.
     fn check(
         &mut self,
         scene: &Scene,
         fill: &scene::Fill,
         built: &mut Built,
+        placed_energy: &mut f64,
         t: f64,
     ) -> Result<bool, RunError> {
         self.next_check += Self::CHECK_EVERY;
-        let h = scene.simulation.dt;
         let elapsed = t + fill.settle_max_time;
         let settled = measure::is_settled(
             built.world.kinetic_energy(),
@@ -534,7 +711,7 @@ impl FillController {
             elapsed,
             self.min_fall_time,
         );
-        if !(settled || t >= -h) {
+        if !settled {
             return Ok(false);
         }
         if let scene::FillTarget::Height(target) = fill.target {
@@ -543,7 +720,9 @@ impl FillController {
             if height < target && self.rounds < Self::MAX_ROUNDS && t < Self::LAST_ROUND_BEFORE {
                 self.rounds += 1;
                 let missing = ((target - height) / target * fill.estimated_count as f64).ceil() as usize;
+                let before = mechanical_energy(built);
                 build::add_stones(scene, built, missing.max(1), height + fill.grading.largest())?;
+                *placed_energy += mechanical_energy(built) - before;
                 self.min_fall_time =
                     elapsed + measure::free_fall_time(height, scene.simulation.gravity.length());
                 built.world.invalidate_contacts();
@@ -614,6 +793,9 @@ fn finish(
         tracker,
         fill_time,
         fill_porosity,
+        fill_settled,
+        fill_kinetic_energy,
+        warnings,
         scene_path,
         ..
     } = state;
@@ -631,6 +813,9 @@ fn finish(
         fill_time,
         wall_time_s: started.elapsed().as_secs_f64(),
         fill_porosity,
+        fill_settled,
+        fill_kinetic_energy,
+        warnings,
         final_porosity: last.as_ref().map_or(f64::NAN, |s| s.porosity),
         final_bed_height: last.as_ref().map_or(f64::NAN, |s| s.bed_height),
         max_penetration: tracker.max_penetration,
@@ -685,6 +870,11 @@ fn describe_fault(e: &StepError, ids: &build::BodyIds) -> String {
         }
         other => other.to_string(),
     }
+}
+
+/// Kinetic plus potential energy of the dynamic bodies, J.
+fn mechanical_energy(built: &Built) -> f64 {
+    built.world.kinetic_energy() + built.world.potential_energy()
 }
 
 /// One accepted step (with retries) and the bookkeeping of energy input and counters.
@@ -777,7 +967,7 @@ fn sample(
         box_x,
         box_y,
         sleeper_settlement,
-        dissipated_energy: tracker.initial_energy + tracker.energy_input - stored,
+        dissipated_energy: tracker.initial_energy + tracker.placed_energy + tracker.energy_input - stored,
         steps: tracker.steps,
     });
     for &id in &scene.output.track {
@@ -796,7 +986,7 @@ fn sample(
         }
     }
     if scene.output.frames || scene.output.vtk {
-        outputs::write_state(out, built, &evaluation, tracker.frame_index)?;
+        outputs::write_state(out, scene, built, &evaluation, tracker.frame_index)?;
     }
     if scene.output.vtk {
         let name = outputs::write_vtk_frame(out, built, &evaluation, tracker.frame_index)?;

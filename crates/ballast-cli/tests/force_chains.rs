@@ -3,7 +3,7 @@
 //! Two square blocks stacked on the floor of a box, whose contact points are their corners.
 
 use ballast_cli::force_chains::force_chain_segments;
-use ballast_cli::rows::{self, ContactRow, ShapeRow};
+use ballast_cli::rows::{self, BodyRef, ContactRow, ShapeRow};
 use ballast_geom::Vec2;
 use std::process::Command;
 
@@ -59,15 +59,16 @@ fn contacts_are_drawn_where_they_are() {
     let (_, state) = rows::read_state_table(&out.join("final_state.csv")).expect("final state");
     let contacts: Vec<ContactRow> = rows::read_table(&out.join("contacts.csv")).expect("contacts");
     let segments = force_chain_segments(&shapes, &state, &contacts);
-    let index_of = |id: i64| shapes.iter().position(|s| s.id == id).expect("body");
-    let (lower, upper) = (index_of(0), index_of(1));
+    let index_of = |id: &BodyRef| shapes.iter().position(|s| &s.id == id).expect("body");
+    let (lower, upper) = (index_of(&BodyRef::Body(0)), index_of(&BodyRef::Body(1)));
     let centroid = |i: usize| Vec2::new(state[i].x, state[i].y);
     let near = |a: Vec2, b: Vec2| (a - b).length() < 2e-3;
 
     let mut floor_points = Vec::new();
     let mut stone_pairs = 0;
     for (c, s) in contacts.iter().zip(&segments) {
-        let pair = (c.from.min(c.to), c.from.max(c.to));
+        let (from, to) = (index_of(&c.from), index_of(&c.to));
+        let pair = (from.min(to), from.max(to));
         if pair == (lower.min(upper), lower.max(upper)) {
             // Stone on stone: centroid to centroid.
             let ends = [s.from, s.to];
@@ -76,7 +77,7 @@ fn contacts_are_drawn_where_they_are() {
             stone_pairs += 1;
         } else {
             // Stone on the floor: from the lower block's centroid to a bottom corner at y = 0.
-            assert!(c.from == lower || c.to == lower, "{c:?}");
+            assert!(from == lower || to == lower, "{c:?}");
             assert!(near(s.from, centroid(lower)), "{s:?}");
             assert!(
                 s.to.y.abs() < 2e-3,

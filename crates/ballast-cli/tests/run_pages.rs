@@ -247,7 +247,10 @@ fn driven_walls_the_scenes_colour_and_the_box_in_vtk() {
     let dir = run_dir();
     // The box vibrates: its walls are driven, not fixed, in shapes.csv and drawn so.
     let shapes: Vec<ShapeRow> = rows::read_table(&dir.join("shapes.csv")).expect("shapes");
-    let walls: Vec<&ShapeRow> = shapes.iter().filter(|s| s.id == -1).collect();
+    let walls: Vec<&ShapeRow> = shapes
+        .iter()
+        .filter(|s| matches!(s.id, ballast_cli::rows::BodyRef::Wall(_)))
+        .collect();
     assert_eq!(walls.len(), 3);
     assert!(walls.iter().all(|w| w.driven && !w.fixed), "{walls:?}");
     let frame = rgba(&dir.join("frames/00000.png"));
