@@ -139,7 +139,8 @@ pub struct Summary {
     pub sim_time: f64,
     /// Simulated time of the fill, s.
     pub fill_time: f64,
-    /// Wall-clock time, s.
+    /// Wall-clock time of the whole run, s, including writing the final outputs (only
+    /// summary.json and the report pages are written after it is taken).
     pub wall_time_s: f64,
     /// Porosity after filling.
     pub fill_porosity: f64,
@@ -803,6 +804,10 @@ fn finish(
         Some(e) => format!("stopped: {}", describe_fault(e, &built.ids)),
         None => String::from("completed"),
     };
+    // The final outputs first, so that the wall time includes writing them (the animation's
+    // encoding can take longer than a short run); only summary.json and the pages come after.
+    crate::settings::RunSettings::of(scene).write(out)?;
+    outputs::write_final_outputs(scene, &built, &tracker.samples, &tracker.track, &tracker.pvd, out)?;
     let last = tracker.samples.last().cloned();
     let summary = Summary {
         scene: scene_path,
@@ -835,8 +840,6 @@ fn finish(
         seed: scene.simulation.seed,
         status,
     };
-    crate::settings::RunSettings::of(scene).write(out)?;
-    outputs::write_final_outputs(scene, &built, &tracker.samples, &tracker.track, &tracker.pvd, out)?;
     let json = serde_json::to_vec_pretty(&summary).map_err(|e| output_error(out, e))?;
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
