@@ -40,7 +40,7 @@ pub const DURATION: f64 = 0.05;
 /// CI's cap on the fill's settling time, s.
 pub const MAX_FILL_TIME: f64 = 0.1;
 /// Keys of `summary.json` that depend on the clock or the machine, not on the simulation.
-pub const UNSTABLE_SUMMARY_KEYS: [&str; 2] = ["wall_time_s", "threads"];
+pub const UNSTABLE_SUMMARY_KEYS: [&str; 4] = ballast_cli::report::MACHINE_KEYS;
 /// The golden file, relative to the workspace root.
 pub const GOLDEN_FILE: &str = "tests/golden/examples.sha256";
 

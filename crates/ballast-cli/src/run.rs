@@ -142,6 +142,11 @@ pub struct Summary {
     /// Wall-clock time of the whole run, s, including writing the final outputs (only
     /// summary.json and the report pages are written after it is taken).
     pub wall_time_s: f64,
+    /// Wall-clock time of the fill's steps, s (`null` without a fill, or when the run was
+    /// resumed after its fill).
+    pub fill_wall_time_s: Option<f64>,
+    /// Wall-clock time of the main phase's steps in this process, s.
+    pub main_wall_time_s: f64,
     /// Porosity after filling.
     pub fill_porosity: f64,
     /// Whether the fill ended by the settle rule (`false`: cut by `settle_max_time` or
@@ -240,6 +245,10 @@ struct RunState {
     fill_kinetic_energy: Option<f64>,
     /// The run's warnings so far (printed when they arose).
     warnings: Vec<String>,
+    /// Wall time of the fill, s, when this process ran it to its end.
+    fill_wall_time_s: Option<f64>,
+    /// Wall time of the main phase's steps in this process, s.
+    main_wall_time_s: f64,
 }
 
 impl RunState {
@@ -389,6 +398,8 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         fill_settled: None,
         fill_kinetic_energy: None,
         warnings: Vec::new(),
+        fill_wall_time_s: None,
+        main_wall_time_s: 0.0,
     };
     state.tracker.initial_energy = mechanical_energy(&state.built);
     if let Phase::Main { .. } = state.phase {
@@ -571,16 +582,25 @@ fn drive(
     let started = Instant::now();
     let out = &options.out_dir;
     let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
+    // Wall time of the fill (when this process ran it to its end) and of the main phase.
+    let mut fill_ended = None;
     let fault = loop {
+        let filling = matches!(state.phase, Phase::Fill(_));
         let stepped = match state.phase {
             Phase::Done => break None,
             Phase::Fill(mut fill) => fill.step(scene, &mut state, &mut integrator, out, &progress),
             Phase::Main(mut main) => main.step(scene, &mut state, &mut integrator, out, &progress),
         };
+        if filling && !matches!(state.phase, Phase::Fill(_)) {
+            fill_ended = Some(started.elapsed());
+        }
         if let Err(fault) = stepped? {
             break Some(fault);
         }
     };
+    let stepping = started.elapsed();
+    state.fill_wall_time_s = fill_ended.map(|t| t.as_secs_f64());
+    state.main_wall_time_s = (stepping - fill_ended.unwrap_or_default()).as_secs_f64();
     progress.bar.finish_and_clear();
     finish(scene, state, fault, started, out)
 }
@@ -798,6 +818,8 @@ fn finish(
         fill_kinetic_energy,
         warnings,
         scene_path,
+        fill_wall_time_s,
+        main_wall_time_s,
         ..
     } = state;
     let status = match &fault {
@@ -817,6 +839,8 @@ fn finish(
         sim_time: built.world.time().max(0.0),
         fill_time,
         wall_time_s: started.elapsed().as_secs_f64(),
+        fill_wall_time_s,
+        main_wall_time_s,
         fill_porosity,
         fill_settled,
         fill_kinetic_energy,

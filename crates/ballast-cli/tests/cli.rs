@@ -487,7 +487,13 @@ fn assert_deterministic(dir: &Path, label: &str, text: &str) -> Value {
     let strip = |v: &Value| {
         let mut v = v.clone();
         let map = v.as_object_mut().expect("summary is an object");
-        for key in ["wall_time_s", "threads", "scene"] {
+        for key in [
+            "wall_time_s",
+            "fill_wall_time_s",
+            "main_wall_time_s",
+            "threads",
+            "scene",
+        ] {
             assert!(map.remove(key).is_some(), "summary lacks `{key}`");
         }
         v

@@ -343,6 +343,20 @@ fn a_fill_that_never_settled_is_flagged_and_warned_about() {
     );
     let summary_settled = summary(&settled);
     assert_eq!(summary_settled["fill_settled"], Value::Bool(true));
+    // Each phase's wall time: both ran here, and together they fit in the whole run's.
+    let (fill_wall, main_wall) = (
+        number(&summary_settled, "fill_wall_time_s"),
+        number(&summary_settled, "main_wall_time_s"),
+    );
+    let wall = number(&summary_settled, "wall_time_s");
+    assert!(
+        fill_wall > 0.0 && main_wall > 0.0,
+        "fill {fill_wall} s, main {main_wall} s"
+    );
+    assert!(
+        fill_wall + main_wall <= wall,
+        "fill {fill_wall} + main {main_wall} > run {wall} s"
+    );
     let settled_energy = number(&summary_settled, "fill_kinetic_energy");
 
     // Cut by --max-fill-time, and by the scene's own settle_max_time.
