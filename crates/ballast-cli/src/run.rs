@@ -487,6 +487,20 @@ fn start_main_phase(
         built.world.invalidate_contacts();
         write_shapes(out, scene, built)?;
     }
+    // Ids of stones of a fill by height exist only once it has run, and sleepers once placed
+    // (docs/scene-format.md): a tracked id that does not exist now never will.
+    for &id in &scene.output.track {
+        if built.ids.world_of_scene(id as u32).is_none() {
+            let stones = built.ids.stones().count();
+            progress.warn(
+                &mut state.warnings,
+                format!(
+                    "output.track: body {id} does not exist after the fill ({stones} stones placed); it is not tracked"
+                ),
+            );
+        }
+    }
+    let built = &mut state.built;
     for (i, role) in built.ids.role.iter().enumerate() {
         if *role == Role::Sleeper {
             state

@@ -20,6 +20,15 @@ fn warning_lines(output: &Output) -> Vec<String> {
         .collect()
 }
 
+/// The `note:` lines of a command's stderr.
+fn note_lines(output: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&output.stderr)
+        .lines()
+        .filter(|l| l.starts_with("note: "))
+        .map(str::to_owned)
+        .collect()
+}
+
 /// Checks `scene` and runs it briefly; returns the warnings of both.
 fn check_and_run(dir: &Path, name: &str, scene: &str) -> (Vec<String>, Vec<String>) {
     let path = dir.join(format!("{name}.toml"));
@@ -127,4 +136,68 @@ material = "steel"
             .any(|w| w.contains("the explicit integrator uses no Jacobian")),
         "{check:#?}"
     );
+}
+
+/// A fill whose initial column of stones is taller than the box stretches the side walls: said
+/// by `check` (and `run`) as a note (issue 14, point 10). A `track` id beyond the stones a fill by
+/// height placed is said once the fill has run.
+#[test]
+fn stretched_walls_and_missing_tracked_stones_are_warned_about() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let fill = |target: &str, track: &str| {
+        format!(
+            r#"
+[simulation]
+duration = 0.005
+integrator = "explicit"
+[[material]]
+name = "granite"
+density = 2700.0
+normal_stiffness = 2.0e7
+restitution = 0.3
+friction = 0.6
+sensitivity_depth = 0.0015
+
+[container]
+width = 0.4
+height = 0.1
+wall_thickness = 0.05
+material = "granite"
+
+[fill]
+method = "rain"
+{target}
+material = "granite"
+settle_max_time = 0.02
+
+[fill.grading]
+sieves_mm = [19.0, 25.4, 38.1, 50.8]
+passing_percent = [0.0, 37.5, 95.0, 100.0]
+
+[output]
+track = {track}
+"#
+        )
+    };
+    let path = dir.path().join("tall.toml");
+    std::fs::write(&path, fill("count = 40", "[]")).expect("write scene");
+    let check = ballast(&["check".as_ref(), path.as_os_str()]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let notes = note_lines(&check);
+    assert!(
+        notes.iter().any(|w| w.contains("the side walls are extended to")),
+        "{notes:#?}"
+    );
+    assert!(
+        !warning_lines(&check).iter().any(|w| w.contains("side walls")),
+        "a note, not a warning"
+    );
+    let (check, run) = check_and_run(dir.path(), "height", &fill("height = 0.05", "[0, 4000]"));
+    let missing = "output.track: body 4000 does not exist after the fill";
+    assert!(!check.iter().any(|w| w.contains(missing)), "{check:#?}");
+    assert!(run.iter().any(|w| w.contains(missing)), "{run:#?}");
 }

@@ -290,7 +290,7 @@ fn shelf_pack(radii: &[f64], width: f64, gap: f64) -> (Vec<Vec2>, f64) {
     (centres, row_bottom + row_height)
 }
 
-fn initial_stack_height(scene: &Scene, fill: &scene::Fill) -> f64 {
+pub(crate) fn initial_stack_height(scene: &Scene, fill: &scene::Fill) -> f64 {
     let width = scene.container.as_ref().map_or(1.0, |c| c.width);
     let count = match fill.target {
         scene::FillTarget::Count(n) => n,

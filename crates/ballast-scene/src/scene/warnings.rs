@@ -15,10 +15,38 @@ pub fn scene_warnings(scene: &Scene) -> Vec<String> {
     all
 }
 
-/// Writes [`scene_warnings`] to `sink` as `warning: ...` lines (stderr for `check` and `run`).
+/// What `check` and `run` say about `scene` that is not wrong but not obvious, one line each:
+/// printed as `note: ...`, not counted among the warnings (a rain fill commonly starts taller
+/// than its box, and a warning on every such scene would teach users to ignore warnings).
+pub fn scene_notes(scene: &Scene) -> Vec<String> {
+    stretched_walls(scene).into_iter().collect()
+}
+
+/// The side walls are extended upwards when the fill's initial column of stones is taller than
+/// the box (so that stones released above it fall in rather than over): say so, with the height
+/// the walls get (`crate::build` does the stretching).
+fn stretched_walls(scene: &Scene) -> Option<String> {
+    let (container, fill) = (scene.container.as_ref()?, scene.fill.as_ref()?);
+    let column = crate::build::initial_stack_height(scene, fill);
+    (column > container.height).then(|| {
+        format!(
+            "container.height: the fill's initial column of stones is {} m tall, above the box's {} m; \
+             the side walls are extended to {} m for the fill (and stay so)",
+            short(column),
+            short(container.height),
+            short(column + container.wall_thickness)
+        )
+    })
+}
+
+/// Writes [`scene_warnings`] to `sink` as `warning: ...` lines, then [`scene_notes`] as
+/// `note: ...` lines (stderr for `check` and `run`).
 pub fn write_warnings(scene: &Scene, sink: &mut dyn Write) -> std::io::Result<()> {
     for w in scene_warnings(scene) {
         writeln!(sink, "warning: {w}")?;
+    }
+    for n in scene_notes(scene) {
+        writeln!(sink, "note: {n}")?;
     }
     Ok(())
 }
