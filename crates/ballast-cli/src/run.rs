@@ -615,8 +615,14 @@ fn drive(
     let stepping = started.elapsed();
     state.fill_wall_time_s = fill_ended.map(|t| t.as_secs_f64());
     state.main_wall_time_s = (stepping - fill_ended.unwrap_or_default()).as_secs_f64();
+    // Writing the frames and encoding the animation can take longer than a short run: say so.
+    progress
+        .bar
+        .set_message("writing the final outputs (frames, animation, report)");
+    progress.bar.tick();
+    let finished = finish(scene, state, fault, started, out);
     progress.bar.finish_and_clear();
-    finish(scene, state, fault, started, out)
+    finished
 }
 
 /// The fill: steps at negative times until the bed has settled or the fill time is up,
