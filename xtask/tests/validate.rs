@@ -137,9 +137,10 @@ fn approaching(gap: f64, speed: f64) -> (ContactGeometry, BodyState, BodyState) 
 /// force `max(0, k_n delta + c_n delta')` is not gated on `delta > 0`, so with a cell margin
 /// (`DetectionSettings::margin_fraction > 0`, documented as "zero force until they do [touch]")
 /// a vertex approaching faster than `k_n |delta| / c_n` is pushed back before it touches. In the
-/// corner drop this lowers `e` by 0.03 at zeta = 0.5 (docs/validation.md). Gating alone makes
-/// the force discontinuous at `delta = 0` (a jump of `c_n delta'`), which stalls Newton, so the
-/// fix needs thought (e.g. a dashpot that vanishes with `delta`).
+/// corner drop this lowered `e` by 0.03 at zeta = 0.5. Gating alone made the force
+/// discontinuous at `delta = 0` (a jump of `c_n delta'`), which stalled Newton; the dashpot is
+/// now also ramped in over `1e-3 d` (`ballast_contact::DAMPING_RAMP_FRACTION`), so the force is
+/// continuous there.
 #[test]
 fn known_dashpot_pushes_a_vertex_that_has_not_touched() {
     let law = ContactLaw {

@@ -417,8 +417,7 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_depth = dn.dot(k.a - k.p) + k.n.dot(s.da - s.dp);
     let d_rate = -(dn.dot(k.v_rel) + k.n.dot(s.dv_rel));
     let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
-    let depth = k.n.dot(k.a - k.p);
-    let ramp = damping_ramp(law, depth);
+    let ramp = damping_ramp(law, f.depth);
     // d(r c delta') = c (r d delta' + delta' dr), dr = d delta / delta_r inside the ramp.
     let d_ramp = if ramp < 1.0 {
         d_depth / law.damping_ramp_depth

@@ -128,7 +128,8 @@ impl Default for DetectionSettings {
 /// step has no element until the step after, so its force starts a step late and Park's
 /// restitution error is first order in `h` (0.023 at 50 steps per contact). With the margin the
 /// element is there, exerting nothing, when the vertex arrives, as long as a step moves a vertex
-/// less than the margin relative to the edge (`ballast check` warns when it does not).
+/// less than the margin relative to the edge (otherwise its element starts a step late, as
+/// without a margin; nothing checks this yet).
 pub const IMPLICIT_MARGIN_FRACTION: f64 = 0.25;
 
 impl DetectionSettings {
