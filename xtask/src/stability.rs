@@ -5,7 +5,8 @@
 //! the validation suite, (c) a bed of stones (500; 60 with `--quick`) settling in a closed box.
 //!
 //! For each scene and method the step is swept upwards by factors of 2 from a small
-//! `h omega`, until a trial fails or the step reaches a twentieth of the run; the bracket
+//! `h omega`, until a trial fails or `h omega` reaches [`MAX_H_OMEGA`] (a trial runs at least
+//! [`MIN_STEPS`] steps, stretching its duration for the largest steps); the bracket
 //! between the last stable and the first failed step is then narrowed three times by geometric
 //! bisection (so the limit is known within a factor `2^(1/8)`, 9 %). A trial runs the scene
 //! from its initial state for a fixed simulated duration and fails on:
@@ -35,7 +36,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use ballast_cli::chart::{ChartSpec, Series, SeriesStyle, line_chart};
 use ballast_contact::NormalDamping;
-use ballast_integrate::{Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, World};
+use ballast_integrate::{
+    DetectionSettings, Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, World,
+};
 
 use crate::scenes::{self, ContactParams};
 
@@ -57,6 +60,12 @@ pub struct Args {
 /// Geometric bisections of the bracket after the doubling sweep: the limit is known within a
 /// factor `2^(1/2^REFINEMENTS)` (9 %).
 pub const REFINEMENTS: usize = 3;
+
+/// The sweep stops at this `h omega` (the stiff end of the map).
+pub const MAX_H_OMEGA: f64 = 100.0;
+
+/// A trial runs at least this many steps (its duration is stretched for the largest steps).
+pub const MIN_STEPS: usize = 20;
 
 /// Largest allowed relative growth of the total energy in a trial.
 pub const ENERGY_GROWTH: f64 = 0.05;
@@ -209,8 +218,13 @@ pub struct Trial {
 pub fn trial(setup: &Setup, method: Method, h: f64) -> Trial {
     let started = Instant::now();
     let mut world = setup.world.clone();
+    // Each method detects as a scene run with it would (Park with its outward margin).
+    world.set_detection_settings(DetectionSettings {
+        circle_filter: world.detection_settings().circle_filter,
+        ..DetectionSettings::for_method(method)
+    });
     let mut integrator = Integrator::new(method, NewtonSettings::default());
-    let steps = (setup.duration / h).ceil() as usize;
+    let steps = ((setup.duration / h).ceil() as usize).max(MIN_STEPS);
     let check_every = (steps / 200).clamp(1, 10);
     let mut buffer = Evaluation::default();
     let e0 = scenes::mechanical_energy(&world, h, &mut buffer);
@@ -282,7 +296,7 @@ pub struct Limit {
 /// Sweeps `method` on `setup` (see the module docs); returns the limit and every trial.
 pub fn sweep(setup: &Setup, method: Method, log: &mut dyn FnMut(&Trial)) -> (Limit, Vec<Trial>) {
     let mut trials = Vec::new();
-    let h_cap = setup.duration / 20.0;
+    let h_cap = MAX_H_OMEGA / setup.omega;
     let mut h = setup.start_h_omega / setup.omega;
     let (mut stable, mut failed): (Option<Trial>, Option<Trial>) = (None, None);
     // If the first step already fails, halve it (at most 6 times) to find a stable one.
@@ -514,7 +528,7 @@ pub fn table(limits: &[Limit], command: &str) -> String {
         };
         let (fail_hw, fail) = match &l.failed {
             Some(t) => (format!("{:.3}", t.h_omega), t.outcome.label().to_string()),
-            None => ("-".into(), "none up to the cap (duration / 20)".into()),
+            None => ("-".into(), "none up to h omega = 100".into()),
         };
         rows.push(vec![
             format!("{} (omega {:.0} rad/s)", l.scene, l.omega),

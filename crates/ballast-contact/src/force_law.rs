@@ -35,6 +35,15 @@
 //! sliding (Cundall & Strack 1979; Luding 2008) keeps the spring from storing energy friction has
 //! already dissipated.
 //!
+//! Frozen status (the primal-dual active-set idea of Hintermüller, Ito & Kunisch 2002, as
+//! Abaqus's "severe discontinuity iterations"): an implicit step may evaluate the law with a
+//! [`ContactStatus`] held fixed, so that the Newton iteration sees one smooth branch. A contact
+//! frozen *open* exerts nothing; one frozen *closed* follows `F_n = k_n delta + r c_n delta'`
+//! without the no-tension clip (with `r = 0` for `delta <= 0`: a linear spring in tension); a
+//! frozen *sticking* one takes `F_t*` uncapped, a frozen *sliding* one `s mu F_n` with its
+//! direction `s` held. Where the status the law would choose is the frozen one, the frozen and
+//! the plain law give the same force, which is what the caller checks after convergence.
+//!
 //! Derivatives: for each generalised coordinate `u` of either body (position or velocity) the
 //! derivative of every intermediate above is propagated forward (`d delta`, `d v_rel`, `d n`,
 //! ...), which gives exact columns of `dF/dq` and `dF/dv` without finite differences. In the
@@ -77,6 +86,33 @@ pub enum FrictionMode {
     Sticking,
     /// At the Coulomb cap.
     Sliding,
+}
+
+/// The status of a contact the force law can be held to during a Newton solve (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactStatus {
+    /// Whether the contact pushes (`F_n > 0`).
+    pub closed: bool,
+    /// The friction mode (meaningful when closed).
+    pub mode: FrictionMode,
+    /// Direction of the sliding force, `+1` or `-1` along `t` (meaningful when sliding).
+    pub direction: f64,
+}
+
+impl ContactStatus {
+    /// The status an evaluated contact is in.
+    pub fn of(force: &ContactForce) -> Self {
+        let closed = force.normal_force > 0.0;
+        Self {
+            closed,
+            mode: if closed { force.mode } else { FrictionMode::Sliding },
+            direction: if closed && force.mode == FrictionMode::Sliding {
+                force.tangential_force.signum()
+            } else {
+                0.0
+            },
+        }
+    }
 }
 
 /// The evaluated contact: generalised forces on both bodies and the trial state.
@@ -133,6 +169,8 @@ pub struct ContactInput<'a> {
     pub edge: &'a BodyState,
     /// Unit rotations of the vertex and edge bodies.
     pub rotations: (Vec2, Vec2),
+    /// A status to hold the law to instead of choosing it (module docs); `None`: the law.
+    pub frozen: Option<ContactStatus>,
 }
 
 impl<'a> ContactInput<'a> {
@@ -153,6 +191,15 @@ impl<'a> ContactInput<'a> {
             vertex,
             edge,
             rotations: (Vec2::from_angle(vertex.angle), Vec2::from_angle(edge.angle)),
+            frozen: None,
+        }
+    }
+
+    /// The same input held to `status` (module docs).
+    pub fn frozen(self, status: ContactStatus) -> Self {
+        Self {
+            frozen: Some(status),
+            ..self
         }
     }
 }
@@ -202,17 +249,27 @@ fn kinematics(input: &ContactInput<'_>) -> Kinematics {
 /// Evaluates the contact force.
 #[inline]
 pub fn contact_force(input: &ContactInput<'_>) -> ContactForce {
-    force_from_kinematics(input.law, &kinematics(input), input.spring, input.h)
+    force_from_kinematics(input.law, &kinematics(input), input.spring, input.h, input.frozen)
 }
 
-fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) -> ContactForce {
+fn force_from_kinematics(
+    law: &ContactLaw,
+    k: &Kinematics,
+    spring: f64,
+    h: f64,
+    frozen: Option<ContactStatus>,
+) -> ContactForce {
     let depth = k.n.dot(k.a - k.p);
     let depth_rate = -k.n.dot(k.v_rel);
     let sliding_velocity = k.t.dot(k.v_rel);
     // No force before the vertex touches (an element of the outward margin waits with zero
     // force and no spring), and never a pull (the no-tension rule of Schwager & Poschel); the
-    // dashpot ramped in over `delta_r` (module docs).
-    if depth <= 0.0 {
+    // dashpot ramped in over `delta_r` (module docs). A frozen status replaces both choices.
+    let open = match frozen {
+        Some(status) => !status.closed,
+        None => depth <= 0.0,
+    };
+    if open {
         return ContactForce {
             depth,
             sliding_velocity,
@@ -220,16 +277,24 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
             ..ContactForce::default()
         };
     }
-    let normal_force =
-        (law.normal_stiffness * depth + damping_ramp(law, depth) * law.normal_damping * depth_rate).max(0.0);
+    let unclipped = law.normal_stiffness * depth + damping_ramp(law, depth) * law.normal_damping * depth_rate;
+    let normal_force = if frozen.is_some() {
+        unclipped
+    } else {
+        unclipped.max(0.0)
+    };
     let (tangential_force, new_spring, mode) = if law.friction > 0.0 {
         let trial_spring = spring + h * sliding_velocity;
         let trial = -law.tangential_stiffness * trial_spring - law.tangential_damping * sliding_velocity;
         let cap = law.friction * normal_force;
-        if trial.abs() <= cap {
+        let sticking = match frozen {
+            Some(status) => status.mode == FrictionMode::Sticking,
+            None => trial.abs() <= cap,
+        };
+        if sticking {
             (trial, trial_spring, FrictionMode::Sticking)
         } else {
-            let sign = trial.signum();
+            let sign = frozen.map_or(trial.signum(), |status| status.direction);
             // Reset so that spring and dashpot together give the capped force,
             // -k_t xi - c_t v_t = F_t (Luding 2008): the spring keeps only what friction left.
             let reset = if law.tangential_stiffness > 0.0 {
@@ -259,7 +324,10 @@ fn force_from_kinematics(law: &ContactLaw, k: &Kinematics, spring: f64, h: f64) 
 /// The dashpot's ramp factor `r = min(1, delta / delta_r)` at penetration `depth > 0`.
 #[inline]
 fn damping_ramp(law: &ContactLaw, depth: f64) -> f64 {
-    if depth < law.damping_ramp_depth {
+    if depth <= 0.0 {
+        // Only a contact frozen closed gets here: no dashpot before touch.
+        0.0
+    } else if depth < law.damping_ramp_depth {
         depth / law.damping_ramp_depth
     } else {
         1.0
@@ -288,10 +356,11 @@ pub fn contact_force_and_own_blocks(input: &ContactInput<'_>, alpha: f64) -> (Co
     let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, blocks);
     };
+    let slide = sliding_direction(input, &f);
     for col in 0..6 {
         let mut seed = position_seeds[col];
         seed.dv_rel += alpha * velocity_seeds[col];
-        let d = directional(law, &k, &f, h, &seed);
+        let d = directional(law, &k, &f, h, slide, &seed);
         let (block, rows) = if col < 3 {
             (&mut blocks.vertex, &d[0..3])
         } else {
@@ -324,12 +393,23 @@ type DerivativeStart = (Kinematics, [Seed; 6], [Vec2; 6]);
 /// its derivatives start from.
 fn force_and_seeds(input: &ContactInput<'_>) -> (ContactForce, Option<DerivativeStart>) {
     let k = kinematics(input);
-    let f = force_from_kinematics(input.law, &k, input.spring, input.h);
-    if f.normal_force <= 0.0 {
+    let f = force_from_kinematics(input.law, &k, input.spring, input.h, input.frozen);
+    let clipped = match input.frozen {
+        Some(status) => !status.closed,
+        None => f.normal_force <= 0.0,
+    };
+    if clipped {
         return (f, None);
     }
     let (position_seeds, velocity_seeds) = seeds(&k, input.vertex, input.edge);
     (f, Some((k, position_seeds, velocity_seeds)))
+}
+
+/// Direction of the sliding force: the frozen status's, or the law's own.
+fn sliding_direction(input: &ContactInput<'_>, f: &ContactForce) -> f64 {
+    input
+        .frozen
+        .map_or(f.tangential_force.signum(), |status| status.direction)
 }
 
 /// Evaluates the force and its full Jacobian (all 6x6 of `dF/dq` and `dF/dv`).
@@ -340,14 +420,15 @@ pub fn contact_force_and_jacobian(input: &ContactInput<'_>) -> (ContactForce, Co
     let Some((k, position_seeds, velocity_seeds)) = derivatives else {
         return (f, jac);
     };
+    let slide = sliding_direction(input, &f);
     for col in 0..6 {
         let position = position_seeds[col];
-        let d_pos = directional(law, &k, &f, h, &position);
+        let d_pos = directional(law, &k, &f, h, slide, &position);
         let velocity = Seed {
             dv_rel: velocity_seeds[col],
             ..Default::default()
         };
-        let d_vel = directional(law, &k, &f, h, &velocity);
+        let d_vel = directional(law, &k, &f, h, slide, &velocity);
         for row in 0..6 {
             jac.dq[row][col] = d_pos[row];
             jac.dv[row][col] = d_vel[row];
@@ -408,7 +489,8 @@ fn seeds(k: &Kinematics, vertex: &BodyState, edge: &BodyState) -> ([Seed; 6], [V
 }
 
 /// Forward derivative of the six generalised forces along one seed.
-fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &Seed) -> [f64; 6] {
+/// `slide` is the direction of the sliding force (the law's, or the frozen status's).
+fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, slide: f64, s: &Seed) -> [f64; 6] {
     let (dn, dt) = if s.rotates_edge {
         (perp(k.n), perp(k.t))
     } else {
@@ -419,7 +501,7 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
     let ramp = damping_ramp(law, f.depth);
     // d(r c delta') = c (r d delta' + delta' dr), dr = d delta / delta_r inside the ramp.
-    let d_ramp = if ramp < 1.0 {
+    let d_ramp = if f.depth > 0.0 && ramp < 1.0 {
         d_depth / law.damping_ramp_depth
     } else {
         0.0
@@ -429,7 +511,7 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, s: &S
     let d_ft = match f.mode {
         _ if law.friction <= 0.0 => 0.0,
         FrictionMode::Sticking => -(law.tangential_stiffness * h + law.tangential_damping) * d_vt,
-        FrictionMode::Sliding => f.tangential_force.signum() * law.friction * d_fn,
+        FrictionMode::Sliding => slide * law.friction * d_fn,
     };
     let d_force = d_fn * k.n + f.normal_force * dn + d_ft * k.t + f.tangential_force * dt;
     let d_tau_v = cross(s.dr_v, f.force) + cross(k.r_v, d_force);
@@ -523,17 +605,44 @@ mod tests {
 
     fn check_law_against_finite_differences(law: ContactLaw, spring: f64, expect: FrictionMode) {
         let (vertex, edge) = states();
+        check_at_states(law, spring, expect, None, vertex, edge);
+    }
+
+    /// The analytic Jacobian against central differences at the given states, with the law
+    /// held to `held` when given.
+    fn check_at_states(
+        law: ContactLaw,
+        spring: f64,
+        expect: FrictionMode,
+        held: Option<ContactStatus>,
+        vertex: BodyState,
+        edge: BodyState,
+    ) {
         let (g, h) = (geometry(), 1e-4);
-        let (f, jac) = contact_force_and_jacobian(&ContactInput::new(&law, &g, spring, h, &vertex, &edge));
+        fn with(input: ContactInput<'_>, frozen: Option<ContactStatus>) -> ContactInput<'_> {
+            ContactInput { frozen, ..input }
+        }
+        let (f, jac) = contact_force_and_jacobian(&with(
+            ContactInput::new(&law, &g, spring, h, &vertex, &edge),
+            held,
+        ));
         assert_eq!(f.mode, expect);
-        assert!(f.normal_force > 0.0);
+        if held.is_none() {
+            assert!(f.normal_force > 0.0);
+        }
         for velocity in [false, true] {
             for col in 0..6 {
                 let eps = if velocity { 1e-6 } else { 1e-8 };
                 let (vp, ep) = perturbed(&vertex, &edge, col, eps, velocity);
                 let (vm, em) = perturbed(&vertex, &edge, col, -eps, velocity);
-                let fp = generalised(&contact_force(&ContactInput::new(&law, &g, spring, h, &vp, &ep)));
-                let fm = generalised(&contact_force(&ContactInput::new(&law, &g, spring, h, &vm, &em)));
+                let fp = generalised(&contact_force(&with(
+                    ContactInput::new(&law, &g, spring, h, &vp, &ep),
+                    held,
+                )));
+                let fm = generalised(&contact_force(&with(
+                    ContactInput::new(&law, &g, spring, h, &vm, &em),
+                    held,
+                )));
                 for row in 0..6 {
                     let fd = (fp[row] - fm[row]) / (2.0 * eps);
                     let an = if velocity {
@@ -723,5 +832,99 @@ mod tests {
         assert_relative_eq!(f.tangential_force.abs(), 0.3 * f.normal_force, epsilon = 1e-12);
         let reproduced = -law.tangential_stiffness * f.spring - law.tangential_damping * f.sliding_velocity;
         assert_relative_eq!(reproduced, f.tangential_force, epsilon = 1e-9);
+    }
+
+    /// The vertex of [`states`] moved out of the edge body to `depth` (negative: outside).
+    fn states_at_depth(depth: f64) -> (BodyState, BodyState) {
+        let (mut vertex, edge) = states();
+        let k = kinematics(&ContactInput::new(
+            &law(0.5),
+            &geometry(),
+            0.0,
+            1e-4,
+            &vertex,
+            &edge,
+        ));
+        let now = k.n.dot(k.a - k.p);
+        vertex.position += (now - depth) * k.n;
+        (vertex, edge)
+    }
+
+    #[test]
+    fn a_held_status_that_is_the_laws_own_gives_the_laws_force() {
+        let (g, h) = (geometry(), 1e-4);
+        for (depth, friction, spring) in [
+            (1e-3, 0.8, 1e-4),
+            (1e-3, 0.3, 5e-3),
+            (-1e-4, 0.5, 0.0),
+            (1e-3, 0.0, 0.0),
+        ] {
+            let law = law(friction);
+            let (vertex, edge) = states_at_depth(depth);
+            let input = ContactInput::new(&law, &g, spring, h, &vertex, &edge);
+            let plain = contact_force_and_jacobian(&input);
+            let held = contact_force_and_jacobian(&input.frozen(ContactStatus::of(&plain.0)));
+            assert_eq!(plain, held, "depth {depth}, friction {friction}, spring {spring}");
+        }
+    }
+
+    #[test]
+    fn a_contact_held_closed_pulls_and_one_held_sticking_passes_the_cap() {
+        let (law, g, h) = (law(0.5), geometry(), 1e-4);
+        let (vertex, edge) = states_at_depth(-1e-4);
+        let closed = ContactStatus {
+            closed: true,
+            mode: FrictionMode::Sticking,
+            direction: 0.0,
+        };
+        let spring = 1e-2;
+        let f = contact_force(&ContactInput::new(&law, &g, spring, h, &vertex, &edge).frozen(closed));
+        // A linear spring in tension, no dashpot before touch: F_n = k delta.
+        assert_relative_eq!(f.normal_force, law.normal_stiffness * -1e-4, max_relative = 1e-9);
+        assert_eq!(f.mode, FrictionMode::Sticking);
+        assert!(f.tangential_force.abs() > law.friction * f.normal_force.abs());
+        // Held open, a penetrating vertex exerts nothing.
+        let (vertex, edge) = states_at_depth(1e-3);
+        let open = ContactStatus {
+            closed: false,
+            ..closed
+        };
+        let f = contact_force(&ContactInput::new(&law, &g, spring, h, &vertex, &edge).frozen(open));
+        assert_eq!((f.normal_force, f.tangential_force), (0.0, 0.0));
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_with_the_status_held() {
+        let law = ContactLaw {
+            damping_ramp_depth: 2e-3,
+            ..law(0.5)
+        };
+        // Held closed in tension (sticking past the cap), held closed inside the ramp, and
+        // held sliding against the direction the law would choose.
+        let (tension_v, tension_e) = states_at_depth(-1e-4);
+        let (ramp_v, ramp_e) = states_at_depth(5e-4);
+        let sticking = ContactStatus {
+            closed: true,
+            mode: FrictionMode::Sticking,
+            direction: 0.0,
+        };
+        check_at_states(
+            law,
+            1e-2,
+            FrictionMode::Sticking,
+            Some(sticking),
+            tension_v,
+            tension_e,
+        );
+        check_at_states(law, 1e-2, FrictionMode::Sticking, Some(sticking), ramp_v, ramp_e);
+        let (vertex, edge) = states();
+        for direction in [1.0, -1.0] {
+            let sliding = ContactStatus {
+                closed: true,
+                mode: FrictionMode::Sliding,
+                direction,
+            };
+            check_at_states(law, 5e-3, FrictionMode::Sliding, Some(sliding), vertex, edge);
+        }
     }
 }

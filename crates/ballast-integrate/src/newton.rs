@@ -35,7 +35,7 @@ use crate::error::StepError;
 use crate::krylov::KrylovSolver;
 use crate::profile::{Stage, StepProfile};
 use crate::world::{Evaluation, Jacobians, World};
-use ballast_contact::BodyState;
+use ballast_contact::{BodyState, ContactForce, ContactStatus, FrictionMode};
 use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use rayon::prelude::*;
@@ -69,6 +69,10 @@ pub struct NewtonSettings {
     pub max_iterations: usize,
     /// Keep the Newton matrix while no contact changes status (modified Newton; module docs).
     pub reuse_jacobian: bool,
+    /// Hold every contact's status (open/closed, sticking/sliding and its direction) fixed
+    /// while iterating, check it after convergence and solve again where it changed (the
+    /// frozen active set; docs/dynamics.md). Used with the full and Krylov Jacobians only.
+    pub active_set: bool,
 }
 
 impl Default for NewtonSettings {
@@ -78,6 +82,7 @@ impl Default for NewtonSettings {
             increment_tolerance: 1e-9,
             max_iterations: 50,
             reuse_jacobian: true,
+            active_set: true,
         }
     }
 }
@@ -88,23 +93,55 @@ const NOT_CONTRACTING: f64 = 1.0;
 /// Most halvings of increments per step in the line search across a contact's kink.
 const MAX_BACKTRACKS: usize = 12;
 
+/// Frozen-active-set passes (solves with a held status followed by a check that changed it)
+/// before the iteration lets the law choose the status itself.
+const MAX_ACTIVE_SET_PASSES: usize = 6;
+
 /// Fingerprints of the status of every contact, in element order: of which contacts are closed,
-/// and of which are sliding. The Newton matrix is refreshed when either changes.
-fn status_signature(forces: &[ballast_contact::ContactForce]) -> (u64, u64) {
-    // FNV-1a over (index, flag) pairs.
-    let fnv = |flag: &dyn Fn(&ballast_contact::ContactForce) -> bool| {
-        forces
-            .iter()
-            .enumerate()
-            .fold(0xcbf2_9ce4_8422_2325_u64, |hash, (i, f)| {
-                let status = u64::from(flag(f)) | (i as u64) << 1;
-                (hash ^ status).wrapping_mul(0x0000_0100_0000_01b3)
-            })
-    };
-    (
-        fnv(&|f| f.normal_force > 0.0),
-        fnv(&|f| f.mode == ballast_contact::FrictionMode::Sliding),
-    )
+/// and of the friction mode and sliding direction of each. The Newton matrix is refreshed when
+/// either changes.
+fn status_signature(statuses: impl Iterator<Item = ContactStatus>) -> (u64, u64) {
+    // FNV-1a over (index, flags).
+    let mix = |hash: u64, value: u64| (hash ^ value).wrapping_mul(0x0000_0100_0000_01b3);
+    let seed = 0xcbf2_9ce4_8422_2325_u64;
+    statuses
+        .enumerate()
+        .fold((seed, seed), |(closed, friction), (i, s)| {
+            let index = (i as u64) << 3;
+            let sliding = u64::from(s.mode == FrictionMode::Sliding);
+            let direction = u64::from(s.direction > 0.0) << 1 | u64::from(s.direction < 0.0) << 2;
+            (
+                mix(closed, index | u64::from(s.closed)),
+                mix(friction, index | sliding | direction),
+            )
+        })
+}
+
+/// The status to hold in the next active-set pass, from the one held and the one the law chose
+/// at the converged iterate. A sliding contact whose direction reversed is held sticking: its
+/// sliding velocity crossed zero between the two solves, and holding either direction makes
+/// the next solve overshoot to the other (the cycle of a plain active-set update on Coulomb
+/// friction; sticking is the status between them).
+fn next_held_status(held: ContactStatus, chosen: ContactStatus) -> ContactStatus {
+    let reversed = held.closed
+        && chosen.closed
+        && held.mode == FrictionMode::Sliding
+        && chosen.mode == FrictionMode::Sliding
+        && held.direction != chosen.direction;
+    if reversed {
+        ContactStatus {
+            mode: FrictionMode::Sticking,
+            direction: 0.0,
+            ..chosen
+        }
+    } else {
+        chosen
+    }
+}
+
+/// The statuses of evaluated contacts.
+fn statuses_of(forces: &[ContactForce]) -> impl Iterator<Item = ContactStatus> + '_ {
+    forces.iter().map(ContactStatus::of)
 }
 
 /// The linear form of the new velocity and acceleration in the new positions, and the
@@ -153,6 +190,8 @@ pub(crate) struct NewtonSolver {
     increment: Vec<f64>,
     /// Per dynamic body, the load its residual is judged against (N), from the predictor.
     loads: Vec<f64>,
+    /// The statuses held while iterating (frozen active set), in element order.
+    held: Vec<ContactStatus>,
     blocks: BlockDiagonal,
     sparse: SparseCache,
     krylov: KrylovSolver,
@@ -335,6 +374,7 @@ impl NewtonSolver {
             residual: Vec::new(),
             increment: Vec::new(),
             loads: Vec::new(),
+            held: Vec::new(),
             blocks: BlockDiagonal::default(),
             sparse: SparseCache::default(),
             krylov: KrylovSolver::default(),
@@ -381,11 +421,23 @@ impl NewtonSolver {
         let mut residual_norm = f64::INFINITY;
         let mut stalls = 0usize;
         let mut forced_evaluations = 0usize;
+        let mut solves = 0usize;
         // Residual and closed contacts of the iterate the last increment started from, and the
         // backtracking steps taken (line search across a kink, below).
         let mut base: Option<(f64, u64)> = None;
         let mut backtracks = 0usize;
-        for iteration in 0..=self.settings.max_iterations {
+        // The frozen active set: `holding` while the statuses in `self.held` (taken from the
+        // first evaluation) are imposed on the law; `checking` for the evaluation of the plain
+        // law at an iterate that converged with them.
+        // Only with the coupled matrices: a block-Jacobi iteration contracts too slowly for a
+        // held status to pay (docs/dynamics.md, "The frozen active set").
+        let mut holding =
+            self.settings.active_set && matches!(self.mode, JacobianMode::Full | JacobianMode::Krylov);
+        let mut checking = false;
+        let mut passes = 0usize;
+        self.held.clear();
+        // Bounded by the cap on linear solves: backtracks and status checks are bounded too.
+        for iteration in 0.. {
             let clock = profile.start();
             // States of the iterate: v = alpha q + b_v.
             for (k, &b) in dofs.bodies.iter().enumerate() {
@@ -399,18 +451,24 @@ impl NewtonSolver {
                 s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
             }
             profile.stop(Stage::Update, clock);
-            let forming = refresh || !reuse;
+            // A check needs only the forces; the matrix is formed afterwards if it failed.
+            let forming = !checking && (refresh || !reuse);
             let clock = profile.start();
             let jacobians = if forming {
                 derivatives
             } else {
                 Jacobians::ForcesOnly
             };
-            world.evaluate(&self.trial, t_new, h, jacobians, &mut self.evaluation);
+            let held = holding && !checking && !self.held.is_empty();
+            self.evaluate(world, t_new, h, jacobians, held);
             profile.stop(Stage::Forces, clock);
             let clock = profile.start();
             if iteration == 0 {
                 self.compute_loads(world, dofs, t_new);
+            }
+            if holding && self.held.is_empty() {
+                // The first evaluation chooses the statuses held from now on (identical forces).
+                self.held.extend(statuses_of(&self.evaluation.contact_forces));
             }
             // G = M a - F, a = alpha v + b_a; judged per body against its load.
             residual_norm = 0.0;
@@ -435,23 +493,57 @@ impl NewtonSolver {
                     body: first_non_finite(&self.residual, dofs),
                 });
             }
+            let outcome = NewtonOutcome {
+                iterations: solves,
+                extra_evaluations: forced_evaluations,
+            };
+            let mut checked_and_changed = false;
+            if checking {
+                checking = false;
+                // The plain law at an iterate that converged with the held statuses: where it
+                // chooses the same statuses it gives the same forces, and the step is solved.
+                if statuses_of(&self.evaluation.contact_forces).eq(self.held.iter().copied()) {
+                    return Ok(outcome);
+                }
+                // Solve again holding the statuses the law chose here (the primal-dual active
+                // set update); after a few passes the law chooses by itself.
+                passes += 1;
+                if passes < MAX_ACTIVE_SET_PASSES {
+                    for (held, chosen) in self
+                        .held
+                        .iter_mut()
+                        .zip(statuses_of(&self.evaluation.contact_forces))
+                    {
+                        *held = next_held_status(*held, chosen);
+                    }
+                } else {
+                    holding = false;
+                    self.held.clear();
+                }
+                last_increment = f64::INFINITY;
+                predicted_error = f64::INFINITY;
+                checked_and_changed = true;
+            }
             let residual_converged = residual_norm <= self.settings.residual_tolerance;
             if residual_converged && predicted_error <= self.settings.increment_tolerance {
-                return Ok(NewtonOutcome {
-                    iterations: iteration,
-                    extra_evaluations: forced_evaluations,
-                });
+                if holding {
+                    checking = true;
+                    continue;
+                }
+                return Ok(outcome);
             }
-            if iteration == self.settings.max_iterations {
+            if solves == self.settings.max_iterations {
                 break;
             }
-            let status = status_signature(&self.evaluation.contact_forces);
+            let status = status_signature(statuses_of(&self.evaluation.contact_forces));
             // Line search across a kink: an increment that opened or closed a contact and made
             // the residual grow is halved (the iterate moves back half way) instead of being
             // followed by a new solve. Across the contact's kink (no force on one side, the
             // dashpot's steep ramp on the other) full Newton steps can cycle between the two
-            // sides forever; backtracking walks into the ramp, where the root is.
+            // sides forever; backtracking walks into the ramp, where the root is. (With the
+            // statuses held there is no kink to cross.)
             if let Some((base_residual, base_closed)) = base
+                && !checked_and_changed
                 && residual_norm > base_residual
                 && status.0 != base_closed
                 && backtracks < MAX_BACKTRACKS
@@ -468,25 +560,30 @@ impl NewtonSolver {
             }
             base = Some((residual_norm, status.0));
             let closed_changed = status.0 != matrix_status.0;
-            if !forming && closed_changed {
-                // A contact closed or opened since the matrix was formed: a matrix without a
-                // closed contact's stiffness can make a stiff step diverge, so the derivatives
-                // are evaluated at this iterate (same forces) and the matrix formed again.
+            let friction_changed = status.1 != matrix_status.1;
+            // A contact closed or opened since the matrix was formed (or a check changed a
+            // status): a matrix without a closed contact's stiffness, or with a sliding
+            // contact's where it now sticks, can make a stiff step diverge, so the derivatives
+            // are evaluated at this iterate (same forces) and the matrix formed again.
+            let form_now = forming || closed_changed || (checked_and_changed && friction_changed);
+            if !forming && form_now && self.mode != JacobianMode::None {
                 let clock = profile.start();
-                world.evaluate(&self.trial, t_new, h, derivatives, &mut self.evaluation);
+                let held = holding && !self.held.is_empty();
+                self.evaluate(world, t_new, h, derivatives, held);
                 profile.stop(Stage::Forces, clock);
                 forced_evaluations += 1;
             }
-            if forming || closed_changed {
+            if form_now {
                 self.form_matrix(world, dofs, alpha, profile)?;
                 matrix_status = status;
                 refresh = false;
-            } else if status.1 != matrix_status.1 {
+            } else if friction_changed {
                 // Only friction modes changed: this iteration keeps the old matrix (as a
                 // preconditioner would), the next one forms it again.
                 refresh = true;
             }
             self.linear_solve(dofs, alpha, profile)?;
+            solves += 1;
             let clock = profile.start();
             let mut increment = 0.0;
             for i in 0..n {
@@ -504,7 +601,7 @@ impl NewtonSolver {
             let theta = increment / last_increment;
             let negligible = increment <= self.settings.increment_tolerance;
             // Never looser than the last increment itself.
-            predicted_error = if iteration == 0 || negligible {
+            predicted_error = if last_increment.is_infinite() || negligible {
                 // Below the tolerance the ratio of two increments is round-off, not a rate.
                 increment
             } else if theta < NOT_CONTRACTING {
@@ -512,16 +609,21 @@ impl NewtonSolver {
             } else {
                 f64::INFINITY
             };
-            if iteration > 0 && !negligible && theta >= NOT_CONTRACTING {
+            if last_increment.is_finite() && !negligible && theta >= NOT_CONTRACTING {
                 stalls += 1;
-                // Once: a fresh matrix may restore the contraction. Twice: give up now, so the
-                // step is retried as halves instead of iterating to the cap.
+                // Once: a fresh matrix may restore the contraction. Twice: with the statuses
+                // held, let the law choose them instead; otherwise give up now, so the step
+                // is retried as halves instead of iterating to the cap.
                 refresh = true;
-                if stalls >= 2 {
+                if stalls >= 2 && holding {
+                    holding = false;
+                    self.held.clear();
+                    stalls = 0;
+                } else if stalls >= 2 {
                     profile.stop(Stage::Update, clock);
                     return Err(StepError::NewtonFailed {
                         time: t_new,
-                        iterations: iteration + 1,
+                        iterations: solves,
                         residual: residual_norm,
                         increment,
                     });
@@ -531,9 +633,9 @@ impl NewtonSolver {
             profile.stop(Stage::Update, clock);
             // One more evaluation is needed to know the residual at the new iterate, unless the
             // increment already says it cannot have moved.
-            if increment == 0.0 && residual_converged {
+            if increment == 0.0 && residual_converged && !holding {
                 return Ok(NewtonOutcome {
-                    iterations: iteration + 1,
+                    iterations: solves,
                     extra_evaluations: forced_evaluations,
                 });
             }
@@ -544,6 +646,16 @@ impl NewtonSolver {
             residual: residual_norm,
             increment: last_increment,
         })
+    }
+
+    /// Evaluates the forces (and `jacobians`) at `self.trial`, with the held statuses when
+    /// `held`.
+    fn evaluate(&mut self, world: &World, t: f64, h: f64, jacobians: Jacobians, held: bool) {
+        if held {
+            world.evaluate_held(&self.trial, t, h, jacobians, &self.held, &mut self.evaluation);
+        } else {
+            world.evaluate(&self.trial, t, h, jacobians, &mut self.evaluation);
+        }
     }
 
     /// Each dynamic body's load scale: its external force (weight, applied load, exciter), never

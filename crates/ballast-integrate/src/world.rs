@@ -23,9 +23,9 @@ use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
-    ContactJacobian, ContactLaw, ContactMaterial, DAMPING_RAMP_FRACTION, ElementChanges, ElementKey,
-    ListInputs, NearPass, NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement, contact_force,
-    contact_force_and_jacobian, contact_force_and_own_blocks,
+    ContactJacobian, ContactLaw, ContactMaterial, ContactStatus, DAMPING_RAMP_FRACTION, ElementChanges,
+    ElementKey, ListInputs, NearPass, NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement,
+    contact_force, contact_force_and_jacobian, contact_force_and_own_blocks,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -230,15 +230,16 @@ fn evaluate_with<D: Send + Copy + Default>(
     elements: &[ContactElement],
     forces: &mut [ContactForce],
     derivatives: &mut Vec<D>,
-    evaluate: impl Fn(&ContactElement) -> (ContactForce, D) + Sync,
+    evaluate: impl Fn(usize, &ContactElement) -> (ContactForce, D) + Sync,
 ) {
     derivatives.resize(elements.len(), D::default());
     forces
         .par_iter_mut()
         .zip(derivatives.par_iter_mut())
         .zip(elements.par_iter())
+        .enumerate()
         .with_min_len(128)
-        .for_each(|((f, d), e)| (*f, *d) = evaluate(e));
+        .for_each(|(i, ((f, d), e))| (*f, *d) = evaluate(i, e));
 }
 
 /// The external force on a body (`World::external_force`).
@@ -269,6 +270,16 @@ fn element_input<'a>(
         vertex: &states[e.key.vertex_body as usize],
         edge: &states[e.key.edge_body as usize],
         rotations: (rotation_of(e.key.vertex_body), rotation_of(e.key.edge_body)),
+        frozen: None,
+    }
+}
+
+/// `input` held to element `i`'s status when the evaluation holds statuses.
+#[inline]
+fn held<'a>(input: ContactInput<'a>, frozen: Option<&[ContactStatus]>, i: usize) -> ContactInput<'a> {
+    match frozen {
+        Some(statuses) => input.frozen(statuses[i]),
+        None => input,
     }
 }
 
@@ -690,15 +701,31 @@ impl World {
     /// at time `t`, with `h` the step over which the friction springs accumulate, and sums the
     /// generalised forces per body (adding gravity and applied loads to dynamic bodies).
     pub fn evaluate(&self, states: &[BodyState], t: f64, h: f64, jacobians: Jacobians, out: &mut Evaluation) {
-        self.evaluate_at(states, false, t, h, jacobians, out);
+        self.evaluate_at(states, false, t, h, jacobians, None, out);
+    }
+
+    /// [`World::evaluate`] with each element's law held to `statuses[i]` (element order; the
+    /// frozen active set of an implicit step, `ballast_contact::force_law` module docs).
+    pub fn evaluate_held(
+        &self,
+        states: &[BodyState],
+        t: f64,
+        h: f64,
+        jacobians: Jacobians,
+        statuses: &[ContactStatus],
+        out: &mut Evaluation,
+    ) {
+        self.evaluate_at(states, false, t, h, jacobians, Some(statuses), out);
     }
 
     /// [`World::evaluate`] at the world's current states, reusing the rotations their detection
     /// computed (no sine or cosine at all).
     pub fn evaluate_current(&self, t: f64, h: f64, jacobians: Jacobians, out: &mut Evaluation) {
-        self.evaluate_at(&self.states, !self.contacts_stale, t, h, jacobians, out);
+        self.evaluate_at(&self.states, !self.contacts_stale, t, h, jacobians, None, out);
     }
 
+    // The one kernel behind the three public evaluations, each of which fixes some arguments.
+    #[allow(clippy::too_many_arguments)]
     fn evaluate_at(
         &self,
         states: &[BodyState],
@@ -706,9 +733,11 @@ impl World {
         t: f64,
         h: f64,
         jacobians: Jacobians,
+        frozen: Option<&[ContactStatus]>,
         out: &mut Evaluation,
     ) {
         let elements = self.elements.as_slice();
+        debug_assert!(frozen.is_none_or(|f| f.len() == elements.len()));
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact; none at all at the current states,
         // whose rotations the last detection computed.
@@ -736,17 +765,23 @@ impl World {
                 out.contact_forces
                     .par_iter_mut()
                     .zip(elements.par_iter())
+                    .enumerate()
                     .with_min_len(256)
-                    .for_each(|(f, e)| *f = contact_force(&element_input(e, states, h, &rotation_of)));
+                    .for_each(|(i, (f, e))| {
+                        *f = contact_force(&held(element_input(e, states, h, &rotation_of), frozen, i))
+                    });
             }
             Jacobians::OwnBlocks { alpha } => {
-                evaluate_with(elements, &mut out.contact_forces, &mut out.own_blocks, |e| {
-                    contact_force_and_own_blocks(&element_input(e, states, h, &rotation_of), alpha)
+                evaluate_with(elements, &mut out.contact_forces, &mut out.own_blocks, |i, e| {
+                    contact_force_and_own_blocks(
+                        &held(element_input(e, states, h, &rotation_of), frozen, i),
+                        alpha,
+                    )
                 });
             }
             Jacobians::All => {
-                evaluate_with(elements, &mut out.contact_forces, &mut out.jacobians, |e| {
-                    contact_force_and_jacobian(&element_input(e, states, h, &rotation_of))
+                evaluate_with(elements, &mut out.contact_forces, &mut out.jacobians, |i, e| {
+                    contact_force_and_jacobian(&held(element_input(e, states, h, &rotation_of), frozen, i))
                 });
             }
         }

@@ -1,0 +1,111 @@
+//! The frozen active set (docs/dynamics.md, "Newton"): a block sliding to a stop on a floor
+//! within one large Park step. With the friction status chosen afresh at every iterate, the
+//! iteration overshoots the sliding velocity across zero, the sliding force flips with it, and
+//! Newton cycles between the two directions; holding the status while iterating and holding a
+//! reversed contact sticking solves the step.
+
+use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_geom::{Polygon, Vec2};
+use ballast_integrate::*;
+
+const G: f64 = 9.81;
+const K: f64 = 1e6;
+const FRICTION: f64 = 0.5;
+
+fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
+    Polygon::try_new(vec![
+        Vec2::new(x0, y0),
+        Vec2::new(x1, y0),
+        Vec2::new(x1, y1),
+        Vec2::new(x0, y1),
+    ])
+    .unwrap()
+}
+
+/// A 50 x 100 mm block resting at its static sink on a fixed floor, sliding at `speed`.
+fn sliding_block(speed: f64) -> (World, f64) {
+    let material = Material {
+        name: "m".into(),
+        density: 2600.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: K,
+            normal_damping: NormalDamping::Restitution(0.5),
+            friction: FRICTION,
+            tangential_stiffness: 0.5 * K,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: 0.01,
+    };
+    let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
+    let mut world = World::new(vec![material], Vec2::new(0.0, -G), detection).unwrap();
+    let body = |shape, kind, velocity| BodyDef {
+        shape,
+        material: 0,
+        kind,
+        velocity,
+        angular_velocity: 0.0,
+        applied_force: Vec2::ZERO,
+        exciter: None,
+    };
+    world
+        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .unwrap();
+    let mass = 2600.0 * 0.05 * 0.1;
+    let sink = mass * G / (2.0 * K);
+    world
+        .add_body(body(
+            rectangle(-0.025, -sink, 0.025, 0.1 - sink),
+            BodyKind::Dynamic,
+            Vec2::new(speed, 0.0),
+        ))
+        .unwrap();
+    // omega of the block on its two corner contacts.
+    (world, (2.0 * K / mass).sqrt())
+}
+
+/// Runs `steps` Park-full steps of `h omega = h_omega` without retries.
+fn run(active_set: bool, h_omega: f64, steps: usize) -> (Result<(), StepError>, World) {
+    let (mut world, omega) = sliding_block(0.01);
+    let settings = NewtonSettings {
+        active_set,
+        ..NewtonSettings::default()
+    };
+    let mut integrator = Integrator::new(Method::Park(JacobianMode::Full), settings);
+    let h = h_omega / omega;
+    for _ in 0..steps {
+        if let Err(e) = integrator.step(&mut world, h) {
+            return (Err(e), world);
+        }
+    }
+    (Ok(()), world)
+}
+
+#[test]
+fn a_block_sliding_to_a_stop_within_a_step_is_solved_with_the_status_held() {
+    let (outcome, world) = run(true, 3.0, 30);
+    outcome.expect("Park-full at h omega = 3 with the frozen active set");
+    let block = world.states()[1];
+    // It stopped (sticking) after sliding at most v0^2 / (2 mu g) = 10 um, plus what the
+    // tangential spring yields.
+    assert!(
+        block.velocity.x.abs() < 1e-4,
+        "still sliding at {} m/s",
+        block.velocity.x
+    );
+    assert!(
+        block.position.x > 0.0 && block.position.x < 1e-4,
+        "x = {}",
+        block.position.x
+    );
+}
+
+#[test]
+fn without_the_active_set_the_same_step_cycles() {
+    // The finding the active set answers: the plain iteration does not converge here.
+    let (outcome, _) = run(false, 3.0, 30);
+    assert!(
+        matches!(outcome, Err(StepError::NewtonFailed { .. })),
+        "expected Newton to fail without the active set, got {outcome:?}"
+    );
+}
