@@ -288,6 +288,17 @@ fn print_check(path: &Path, scene: &Scene) {
         }
         None => println!("  no contact can occur; step {:.3e} s", scene.simulation.dt),
     }
+    if let Some(f) = &scene.fill {
+        let omega = scene::stiffest_contact(scene).map_or(0.0, |c| c.omega);
+        println!(
+            "  fill step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian",
+            f.dt,
+            if f.dt_is_auto { "auto" } else { "given" },
+            f.dt * omega,
+            f.integrator,
+            f.jacobian
+        );
+    }
     println!(
         "  steps: {} for {} s",
         (scene.simulation.duration / scene.simulation.dt).round(),

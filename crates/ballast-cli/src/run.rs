@@ -181,6 +181,10 @@ pub struct Summary {
     pub dt: f64,
     /// Whether dt was chosen automatically.
     pub dt_auto: bool,
+    /// The fill's method (`explicit`, `park-block`, ...; `null` without a fill).
+    pub fill_method: Option<String>,
+    /// The fill's time step, s (`null` without a fill).
+    pub fill_dt: Option<f64>,
     /// Worker threads.
     pub threads: usize,
     /// Seed.
@@ -356,7 +360,12 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
     std::fs::create_dir_all(out).map_err(|e| output_error(out, e))?;
     let scene = effective_scene(scene, options.max_fill_time);
     let mut built = build::build(&scene)?;
-    let integrator = build::integrator_of(&scene);
+    // The fill may use its own method and step (`[fill] integrator`, `dt`).
+    let integrator = if scene.fill.is_some() {
+        build::fill_integrator_of(&scene)
+    } else {
+        build::integrator_of(&scene)
+    };
     let tracker = Tracker {
         samples: Vec::new(),
         track: Vec::new(),
@@ -424,7 +433,11 @@ pub fn resume(dir: &Path, quiet: bool) -> Result<Summary, RunError> {
         scene::parse_scene_with_duration(&state.scene_text, &state.scene_path, Some(state.duration))
             .map_err(|e| bad(format!("its scene no longer parses: {e}")))?;
     let scene = effective_scene(&file_scene, state.max_fill_time);
-    let mut integrator = build::integrator_of(&scene);
+    let mut integrator = if matches!(state.phase, Phase::Fill(_)) {
+        build::fill_integrator_of(&scene)
+    } else {
+        build::integrator_of(&scene)
+    };
     integrator.restore_history(state.history.clone());
     let options = RunOptions {
         out_dir: dir.to_path_buf(),
@@ -607,6 +620,11 @@ fn drive(
         };
         if filling && !matches!(state.phase, Phase::Fill(_)) {
             fill_ended = Some(started.elapsed());
+            // The main phase's method from here on (the fill may have had its own).
+            if build::fill_method_of(scene) != build::method_of(scene) {
+                integrator = build::integrator_of(scene);
+                build::detect_for(&mut state.built.world, build::method_of(scene));
+            }
         }
         if let Err(fault) = stepped? {
             break Some(fault);
@@ -676,7 +694,7 @@ impl FillController {
         progress: &Progress,
     ) -> Stepped {
         let fill = scene.fill.as_ref().expect("a fill phase has a fill");
-        let h = scene.simulation.dt;
+        let h = fill.dt;
         if let Err(e) = advance(&mut state.built, integrator, h, &mut state.tracker) {
             return Ok(Err(e));
         }
@@ -880,6 +898,11 @@ fn finish(
         jacobian: format!("{:?}", scene.simulation.jacobian).to_lowercase(),
         dt: scene.simulation.dt,
         dt_auto: scene.simulation.dt_is_auto,
+        fill_method: scene
+            .fill
+            .as_ref()
+            .map(|_| build::fill_method_of(scene).to_string()),
+        fill_dt: scene.fill.as_ref().map(|f| f.dt),
         threads: rayon::current_num_threads(),
         seed: scene.simulation.seed,
         status,

@@ -89,11 +89,24 @@ pub struct Built {
 /// `h` is retried at `h/2`, `h/4`, `h/8`; the retries are counted in `summary.json`).
 pub const RETRY_HALVINGS: u32 = ballast_integrate::DEFAULT_MAX_HALVINGS;
 
-/// The integration method of a scene.
+/// The integration method of a scene's main phase.
 pub fn method_of(scene: &Scene) -> Method {
-    match scene.simulation.integrator {
+    method(scene.simulation.integrator, scene.simulation.jacobian)
+}
+
+/// The integration method of a scene's fill (`[fill] integrator`, `jacobian`; the main
+/// phase's without a fill).
+pub fn fill_method_of(scene: &Scene) -> Method {
+    scene
+        .fill
+        .as_ref()
+        .map_or(method_of(scene), |fill| method(fill.integrator, fill.jacobian))
+}
+
+fn method(integrator: scene::Integrator, jacobian: scene::Jacobian) -> Method {
+    match integrator {
         scene::Integrator::Explicit => Method::Explicit,
-        scene::Integrator::Park => Method::Park(match scene.simulation.jacobian {
+        scene::Integrator::Park => Method::Park(match jacobian {
             scene::Jacobian::Block => JacobianMode::Block,
             scene::Jacobian::Full => JacobianMode::Full,
             scene::Jacobian::Krylov => JacobianMode::Krylov,
@@ -116,9 +129,31 @@ pub fn newton_of(scene: &Scene) -> NewtonSettings {
 /// The integrator `ballast run` steps a scene with: its method and Newton settings, and
 /// [`RETRY_HALVINGS`] retries of a failed step.
 pub fn integrator_of(scene: &Scene) -> Integrator {
-    let mut integrator = Integrator::new(method_of(scene), newton_of(scene));
+    integrator_with(method_of(scene), scene)
+}
+
+/// [`integrator_of`] for the fill, with the fill's method.
+pub fn fill_integrator_of(scene: &Scene) -> Integrator {
+    integrator_with(fill_method_of(scene), scene)
+}
+
+fn integrator_with(method: Method, scene: &Scene) -> Integrator {
+    let mut integrator = Integrator::new(method, newton_of(scene));
     integrator.max_halvings = RETRY_HALVINGS;
     integrator
+}
+
+/// Makes `world` detect as `method` does (Park with its outward margin), keeping the other
+/// detection settings.
+pub fn detect_for(world: &mut ballast_integrate::World, method: Method) {
+    let current = world.detection_settings();
+    let wanted = DetectionSettings {
+        margin_fraction: DetectionSettings::for_method(method).margin_fraction,
+        ..current
+    };
+    if wanted != current {
+        world.set_detection_settings(wanted);
+    }
 }
 
 /// Converts a scene vibration into the simulator's.
@@ -166,7 +201,8 @@ fn def(shape: Polygon, material: usize, kind: BodyKind) -> BodyDef {
 /// the initial placement of the stones. Sleepers are added by [`place_sleepers`] once the bed
 /// has settled.
 pub fn build(scene: &Scene) -> Result<Built, BuildError> {
-    let detection = DetectionSettings::for_method(method_of(scene));
+    // The world starts with the fill (when there is one) and detects as its method does.
+    let detection = DetectionSettings::for_method(fill_method_of(scene));
     let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
     let mut ids = BodyIds::default();
     let mut floor = None;

@@ -512,6 +512,16 @@ pub struct Fill {
     pub settle_max_time: f64,
     /// Estimated number of stones (exact for a count target), for defaults and checks.
     pub estimated_count: usize,
+    /// The fill's integration method (`integrator`, default: the scene's). A rain of stones is
+    /// impact-dominated; the loading after it may not be.
+    pub integrator: Integrator,
+    /// The Jacobian of the fill's Park method (`jacobian`, default: the scene's).
+    pub jacobian: Jacobian,
+    /// The fill's time step, s (`dt`): the scene's when the method is the scene's and its step
+    /// was given, otherwise `"auto"` for the fill's method.
+    pub dt: f64,
+    /// Whether the fill's step was chosen automatically.
+    pub dt_is_auto: bool,
 }
 
 /// How a sleeper moves.

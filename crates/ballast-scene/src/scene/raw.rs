@@ -136,6 +136,9 @@ pub(crate) struct RawFill {
     pub material: Option<String>,
     pub settle_kinetic_energy: Option<f64>,
     pub settle_max_time: Option<f64>,
+    pub integrator: Option<Integrator>,
+    pub jacobian: Option<Jacobian>,
+    pub dt: Option<RawTimeStep>,
 }
 
 /// `[fill.grading]`.

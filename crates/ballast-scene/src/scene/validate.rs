@@ -376,38 +376,46 @@ pub(crate) fn validate(raw: RawScene) -> Check<Scene> {
     };
 
     // The time step needs the whole scene (masses, materials, vibrations).
+    let stiffest = stability::stiffest_contact(&scene);
     let dt_path = root.key("simulation").key("dt");
     match given_dt {
         None => simulation.dt = stability::auto_time_step(&scene),
-        Some(dt) => {
-            let stiffest = stability::stiffest_contact(&scene);
-            match (simulation.integrator, &stiffest) {
-                (Integrator::Explicit, Some(c)) if dt > c.critical_step => {
-                    return Err(problem(
-                        &dt_path,
-                        ErrorKind::Unstable,
-                        format!(
-                            "dt = {} s is above the explicit stability limit {:.4e} s \
-                             (stiffest contact: {}, omega = {:.4e} rad/s, zeta = {:.3}); use a \
-                             smaller dt, dt = \"auto\" or integrator = \"park\"",
-                            show(dt),
-                            c.critical_step,
-                            c.description,
-                            c.omega,
-                            c.damping_ratio
-                        ),
-                    ));
-                }
-                (Integrator::Park, Some(c)) if dt * c.omega > PARK_UNRESOLVED_STEP_TIMES_OMEGA => {
-                    warnings.push(format!(
-                        "key `simulation.dt`: dt * omega = {:.1} for the stiffest contact ({}): \
-                         contacts are not resolved and Park's numerical damping makes impacts \
-                         more inelastic than the materials say",
-                        dt * c.omega,
-                        c.description
-                    ));
-                }
-                _ => {}
+        Some(dt) => check_given_step(
+            &dt_path,
+            dt,
+            simulation.integrator,
+            stiffest.as_ref(),
+            &mut warnings,
+        )?,
+    }
+    // The fill's method and step (docs/scene-format.md, `[fill]`).
+    if let (Some(fill), Some(raw_fill)) = (scene.fill.as_mut(), raw.fill.as_ref()) {
+        let fill_path = root.key("fill");
+        fill.integrator = raw_fill.integrator.unwrap_or(simulation.integrator);
+        fill.jacobian = raw_fill.jacobian.unwrap_or(simulation.jacobian);
+        let same_method = fill.integrator == simulation.integrator && fill.jacobian == simulation.jacobian;
+        match raw_fill.dt {
+            Some(RawTimeStep::Seconds(dt)) => {
+                let dt = positive(&fill_path.key("dt"), dt)?;
+                check_given_step(
+                    &fill_path.key("dt"),
+                    dt,
+                    fill.integrator,
+                    stiffest.as_ref(),
+                    &mut warnings,
+                )?;
+                (fill.dt, fill.dt_is_auto) = (dt, false);
+            }
+            None if same_method => (fill.dt, fill.dt_is_auto) = (simulation.dt, given_dt.is_none()),
+            // The box is at rest while it is filled: no vibration limits the step.
+            _ => {
+                fill.dt = stability::auto_time_step_of(
+                    stiffest.as_ref(),
+                    fill.integrator,
+                    None,
+                    fill.settle_max_time,
+                );
+                fill.dt_is_auto = true;
             }
         }
     }
@@ -1096,6 +1104,44 @@ fn stone_shape(path: &KeyPath, raw: Option<&super::raw::RawShape>) -> Check<Ston
     })
 }
 
+/// Checks a given time step against the stiffest contact: above the explicit limit is an
+/// error, a Park step that cannot resolve the contact a warning.
+fn check_given_step(
+    path: &KeyPath,
+    dt: f64,
+    integrator: Integrator,
+    stiffest: Option<&stability::ContactFrequency>,
+    warnings: &mut Vec<String>,
+) -> Check<()> {
+    match (integrator, stiffest) {
+        (Integrator::Explicit, Some(c)) if dt > c.critical_step => Err(problem(
+            path,
+            ErrorKind::Unstable,
+            format!(
+                "dt = {} s is above the explicit stability limit {:.4e} s \
+                 (stiffest contact: {}, omega = {:.4e} rad/s, zeta = {:.3}); use a \
+                 smaller dt, dt = \"auto\" or integrator = \"park\"",
+                show(dt),
+                c.critical_step,
+                c.description,
+                c.omega,
+                c.damping_ratio
+            ),
+        )),
+        (Integrator::Park, Some(c)) if dt * c.omega > PARK_UNRESOLVED_STEP_TIMES_OMEGA => {
+            warnings.push(format!(
+                "key `{path}`: dt * omega = {:.1} for the stiffest contact ({}): \
+                 contacts are not resolved and Park's numerical damping makes impacts \
+                 more inelastic than the materials say",
+                dt * c.omega,
+                c.description
+            ));
+            Ok(())
+        }
+        _ => Ok(()),
+    }
+}
+
 fn fill(
     path: &KeyPath,
     raw: &RawFill,
@@ -1212,6 +1258,11 @@ fn fill(
         settle_kinetic_energy,
         settle_max_time,
         estimated_count,
+        // Resolved against the scene's simulation once the whole scene is known.
+        integrator: raw.integrator.unwrap_or(Integrator::Explicit),
+        jacobian: raw.jacobian.unwrap_or(Jacobian::Block),
+        dt: f64::NAN,
+        dt_is_auto: true,
     })
 }
 
