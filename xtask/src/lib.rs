@@ -5,6 +5,7 @@ pub mod bench;
 pub mod bench_contact;
 pub mod fuzz;
 pub mod golden;
+pub mod mutants;
 pub mod oracle;
 pub mod perf;
 pub mod report;

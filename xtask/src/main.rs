@@ -3,8 +3,8 @@
 
 use clap::{Parser, Subcommand};
 use xtask::{
-    bench, bench_contact, fuzz, golden, oracle, perf::lammps, report_check, soak, stability, validate,
-    work_precision,
+    bench, bench_contact, fuzz, golden, mutants, oracle, perf::lammps, report_check, soak, stability,
+    validate, work_precision,
 };
 
 #[derive(Parser)]
@@ -38,6 +38,8 @@ enum Task {
     Golden(golden::Args),
     /// The run page report.html of a short run in headless Chromium (installed if missing).
     ReportCheck(report_check::Args),
+    /// Mutation testing of the core crates with cargo-mutants; counts in docs/testing.md (not in CI).
+    Mutants(mutants::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -53,5 +55,6 @@ fn main() -> anyhow::Result<()> {
         Task::Soak(args) => soak::run(args),
         Task::Golden(args) => golden::run(args),
         Task::ReportCheck(args) => report_check::run(args),
+        Task::Mutants(args) => mutants::run(args),
     }
 }

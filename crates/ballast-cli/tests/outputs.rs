@@ -99,13 +99,15 @@ fn scratch() -> tempfile::TempDir {
 // ---------------------------------------------------------------------------------------------
 // Atomic writes
 
-/// Not a real test: when started by `killed_writer_leaves_no_partial_target` with the
-/// environment variable set, it writes slowly into the target until it is killed.
+/// Not a test but the child process of `kill_writer_midway`, which starts this executable
+/// with `--ignored --exact atomic_child_writer` and the environment variable set: it writes
+/// slowly into the target until it is killed. Ignored, so a plain `cargo test` neither runs
+/// it nor counts it as a passing test; run by hand without the variable it fails.
 #[test]
+#[ignore = "child process of the killed-writer tests, started by kill_writer_midway"]
 fn atomic_child_writer() {
-    let Ok(target) = std::env::var("BALLAST_ATOMIC_CHILD_TARGET") else {
-        return;
-    };
+    let target = std::env::var("BALLAST_ATOMIC_CHILD_TARGET")
+        .expect("atomic_child_writer runs only as the child of kill_writer_midway");
     let result: std::io::Result<()> = write_atomic_with(Path::new(&target), |writer| {
         for line in 0..200_000 {
             writeln!(writer, "row {line}, partial content that must never be seen")?;
@@ -129,6 +131,7 @@ fn temp_files_for(directory: &Path, target_name: &str) -> Vec<PathBuf> {
 fn kill_writer_midway(directory: &Path, target: &Path) {
     let mut child = Command::new(std::env::current_exe().expect("test executable"))
         .args([
+            "--ignored",
             "--exact",
             "atomic_child_writer",
             "--nocapture",
