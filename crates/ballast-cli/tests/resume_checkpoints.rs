@@ -195,10 +195,33 @@ fn positions_of(haystack: &[u8], value: f64) -> Vec<usize> {
         .collect()
 }
 
-/// The checkpoint with the tracked body's x velocity raised by 0.05 m/s wherever it is stored
-/// (the world's state, and Park's velocity history, which postcard writes as plain
-/// little-endian f64). The sample is found as the latest tracked row whose x, y and vx all
-/// occur in the checkpoint: the state the checkpoint was written at.
+/// Id of the tracked body of tests/scenes/checkpoint.toml (`output.track`).
+const TRACKED: u8 = 3;
+
+/// Whether the 8 bytes at `at` are the `vx` of a stored `track.csv` row of the tracked body with
+/// centroid x `x`: postcard writes a `TrackRow` as `t`, the id (a one-byte varint below 128),
+/// `x`, `y`, `angle`, `vx`, ... (plain little-endian f64). The stored `t` is not the one of the
+/// output in the fill (the fill's samples are restamped at its end), so only its plausibility
+/// is checked. In the world's states and Park's history the byte before `x` is the last byte
+/// of the previous body's angular velocity, its sign and high exponent bits (never 3 for a
+/// velocity above 1e-290 rad/s).
+fn is_in_stored_track_row(checkpoint: &[u8], at: usize, x: f64) -> bool {
+    let Some(x_at) = at.checked_sub(24).filter(|&x_at| x_at >= 9) else {
+        return false;
+    };
+    let t = f64::from_le_bytes(checkpoint[x_at - 9..x_at - 1].try_into().unwrap());
+    checkpoint[x_at..x_at + 8] == x.to_le_bytes()
+        && checkpoint[x_at - 1] == TRACKED
+        && t.is_finite()
+        && t.abs() < 10.0
+}
+
+/// The checkpoint with the tracked body's x velocity raised by 0.05 m/s wherever the state is
+/// stored (the world's state, and Park's velocity history, which postcard writes as plain
+/// little-endian f64), but not in the samples of `track.csv` the checkpoint carries: those were
+/// written before the checkpoint and must come out unchanged. The sample is found as the latest
+/// tracked row whose x, y and vx all occur in the checkpoint: the state the checkpoint was
+/// written at.
 fn with_changed_velocity(checkpoint: &[u8], rows: &[[f64; 4]]) -> (Vec<u8>, f64) {
     let row = rows
         .iter()
@@ -211,7 +234,21 @@ fn with_changed_velocity(checkpoint: &[u8], rows: &[[f64; 4]]) -> (Vec<u8>, f64)
         })
         .expect("the tracked body's state at the checkpoint is in track.csv and in the checkpoint");
     let mut changed = checkpoint.to_vec();
-    for at in positions_of(checkpoint, row[3]) {
+    let state_positions: Vec<usize> = positions_of(checkpoint, row[3])
+        .into_iter()
+        .filter(|&at| {
+            // A body in free flight keeps its velocity bitwise from sample to sample: the
+            // velocity of every stored row is left alone, not only that of the last.
+            !rows
+                .iter()
+                .any(|&[_, x, _, vx]| vx == row[3] && is_in_stored_track_row(checkpoint, at, x))
+        })
+        .collect();
+    assert!(
+        !state_positions.is_empty(),
+        "the velocity occurs in the checkpoint outside its stored samples"
+    );
+    for at in state_positions {
         changed[at..at + 8].copy_from_slice(&(row[3] + 0.05).to_le_bytes());
     }
     (changed, row[0])
@@ -268,42 +305,38 @@ fn checkpoint_state_is_used(integrator: &str, phase: &str) {
         "{label}: a changed velocity in the checkpoint did not change the result"
     );
     // The samples up to the checkpoint come from the checkpoint itself, unchanged.
-    let (before, after): (Vec<_>, Vec<_>) = read(&reference, "track.csv")
+    let (reference_track, altered_track) = (read(&reference, "track.csv"), read(&altered, "track.csv"));
+    let (before, after): (Vec<_>, Vec<_>) = reference_track
         .lines()
-        .zip(read(&altered, "track.csv").lines())
+        .zip(altered_track.lines())
         .skip(1)
-        .map(|(a, b)| (a.split(',').next().unwrap().parse::<f64>().unwrap(), a == b))
-        .partition(|(t, _)| *t <= at);
+        .map(|(a, b)| (a.split(',').next().unwrap().parse::<f64>().unwrap(), a, b))
+        .partition(|(t, _, _)| *t <= at);
+    if let Some((_, a, b)) = before.iter().find(|(_, a, b)| a != b) {
+        panic!("{label}: a sample before the checkpoint (t = {at}) changed:\n{a}\n{b}");
+    }
     assert!(
-        before.iter().all(|(_, same)| *same),
-        "{label}: samples before the checkpoint changed"
-    );
-    assert!(
-        after.iter().any(|(_, same)| !*same),
+        after.iter().any(|(_, a, b)| a != b),
         "{label}: no sample after the checkpoint changed"
     );
 }
 
 #[test]
-#[ignore = "fails since the merge with the CSV and run-loop rework: `samples before the checkpoint changed` (the velocity patch reaches samples stored in the checkpoint); not investigated, see the closing note of issue 13"]
 fn park_resumes_the_state_of_its_checkpoint_in_the_fill() {
     checkpoint_state_is_used("park", "fill");
 }
 
 #[test]
-#[ignore = "fails since the merge with the CSV and run-loop rework: `samples before the checkpoint changed` (the velocity patch reaches samples stored in the checkpoint); not investigated, see the closing note of issue 13"]
 fn park_resumes_the_state_of_its_checkpoint_in_the_main_phase() {
     checkpoint_state_is_used("park", "main");
 }
 
 #[test]
-#[ignore = "fails since the merge with the CSV and run-loop rework: `samples before the checkpoint changed` (the velocity patch reaches samples stored in the checkpoint); not investigated, see the closing note of issue 13"]
 fn explicit_resumes_the_state_of_its_checkpoint_in_the_fill() {
     checkpoint_state_is_used("explicit", "fill");
 }
 
 #[test]
-#[ignore = "fails since the merge with the CSV and run-loop rework: `samples before the checkpoint changed` (the velocity patch reaches samples stored in the checkpoint); not investigated, see the closing note of issue 13"]
 fn explicit_resumes_the_state_of_its_checkpoint_in_the_main_phase() {
     checkpoint_state_is_used("explicit", "main");
 }
