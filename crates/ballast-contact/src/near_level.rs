@@ -98,6 +98,9 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
     }
     let mut best: Option<(usize, f64)> = None;
     let mut inside_every_edge = true;
+    // Whether the point is inside the polygon, computed at most once and only when needed.
+    let mut inside: Option<bool> = None;
+    let mut is_inside = || *inside.get_or_insert_with(|| polygon.contains_point(point));
     for j in 0..n {
         let k = if j + 1 == n { 0 } else { j + 1 };
         let rel = point - vertices[j];
@@ -117,19 +120,26 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
         }
         let d_b = cross(bisectors[j], rel);
         let d_b_next = -cross(bisectors[k], point - vertices[k]);
-        if d_b <= 0.0 && d_b_next < 0.0 && best.is_none_or(|(_, d)| d_e < d) {
+        // A point outside a non-convex polygon is held only by the margin band of its own edge
+        // (d_e <= 0): the three distances alone would also put a point beyond the far side of a
+        // part thinner than d into the cell of the near edge, a contact without touching whose
+        // normal pushes it into the stone (docs/near-level.md). A convex polygon needs no test:
+        // the early return above leaves no such point.
+        if d_b <= 0.0
+            && d_b_next < 0.0
+            && best.is_none_or(|(_, d)| d_e < d)
+            && (convex || d_e <= 0.0 || is_inside())
+        {
             best = Some((j, d_e));
         }
     }
     match best {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
         // A convex polygon contains exactly the points inside every edge line: no crossing test.
-        None if polygon.is_convex() && !inside_every_edge => CellHit::Outside,
+        None if convex && !inside_every_edge => CellHit::Outside,
         // Inside but in no cell: deeper than d, unless the point lies on the boundary itself
         // (d_e = 0 exactly, where the crossing rule may call it inside).
-        None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => {
-            CellHit::Deep
-        }
+        None if is_inside() && distance_to_boundary(polygon, point) > cell.depth => CellHit::Deep,
         None => CellHit::Outside,
     }
 }
