@@ -32,7 +32,7 @@ pub const CORE_SCOPES: [(&str, &str); 10] = [
     ("ballast-integrate", "crates/ballast-integrate/src/park.rs"),
     ("ballast-integrate", "crates/ballast-integrate/src/newton.rs"),
     ("ballast-integrate", "crates/ballast-integrate/src/world.rs"),
-    ("ballast-cli", "crates/ballast-cli/src/scene/validate.rs"),
+    ("ballast-scene", "crates/ballast-scene/src/scene/validate.rs"),
 ];
 
 /// Options.
