@@ -10,9 +10,9 @@
 //!
 //! A check that fails panics with what was wrong: that is what libFuzzer records as a crash.
 
-use ballast_scene::scene::{self, parse_scene};
 use ballast_contact::{CellParams, detect_pair};
 use ballast_geom::{Polygon, Pose, Vec2};
+use ballast_scene::scene::{self, parse_scene};
 
 /// The file name the scene parser is given in error messages.
 pub const SCENE_FILE_NAME: &str = "fuzz.toml";

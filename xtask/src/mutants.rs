@@ -2,7 +2,8 @@
 //! with `cargo install cargo-mutants --locked` where missing), scoped so that it fits a small
 //! machine: one cargo-mutants run per scope (a source file, or a crate's whole `src/`), each
 //! testing only its own package's fast tests, with a per-mutant `--timeout`, in place (the
-//! existing build directory is reused, so no second build of the dependencies), one job.
+//! existing build directory is reused, so no second build of the dependencies), one mutant at a time
+//! (cargo-mutants refuses `--jobs` in place).
 //! Not in CI.
 //!
 //! Each scope's results go to `target/mutants/<scope>/mutants.out/` (cargo-mutants' own
@@ -45,9 +46,6 @@ pub struct Args {
     /// Seconds one mutant's tests may take before it counts as a timeout.
     #[arg(long, default_value_t = 120)]
     pub timeout: u64,
-    /// Parallel cargo-mutants jobs (each builds and tests a mutant).
-    #[arg(long, short = 'j', default_value_t = 1)]
-    pub jobs: usize,
     /// Extra arguments for `cargo test` (after `--`), e.g. `--lib` to run only unit tests.
     #[arg(long = "test-arg", allow_hyphen_values = true)]
     pub test_args: Vec<String>,
@@ -116,7 +114,6 @@ fn run_scope(root: &Path, scope: &str, args: &Args) -> anyhow::Result<i32> {
         .args(["mutants", "--in-place", "--no-shuffle", "--baseline", "skip"])
         .args(["--package", &package, "--file", &file_glob])
         .args(["--timeout", &args.timeout.to_string()])
-        .args(["--jobs", &args.jobs.to_string()])
         .arg("--output")
         .arg(&out);
     if let Some(shard) = &args.shard {
@@ -130,10 +127,9 @@ fn run_scope(root: &Path, scope: &str, args: &Args) -> anyhow::Result<i32> {
     let status = command.status().context("running cargo mutants")?;
     let code = status.code().unwrap_or(-1);
     let note = format!(
-        "scope = {scope}\npackage = {package}\nshard = {}\ntimeout_s = {}\njobs = {}\ntest_args = {:?}\nexit = {code}\nwall_s = {:.0}\nfinished = {}\n",
+        "scope = {scope}\npackage = {package}\nshard = {}\ntimeout_s = {}\ntest_args = {:?}\nexit = {code}\nwall_s = {:.0}\nfinished = {}\n",
         args.shard.as_deref().unwrap_or("all"),
         args.timeout,
-        args.jobs,
         args.test_args,
         started.elapsed().as_secs_f64(),
         utc_now()
@@ -253,7 +249,7 @@ fn report(root: &Path) -> String {
     let mut out = String::from(
         "Produced by `cargo xtask mutants` from the results saved in `target/mutants/`; only the scopes listed under \"Runs\" were mutated.\n\n",
     );
-    out.push_str("Runs (one cargo-mutants run per scope, `--in-place --baseline skip -j 1`, tests of the scope's package):\n\n");
+    out.push_str("Runs (one cargo-mutants run per scope, `--in-place --baseline skip`, one mutant at a time, tests of the scope's package):\n\n");
     out.push_str("| scope | mutants run (shard) | finished | timeout per mutant | extra test arguments | wall time | exit (0 all caught, 2 some missed, 3 some timeouts) |\n|---|---|---|---|---|---|---|\n");
     for r in &runs {
         out.push_str(r);

@@ -551,6 +551,32 @@ mod tests {
     }
 
     #[test]
+    fn on_a_bisector_of_a_non_convex_polygon_the_start_bisector_holds() {
+        // The general path (non-convex): an L whose corner (1, 0) is the end of edge 0 and the
+        // start of edge 1. The point lies on that corner's bisector, 0.125 inside both edges
+        // (exact in binary, so both distances to the bisector are exactly 0): edge 1's cell
+        // holds it (start inclusive), edge 0's does not (end exclusive), though both are
+        // equally shallow.
+        let l = Polygon::try_new(vec![
+            v(0.0, 0.0),
+            v(1.0, 0.0),
+            v(1.0, 0.5),
+            v(0.5, 0.5),
+            v(0.5, 1.0),
+            v(0.0, 1.0),
+        ])
+        .unwrap();
+        assert!(!l.is_convex());
+        assert_eq!(
+            classify_point(&l, v(0.875, 0.125), CellParams::with_depth(0.2)),
+            CellHit::Cell {
+                edge: 1,
+                depth: 0.125
+            }
+        );
+    }
+
+    #[test]
     fn point_on_a_bisector_belongs_to_exactly_one_cell() {
         let sq = unit_square();
         // On the bisector of vertex 2 (corner (1, 1)), 0.05 inside both the right and top edges.
