@@ -581,6 +581,36 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_frictionless_contact_keeps_no_tangential_spring() {
+        // Sliding with a tangential dashpot and a spring left from before: without friction
+        // the tangential force is zero and the spring is dropped, not reset to balance the
+        // dashpot as a capped sliding contact's is.
+        let (vertex, edge) = states();
+        let (law, g) = (law(0.0), geometry());
+        let f = contact_force(&ContactInput::new(&law, &g, 1e-4, 1e-4, &vertex, &edge));
+        assert!(f.normal_force > 0.0 && f.sliding_velocity != 0.0, "{f:?}");
+        assert_eq!(f.tangential_force, 0.0);
+        assert_eq!(f.spring.to_bits(), 0.0f64.to_bits(), "{f:?}");
+        assert_eq!(f.mode, FrictionMode::Sliding);
+    }
+
+    #[test]
+    fn a_sliding_contact_without_tangential_stiffness_keeps_no_spring() {
+        // Only a dashpot (k_t = 0) above the Coulomb cap: there is no spring to reset, so it
+        // stays zero instead of the reset's division by k_t.
+        let (vertex, edge) = states();
+        let law = ContactLaw {
+            tangential_stiffness: 0.0,
+            tangential_damping: 1e5,
+            ..law(0.3)
+        };
+        let f = contact_force(&ContactInput::new(&law, &geometry(), 0.0, 1e-4, &vertex, &edge));
+        assert_eq!(f.mode, FrictionMode::Sliding, "{f:?}");
+        assert_eq!(f.spring.to_bits(), 0.0f64.to_bits(), "{f:?}");
+        assert_eq!(f.tangential_force.abs(), 0.3 * f.normal_force);
+    }
+
     /// A vertex arriving at 1 m/s: the normal force as it crosses `delta = 0`.
     fn normal_force_at_depth(law: &ContactLaw, depth: f64) -> f64 {
         let geometry = ContactGeometry {
