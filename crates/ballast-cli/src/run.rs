@@ -118,6 +118,9 @@ pub struct Sample {
     pub box_y: f64,
     /// Mean settlement of the sleepers since placement, m (empty without sleepers).
     pub sleeper_settlement: Option<f64>,
+    /// Downward load the sleepers carry now (constant or cyclic, without their weight and
+    /// exciters), summed over the sleepers, N (empty without sleepers).
+    pub sleeper_load: Option<f64>,
     /// Energy dissipated so far (input minus stored), J.
     pub dissipated_energy: f64,
     /// Accepted steps so far.
@@ -272,7 +275,7 @@ pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
 /// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
 /// that state changes shape, so that an older or newer checkpoint is refused in one line
 /// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 /// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
 /// writing program's version (one length byte, then UTF-8), then the run state in postcard
@@ -1000,6 +1003,13 @@ fn sample(
                 / tracker.sleeper_rest.len() as f64,
         )
     };
+    let sleeper_load = (!tracker.sleeper_rest.is_empty()).then(|| {
+        tracker
+            .sleeper_rest
+            .iter()
+            .map(|&(i, _)| -world.bodies()[i].load_at(t).y)
+            .sum::<f64>()
+    });
     let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(&evaluation);
     tracker.samples.push(Sample {
         t,
@@ -1014,6 +1024,7 @@ fn sample(
         box_x,
         box_y,
         sleeper_settlement,
+        sleeper_load,
         dissipated_energy: tracker.initial_energy + tracker.placed_energy + tracker.energy_input - stored,
         steps: tracker.steps,
     });

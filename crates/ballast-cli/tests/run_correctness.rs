@@ -513,3 +513,41 @@ fn contacts_and_final_state_name_bodies_by_id_and_walls_by_name() {
         "floor {on_floor}, sleeper {on_sleeper}"
     );
 }
+
+#[test]
+fn a_cyclic_sleeper_load_is_recorded_in_the_time_series_and_booked_as_input() {
+    let temp = tempfile::tempdir().unwrap();
+    // 0.5 to 2 kN at 20 Hz from t = 0.02 s: two cycles in the 0.1 s main phase.
+    let text = format!(
+        "{}load_cycle = {{ min = 500.0, max = 2000.0, frequency = 20.0, start = 0.02 }}\n",
+        sleeper_scene()
+    );
+    let scene = write_scene(temp.path(), "cyclic", &text);
+    let out = temp.path().join("cyclic");
+    run_ok(&scene, &out, &["--max-fill-time", "0.05"]);
+    let series = csv_rows(&out.join("timeseries.csv"), 0);
+    let expected = |t: f64| {
+        if t <= 0.02 {
+            500.0
+        } else {
+            500.0 + 1500.0 * 0.5 * (1.0 - (std::f64::consts::TAU * 20.0 * (t - 0.02)).cos())
+        }
+    };
+    let mut main_rows = 0;
+    let mut peak: f64 = 0.0;
+    for row in &series {
+        if row["phase"] == "fill" {
+            assert_eq!(row["sleeper_load"], "", "no sleeper during the fill");
+            continue;
+        }
+        main_rows += 1;
+        let (t, load) = (field(row, "t"), field(row, "sleeper_load"));
+        assert!((load - expected(t)).abs() < 1e-6, "t = {t} s: load {load} N");
+        peak = peak.max(load);
+    }
+    assert!(main_rows >= 20, "{main_rows} main rows");
+    // The samples see the peak (t = 0.045 s) within a few per cent.
+    assert!(peak > 1900.0, "peak {peak} N");
+    // The load's work enters the books: dissipation still never decreases.
+    assert_books_never_gain(&out, "cyclic");
+}

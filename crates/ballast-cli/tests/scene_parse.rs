@@ -292,6 +292,7 @@ fn a_full_scene_resolves_names_ids_masses_and_defaults() {
         sleeper.drive,
         SleeperDrive::Free {
             load: 2000.0,
+            load_cycle: None,
             exciter: None
         }
     );
@@ -318,6 +319,95 @@ fn a_full_scene_resolves_names_ids_masses_and_defaults() {
     assert_eq!(scene.output.track, vec![0, 3, 10]);
     assert!(scene.output.frames);
     assert!((scene.output.porosity_window - 3.0 * 0.041).abs() < 1e-12);
+}
+
+/// A box with one sleeper whose keys are `sleeper_keys`.
+fn sleeper_scene(sleeper_keys: &str) -> String {
+    format!(
+        r#"
+[simulation]
+duration = 1.0
+
+[[material]]
+name = "stone"
+density = 2700
+normal_stiffness = 1e7
+restitution = 0.5
+friction = 0.6
+
+[container]
+width = 0.5
+height = 0.5
+
+[[sleeper]]
+width = 0.25
+height = 0.15
+x = 0.25
+{sleeper_keys}
+"#
+    )
+}
+
+#[test]
+fn a_load_cycle_resolves_and_follows_its_formula() {
+    let scene = parse(&sleeper_scene(
+        "load_cycle = { min = 5000.0, max = 50000.0, frequency = 3.0, start = 0.2 }",
+    ));
+    let SleeperDrive::Free {
+        load,
+        load_cycle: Some(cycle),
+        ..
+    } = scene.sleepers[0].drive
+    else {
+        panic!("a free sleeper with a load cycle: {:?}", scene.sleepers[0].drive);
+    };
+    assert_eq!(load, 0.0);
+    assert_eq!(
+        (cycle.min, cycle.max, cycle.frequency, cycle.start),
+        (5000.0, 50000.0, 3.0, 0.2)
+    );
+    // min + (max - min) (1 - cos(2 pi f (t - start))) / 2 after start, min before.
+    let expected = |t: f64| {
+        if t < 0.2 {
+            5000.0
+        } else {
+            5000.0 + 45000.0 * 0.5 * (1.0 - (std::f64::consts::TAU * 3.0 * (t - 0.2)).cos())
+        }
+    };
+    for t in [0.0, 0.1, 0.2, 0.25, 0.2 + 1.0 / 6.0, 0.2 + 1.0 / 3.0, 0.9] {
+        assert!(
+            (cycle.at(t) - expected(t)).abs() < 1e-9,
+            "t = {t}: {}",
+            cycle.at(t)
+        );
+    }
+    assert!((cycle.at(0.2 + 1.0 / 6.0) - 50000.0).abs() < 1e-9);
+    // `start` defaults to 0.
+    let scene = parse(&sleeper_scene(
+        "load_cycle = { min = 0.0, max = 1.0, frequency = 1.0 }",
+    ));
+    let SleeperDrive::Free {
+        load_cycle: Some(cycle),
+        ..
+    } = scene.sleepers[0].drive
+    else {
+        panic!("a load cycle");
+    };
+    assert_eq!(cycle.start, 0.0);
+    // A motion ignores forces: a load cycle with it is refused where it is.
+    let e = parse_err(&sleeper_scene(
+        "motion = { velocity = [0.0, -0.1] }\nload_cycle = { min = 0.0, max = 1.0, frequency = 1.0 }",
+    ));
+    assert!(
+        e.to_string()
+            .contains("key `sleeper[0].load_cycle`: a sleeper with a prescribed `motion`"),
+        "{e}"
+    );
+    // An unknown key in the table is named.
+    let e = parse_err(&sleeper_scene(
+        "load_cycle = { min = 0.0, max = 1.0, frequncy = 1.0 }",
+    ));
+    assert!(e.to_string().contains("frequncy"), "{e}");
 }
 
 #[test]

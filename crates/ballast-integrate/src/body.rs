@@ -37,6 +37,10 @@ pub struct Body {
     pub applied_force: Vec2,
     /// Unbalanced-mass vibrator: adds `mass * a(t)` of this vibration.
     pub exciter: Option<Box<crate::motion::Vibration>>,
+    /// A cyclic load along `-y` on the centroid besides `applied_force` (a sleeper under
+    /// traffic), N.
+    #[serde(default)]
+    pub load_cycle: Option<crate::motion::LoadCycle>,
 }
 
 impl Body {
@@ -44,5 +48,29 @@ impl Body {
     #[inline]
     pub fn is_dynamic(&self) -> bool {
         matches!(self.kind, BodyKind::Dynamic)
+    }
+
+    /// The force applied on the centroid at `t` besides gravity, N: the constant applied force,
+    /// the cyclic load and the exciter's force (zero on fixed and driven bodies, whose motion
+    /// is prescribed).
+    pub fn applied_load(&self, t: f64) -> Vec2 {
+        if !self.is_dynamic() {
+            return Vec2::ZERO;
+        }
+        let excitation = self
+            .exciter
+            .as_ref()
+            .map_or(Vec2::ZERO, |v| self.mass * v.kinematics(t).2);
+        self.load_at(t) + excitation
+    }
+
+    /// The load on the centroid at `t` without the exciter, N: the constant applied force plus
+    /// the cyclic load (what a sleeper carries from the track).
+    pub fn load_at(&self, t: f64) -> Vec2 {
+        let cycle = self
+            .load_cycle
+            .as_ref()
+            .map_or(Vec2::ZERO, |c| Vec2::new(0.0, -c.at(t)));
+        self.applied_force + cycle
     }
 }

@@ -86,6 +86,33 @@ impl Vibration {
     }
 }
 
+/// A load that cycles between a preload and a peak (a train's axles passing over a sleeper):
+/// `F(t) = min + (max - min) (1 - cos(2 pi f (t - start))) / 2` for `t >= start`, `min` before,
+/// so it rises smoothly from the preload (zero rate at `start`) to `max` at `start + 1/(2f)` and
+/// is back at `min` after each period.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+pub struct LoadCycle {
+    /// Preload, N (>= 0).
+    pub min: f64,
+    /// Peak load, N (>= min).
+    pub max: f64,
+    /// Frequency, Hz (> 0).
+    pub frequency: f64,
+    /// Start of the first cycle, s.
+    pub start: f64,
+}
+
+impl LoadCycle {
+    /// The load's magnitude at `t`, N.
+    pub fn at(&self, t: f64) -> f64 {
+        if t <= self.start {
+            return self.min;
+        }
+        let phase = std::f64::consts::TAU * self.frequency * (t - self.start);
+        self.min + (self.max - self.min) * 0.5 * (1.0 - phase.cos())
+    }
+}
+
 /// The trajectory of a driven body: a base pose moving at constant velocity and angular
 /// velocity plus an optional vibration of the centroid.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
@@ -131,6 +158,26 @@ impl PrescribedMotion {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn a_load_cycle_rises_from_the_preload_to_the_peak_and_back() {
+        let cycle = LoadCycle {
+            min: 5000.0,
+            max: 50000.0,
+            frequency: 4.0,
+            start: 0.5,
+        };
+        // Before the start and at it: the preload.
+        assert_eq!(cycle.at(0.0), 5000.0);
+        assert_eq!(cycle.at(0.5), 5000.0);
+        // A quarter period in: half way; half a period: the peak; a full period: back.
+        assert_relative_eq!(cycle.at(0.5 + 0.0625), 27500.0, max_relative = 1e-12);
+        assert_relative_eq!(cycle.at(0.5 + 0.125), 50000.0, max_relative = 1e-12);
+        assert_relative_eq!(cycle.at(0.5 + 0.25), 5000.0, max_relative = 1e-12);
+        assert_relative_eq!(cycle.at(0.5 + 10.125), 50000.0, max_relative = 1e-9);
+        // A smooth start: the rise over the first 1 % of a period is second order.
+        assert!(cycle.at(0.5 + 0.0025) - 5000.0 < 0.01 * 45000.0);
+    }
 
     #[test]
     fn velocity_and_acceleration_are_derivatives_of_displacement() {

@@ -246,11 +246,7 @@ fn external_force_on(body: &Body, gravity: Vec2, t: f64) -> Vec2 {
     if !body.is_dynamic() {
         return Vec2::ZERO;
     }
-    let excitation = body
-        .exciter
-        .as_ref()
-        .map_or(Vec2::ZERO, |v| body.mass * v.kinematics(t).2);
-    body.mass * gravity + body.applied_force + excitation
+    body.mass * gravity + body.applied_load(t)
 }
 
 /// The force law's input for element `e` at `states`.
@@ -421,10 +417,17 @@ impl World {
             kind,
             applied_force: def.applied_force,
             exciter: def.exciter.map(Box::new),
+            load_cycle: None,
         });
         self.states.push(state);
         self.invalidate_contacts();
         Ok(id as u32)
+    }
+
+    /// Gives body `id` a cyclic load along `-y` (or removes it with `None`), besides its
+    /// constant applied force.
+    pub fn set_load_cycle(&mut self, id: usize, cycle: Option<crate::motion::LoadCycle>) {
+        self.bodies[id].load_cycle = cycle;
     }
 
     /// The bodies.
@@ -790,8 +793,8 @@ impl World {
         self.install(detection, profile)
     }
 
-    /// The external force on body `id` at time `t`, N: its weight, applied load and the force of
-    /// its exciter (zero on fixed and driven bodies, whose motion is prescribed).
+    /// The external force on body `id` at time `t`, N: its weight, applied load, cyclic load and
+    /// the force of its exciter (zero on fixed and driven bodies, whose motion is prescribed).
     pub fn external_force(&self, id: usize, t: f64) -> Vec2 {
         external_force_on(&self.bodies[id], self.gravity, t)
     }

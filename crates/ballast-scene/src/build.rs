@@ -387,13 +387,16 @@ pub fn place_sleepers(scene: &Scene, built: &mut Built) -> Result<(), BuildError
         let shape = sleeper.shape.transformed(&Pose::new(centre, 0.0));
         let mut d = def(shape, sleeper.material, BodyKind::Dynamic);
         match &sleeper.drive {
-            SleeperDrive::Free { load, exciter } => {
+            SleeperDrive::Free { load, exciter, .. } => {
                 d.applied_force = Vec2::new(0.0, -load);
                 d.exciter = exciter.as_ref().map(vibration_of);
             }
             SleeperDrive::Prescribed(m) => d.kind = BodyKind::Driven(Box::new(motion_of(m))),
         }
-        built.world.add_body(d)?;
+        let id = built.world.add_body(d)? as usize;
+        if let SleeperDrive::Free { load_cycle, .. } = &sleeper.drive {
+            built.world.set_load_cycle(id, *load_cycle);
+        }
         built.ids.push(Some(sleeper.id as u32), Role::Sleeper);
     }
     Ok(())

@@ -126,13 +126,7 @@ pub fn is_settled(kinetic_energy: f64, threshold: f64, elapsed: f64, min_fall_ti
 pub fn external_power(world: &World, evaluation: &Evaluation) -> f64 {
     let mut power = world.driven_power(world.states(), evaluation);
     for (b, s) in world.bodies().iter().zip(world.states()) {
-        if b.is_dynamic() {
-            let excitation = b
-                .exciter
-                .as_ref()
-                .map_or(Vec2::ZERO, |v| b.mass * v.kinematics(world.time()).2);
-            power += (b.applied_force + excitation).dot(s.velocity);
-        }
+        power += b.applied_load(world.time()).dot(s.velocity);
     }
     power
 }

@@ -517,13 +517,15 @@ pub struct Fill {
 /// How a sleeper moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SleeperDrive {
-    /// A free rigid body under gravity, a constant downward `load` (N) on its centroid, and,
-    /// with `exciter`, the harmonic force `m * a(t)` of an unbalanced-mass vibrator, `a(t)` the
-    /// acceleration of that vibration (the force that would shake the sleeper alone in the air
-    /// with the vibration's amplitude).
+    /// A free rigid body under gravity, a constant downward `load` (N) on its centroid or, with
+    /// `load_cycle`, a cyclic one, and, with `exciter`, the harmonic force `m * a(t)` of an
+    /// unbalanced-mass vibrator, `a(t)` the acceleration of that vibration (the force that would
+    /// shake the sleeper alone in the air with the vibration's amplitude).
     Free {
-        /// Downward load, N (>= 0, default 0).
+        /// Downward load, N (>= 0, default 0; 0 with `load_cycle`).
         load: f64,
+        /// Cyclic downward load, if any (instead of `load`).
+        load_cycle: Option<ballast_integrate::LoadCycle>,
         /// Vibrator, if any.
         exciter: Option<Vibration>,
     },

@@ -165,8 +165,19 @@ pub(crate) struct RawSleeper {
     pub x: f64,
     pub material: Option<String>,
     pub load: Option<f64>,
+    pub load_cycle: Option<RawLoadCycle>,
     pub vibration: Option<RawVibration>,
     pub motion: Option<RawMotion>,
+}
+
+/// A sleeper's `load_cycle`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawLoadCycle {
+    pub min: f64,
+    pub max: f64,
+    pub frequency: f64,
+    pub start: Option<f64>,
 }
 
 /// `dt`: seconds, or the word `"auto"`.

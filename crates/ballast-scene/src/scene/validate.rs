@@ -14,8 +14,8 @@ use super::model::{
     Output, Scene, Simulation, Sleeper, SleeperDrive, StoneShape, Vibration, VibrationMode, Wall,
 };
 use super::raw::{
-    Pair, RawBody, RawContainer, RawFill, RawMaterial, RawMotion, RawOutput, RawScene, RawSimulation,
-    RawSleeper, RawTimeStep, RawVibration,
+    Pair, RawBody, RawContainer, RawFill, RawLoadCycle, RawMaterial, RawMotion, RawOutput, RawScene,
+    RawSimulation, RawSleeper, RawTimeStep, RawVibration,
 };
 use super::stability;
 
@@ -868,6 +868,7 @@ fn sleeper(
         Some(m) => {
             for (key, given) in [
                 ("load", raw.load.is_some()),
+                ("load_cycle", raw.load_cycle.is_some()),
                 ("vibration", raw.vibration.is_some()),
             ] {
                 if given {
@@ -884,6 +885,16 @@ fn sleeper(
         }
         None => SleeperDrive::Free {
             load: non_negative(&path.key("load"), raw.load.unwrap_or(0.0))?,
+            load_cycle: match &raw.load_cycle {
+                None => None,
+                Some(_) if raw.load.is_some() => {
+                    return Err(conflict(
+                        &path.key("load_cycle"),
+                        "give either a constant `load` or a `load_cycle`, not both",
+                    ));
+                }
+                Some(cycle) => Some(load_cycle(&path.key("load_cycle"), cycle, duration, warnings)?),
+            },
             exciter: match &raw.vibration {
                 None => None,
                 Some(v) => Some(vibration(&path.key("vibration"), v, duration, warnings)?),
@@ -908,6 +919,40 @@ fn sleeper(
         mass,
         inertia: mass * (width * width + height * height) / 12.0,
         drive,
+    })
+}
+
+/// A sleeper's cyclic load: `0 <= min <= max`, `frequency > 0`, `start >= 0`.
+fn load_cycle(
+    path: &KeyPath,
+    raw: &RawLoadCycle,
+    duration: f64,
+    warnings: &mut Vec<String>,
+) -> Check<ballast_integrate::LoadCycle> {
+    let min = non_negative(&path.key("min"), raw.min)?;
+    let max = finite(&path.key("max"), raw.max)?;
+    if max < min {
+        return Err(problem(
+            &path.key("max"),
+            ErrorKind::InvalidValue,
+            format!("max = {} N is below min = {} N", show(max), show(min)),
+        ));
+    }
+    let frequency = positive(&path.key("frequency"), raw.frequency)?;
+    let start = non_negative(&path.key("start"), raw.start.unwrap_or(0.0))?;
+    if start >= duration {
+        warnings.push(format!(
+            "key `{}`: the load cycle starts at {} s, not before the end of the simulation ({} s)",
+            path.key("start"),
+            show(start),
+            show(duration)
+        ));
+    }
+    Ok(ballast_integrate::LoadCycle {
+        min,
+        max,
+        frequency,
+        start,
     })
 }
 
