@@ -74,6 +74,52 @@ impl<'de> Deserialize<'de> for Outline {
     }
 }
 
+/// One number per sleeper in one field of `timeseries.csv`, in sleeper id order, separated by
+/// `;` (one sleeper: the bare number; no sleepers: empty).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PerSleeper(pub Vec<f64>);
+
+impl fmt::Display for PerSleeper {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (k, v) in self.0.iter().enumerate() {
+            if k > 0 {
+                f.write_str(";")?;
+            }
+            write!(f, "{v}")?;
+        }
+        Ok(())
+    }
+}
+
+impl Serialize for PerSleeper {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        if serializer.is_human_readable() {
+            serializer.collect_str(self)
+        } else {
+            self.0.serialize(serializer)
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for PerSleeper {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        if !deserializer.is_human_readable() {
+            return Vec::<f64>::deserialize(deserializer).map(Self);
+        }
+        let text = String::deserialize(deserializer)?;
+        if text.is_empty() {
+            return Ok(Self(Vec::new()));
+        }
+        text.split(';')
+            .map(|v| {
+                v.parse::<f64>()
+                    .map_err(|e| serde::de::Error::custom(format!("`{v}` is not a number ({e})")))
+            })
+            .collect::<Result<Vec<f64>, D::Error>>()
+            .map(Self)
+    }
+}
+
 /// A body as the output files name it: its scene id (`[[body]]` entries, then sleepers, then
 /// stones, as `docs/scene-format.md` numbers them), or, for a wall of the box, the wall's name
 /// (`floor`, `left`, `right`). Written as the bare number or name.

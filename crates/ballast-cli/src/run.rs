@@ -121,6 +121,12 @@ pub struct Sample {
     /// Downward load the sleepers carry now (constant or cyclic, without their weight and
     /// exciters), summed over the sleepers, N (empty without sleepers).
     pub sleeper_load: Option<f64>,
+    /// Horizontal force each sleeper's guide (the rails) exerts on it, N, one per sleeper in id
+    /// order (0 for a free sleeper).
+    pub guide_force_x: crate::rows::PerSleeper,
+    /// Moment each sleeper's guide exerts on it, N m (the held rotation's reaction, or the
+    /// rotational spring's torque; 0 for a free or freely rotating sleeper).
+    pub guide_moment: crate::rows::PerSleeper,
     /// Energy dissipated so far (input minus stored), J.
     pub dissipated_energy: f64,
     /// Accepted steps so far.
@@ -1010,6 +1016,11 @@ fn sample(
             .map(|&(i, _)| -world.bodies()[i].load_at(t).y)
             .sum::<f64>()
     });
+    let reactions: Vec<(f64, f64)> = tracker
+        .sleeper_rest
+        .iter()
+        .map(|&(i, _)| world.guide_reaction(i, &evaluation).unwrap_or((0.0, 0.0)))
+        .collect();
     let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(&evaluation);
     tracker.samples.push(Sample {
         t,
@@ -1025,6 +1036,8 @@ fn sample(
         box_y,
         sleeper_settlement,
         sleeper_load,
+        guide_force_x: crate::rows::PerSleeper(reactions.iter().map(|r| r.0).collect()),
+        guide_moment: crate::rows::PerSleeper(reactions.iter().map(|r| r.1).collect()),
         dissipated_energy: tracker.initial_energy + tracker.placed_energy + tracker.energy_input - stored,
         steps: tracker.steps,
     });

@@ -544,6 +544,11 @@ fn a_cyclic_sleeper_load_is_recorded_in_the_time_series_and_booked_as_input() {
         let (t, load) = (field(row, "t"), field(row, "sleeper_load"));
         assert!((load - expected(t)).abs() < 1e-6, "t = {t} s: load {load} N");
         peak = peak.max(load);
+        // The sleeper is guided vertically (the default): one reaction of its rails each.
+        for column in ["guide_force_x", "guide_moment"] {
+            let value = field(row, column);
+            assert!(value.is_finite(), "t = {t} s: {column} = {value}");
+        }
     }
     assert!(main_rows >= 20, "{main_rows} main rows");
     // The samples see the peak (t = 0.045 s) within a few per cent.

@@ -411,6 +411,51 @@ fn a_load_cycle_resolves_and_follows_its_formula() {
 }
 
 #[test]
+fn guidance_defaults_to_vertical_and_takes_its_words_or_a_spring() {
+    use scene::SleeperGuidance;
+    let guidance = |keys: &str| parse(&sleeper_scene(keys)).sleepers[0].guidance;
+    assert_eq!(guidance(""), SleeperGuidance::Vertical);
+    assert_eq!(guidance("guidance = \"vertical\""), SleeperGuidance::Vertical);
+    assert_eq!(
+        guidance("guidance = \"vertical-rotating\""),
+        SleeperGuidance::VerticalRotating
+    );
+    assert_eq!(guidance("guidance = \"free\""), SleeperGuidance::Free);
+    assert_eq!(
+        guidance("guidance = { rotational_stiffness = 2e5 }"),
+        SleeperGuidance::RotationalSpring { stiffness: 2e5 }
+    );
+    // A driven sleeper ignores forces, guides included.
+    assert_eq!(
+        guidance("motion = { velocity = [0.0, -0.1] }"),
+        SleeperGuidance::Free
+    );
+    for (keys, fragment) in [
+        (
+            "guidance = \"vertikal\"",
+            "key `sleeper[0].guidance`: unknown value \"vertikal\"; did you mean \"vertical\"?",
+        ),
+        (
+            "guidance = { rotational_stiffness = -1.0 }",
+            "key `sleeper[0].guidance.rotational_stiffness`: must be positive, got -1",
+        ),
+        (
+            "guidance = { stiffness = 1.0 }",
+            "key `sleeper[0].guidance`: unknown key `stiffness`; the keys here are `rotational_stiffness`",
+        ),
+        ("guidance = {}", "required key `rotational_stiffness` is missing"),
+        ("guidance = 3", "key `sleeper[0].guidance`: wrong type"),
+        (
+            "guidance = \"free\"\nmotion = { velocity = [0.0, -0.1] }",
+            "key `sleeper[0].guidance`: a sleeper with a prescribed `motion` ignores forces",
+        ),
+    ] {
+        let e = parse_err(&sleeper_scene(keys)).to_string();
+        assert!(e.contains(fragment), "{keys}: `{e}` lacks `{fragment}`");
+    }
+}
+
+#[test]
 fn the_stiffest_contact_is_two_small_stones_and_sets_the_limits() {
     let scene = parse(FULL);
     // Two of the smallest stones (30 mm, area 0.6 s^2, rectangle model r^2/I = 3/m) meet: each

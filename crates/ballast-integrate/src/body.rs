@@ -20,6 +20,64 @@ pub enum BodyKind {
     Driven(Box<PrescribedMotion>),
 }
 
+/// How a dynamic body is guided: which of its degrees of freedom `(x, y, theta)` a guide holds
+/// (a sleeper fastened to rails moves only vertically). Held DOFs are constrained, not sprung:
+/// the integrators keep their velocity and acceleration at zero, and the guide's reaction on
+/// them is what balances the other forces there ([`crate::World::guide_reaction`]).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+pub enum Guidance {
+    /// No guide: 3 free DOFs.
+    #[default]
+    Free,
+    /// Vertical translation only: x and the angle held.
+    Vertical,
+    /// Vertical translation and free rotation: x held.
+    VerticalRotating,
+    /// Vertical translation, rotation against a rotational spring (the rails' bending): x held,
+    /// a torque `-stiffness (theta - rest_angle)` applied on the body.
+    RotationalSpring {
+        /// Rotational stiffness, N m/rad (> 0).
+        stiffness: f64,
+        /// Angle at which the spring exerts nothing, rad.
+        rest_angle: f64,
+    },
+}
+
+impl Guidance {
+    /// Which of `(x, y, theta)` the guide holds.
+    pub fn held(&self) -> [bool; 3] {
+        match self {
+            Self::Free => [false; 3],
+            Self::Vertical => [true, false, true],
+            Self::VerticalRotating | Self::RotationalSpring { .. } => [true, false, false],
+        }
+    }
+
+    /// Whether the guide holds any DOF.
+    pub fn is_guided(&self) -> bool {
+        *self != Self::Free
+    }
+
+    /// Torque of the guide's rotational spring at `angle`, N m (0 without one).
+    pub fn spring_torque(&self, angle: f64) -> f64 {
+        match self {
+            Self::RotationalSpring {
+                stiffness,
+                rest_angle,
+            } => -stiffness * (angle - rest_angle),
+            _ => 0.0,
+        }
+    }
+
+    /// Stiffness of the rotational spring, N m/rad (0 without one): `-d torque / d theta`.
+    pub fn rotational_stiffness(&self) -> f64 {
+        match self {
+            Self::RotationalSpring { stiffness, .. } => *stiffness,
+            _ => 0.0,
+        }
+    }
+}
+
 /// A body of the world.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
 pub struct Body {
@@ -41,6 +99,9 @@ pub struct Body {
     /// traffic), N.
     #[serde(default)]
     pub load_cycle: Option<crate::motion::LoadCycle>,
+    /// Which DOFs a guide holds (dynamic bodies only).
+    #[serde(default)]
+    pub guidance: Guidance,
 }
 
 impl Body {

@@ -59,9 +59,18 @@ impl Explicit {
                 }
                 let k = k as usize;
                 let f = forces[b];
-                s.velocity.x += h * f[0] / dofs.mass[3 * k];
-                s.velocity.y += h * f[1] / dofs.mass[3 * k + 1];
-                s.angular_velocity += h * f[2] / dofs.mass[3 * k + 2];
+                // A held DOF (a guided sleeper) neither accelerates nor moves: the guide's
+                // reaction cancels the force on it.
+                let accelerated = |c: usize, v: f64| {
+                    if dofs.held[3 * k + c] {
+                        0.0
+                    } else {
+                        v + h * f[c] / dofs.mass[3 * k + c]
+                    }
+                };
+                s.velocity.x = accelerated(0, s.velocity.x);
+                s.velocity.y = accelerated(1, s.velocity.y);
+                s.angular_velocity = accelerated(2, s.angular_velocity);
                 s.position += h * s.velocity;
                 s.angle += h * s.angular_velocity;
                 let finite = s.position.is_finite()

@@ -186,8 +186,13 @@ impl Integrator {
         if self
             .dofs
             .as_ref()
-            .is_none_or(|d| d.slot.len() != world.bodies().len())
+            .is_none_or(|d| d.revision != world.dof_revision())
         {
+            // A guidance set on an existing body changes which DOFs move without changing
+            // their number: the history must start again.
+            if self.dofs.is_some() {
+                self.park.restart();
+            }
             self.dofs = Some(DofData::of(world));
         }
         let dofs = self.dofs.as_ref().expect("set above");

@@ -113,12 +113,31 @@ impl KrylovSolver {
                         }
                     }),
             );
-        let a2 = alpha * alpha;
-        self.diagonal.clear();
-        self.diagonal.extend(dofs.mass.iter().map(|m| a2 * m));
+        // Held DOFs: identity rows and columns (no increment; the free DOFs solve the reduced
+        // system), in the contact blocks, the diagonal and the preconditioner.
+        let held = &dofs.held;
+        for c in &mut self.contacts {
+            for (b, &slot) in c.slots.iter().enumerate() {
+                if slot == u32::MAX {
+                    continue;
+                }
+                for d in (0..3).filter(|&d| held[3 * slot as usize + d]) {
+                    for e in 0..6 {
+                        c.k[3 * b + d][e] = 0.0;
+                        c.k[e][3 * b + d] = 0.0;
+                    }
+                }
+            }
+        }
+        dofs.newton_diagonal(alpha, &mut self.diagonal);
+        for (d, &h) in self.diagonal.iter_mut().zip(held) {
+            if h {
+                *d = 1.0;
+            }
+        }
         self.preconditioner.assemble_from(
-            &dofs.mass,
-            alpha,
+            &self.diagonal,
+            held,
             self.contacts.iter().flat_map(|c| {
                 (0..2).map(move |b| {
                     let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));
@@ -209,8 +228,8 @@ mod tests {
             ..Default::default()
         };
         s.preconditioner.assemble_from(
-            mass,
-            alpha,
+            &s.diagonal.clone(),
+            &[],
             contacts.iter().flat_map(|c| {
                 (0..2).map(move |b| {
                     let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));

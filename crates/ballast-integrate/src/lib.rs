@@ -21,7 +21,7 @@ pub mod park;
 pub mod profile;
 pub mod world;
 
-pub use body::{Body, BodyKind};
+pub use body::{Body, BodyKind, Guidance};
 pub use error::StepError;
 pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepReport};
 pub use motion::{LoadCycle, PrescribedMotion, Vibration};

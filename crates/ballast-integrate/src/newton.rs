@@ -153,6 +153,8 @@ pub(crate) struct NewtonSolver {
     increment: Vec<f64>,
     /// Per dynamic body, the load its residual is judged against (N), from the predictor.
     loads: Vec<f64>,
+    /// The Newton matrix's diagonal without contacts (`DofData::newton_diagonal`).
+    diagonal: Vec<f64>,
     blocks: BlockDiagonal,
     sparse: SparseCache,
     krylov: KrylovSolver,
@@ -170,18 +172,20 @@ pub struct BlockDiagonal {
 
 impl BlockDiagonal {
     /// Assembles the blocks from an evaluation with [`Jacobians::OwnBlocks`] at `alpha`.
-    /// `masses` is `(m, m, I)` per dynamic body, flattened; `slot[b]` is body `b`'s index among
-    /// the dynamic bodies (`u32::MAX` for the others). Contacts are added in element order, so
-    /// the sums do not depend on the thread count.
+    /// `diagonal` is the matrix's diagonal without contacts, `alpha^2 (m, m, I)` (plus any
+    /// external spring's stiffness) per dynamic body, flattened; `held` marks the DOFs a guide
+    /// holds (empty: none); `slot[b]` is body `b`'s index among the dynamic bodies (`u32::MAX`
+    /// for the others). Contacts are added in element order, so the sums do not depend on the
+    /// thread count.
     // Row and column indices mirror the block notation.
     #[allow(clippy::needless_range_loop)]
     pub fn assemble(
         &mut self,
         world: &World,
         evaluation: &Evaluation,
-        masses: &[f64],
+        diagonal: &[f64],
+        held: &[bool],
         slot: &[u32],
-        alpha: f64,
     ) {
         let own = world
             .elements()
@@ -194,28 +198,27 @@ impl BlockDiagonal {
                     (slot[e.key.edge_body as usize], own.edge),
                 ]
             });
-        self.assemble_from(masses, alpha, own);
+        self.assemble_from(diagonal, held, own);
     }
 
-    /// Assembles `alpha^2 M - sum K` from `(DOF slot, own block K)` contributions in a fixed
-    /// order (slot `u32::MAX`: a body without DOFs, skipped) and forms the inverses.
+    /// Assembles `diag(diagonal) - sum K` from `(DOF slot, own block K)` contributions in a
+    /// fixed order (slot `u32::MAX`: a body without DOFs, skipped), replaces the rows and
+    /// columns of `held` DOFs (empty: none) by the identity's, so that their increment is zero
+    /// and the free DOFs' solve is the reduced system's, and forms the inverses.
     // Row and column indices mirror the block notation.
     #[allow(clippy::needless_range_loop)]
     pub fn assemble_from(
         &mut self,
-        masses: &[f64],
-        alpha: f64,
+        diagonal: &[f64],
+        held: &[bool],
         own_blocks: impl Iterator<Item = (u32, [[f64; 3]; 3])>,
     ) {
-        let a2 = alpha * alpha;
         self.blocks.clear();
-        self.blocks.extend(masses.chunks(3).map(|m| {
-            [
-                [a2 * m[0], 0.0, 0.0],
-                [0.0, a2 * m[1], 0.0],
-                [0.0, 0.0, a2 * m[2]],
-            ]
-        }));
+        self.blocks.extend(
+            diagonal
+                .chunks(3)
+                .map(|d| [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]),
+        );
         for (slot, k) in own_blocks {
             if slot == u32::MAX {
                 continue;
@@ -224,6 +227,17 @@ impl BlockDiagonal {
             for r in 0..3 {
                 for c in 0..3 {
                     block[r][c] -= k[r][c];
+                }
+            }
+        }
+        if !held.is_empty() {
+            for (k, block) in self.blocks.iter_mut().enumerate() {
+                for d in (0..3).filter(|&d| held[3 * k + d]) {
+                    for e in 0..3 {
+                        block[d][e] = 0.0;
+                        block[e][d] = 0.0;
+                    }
+                    block[d][d] = 1.0;
                 }
             }
         }
@@ -284,6 +298,13 @@ pub(crate) struct DofData {
     pub mass: Vec<f64>,
     /// `(1, 1, radius)` per dynamic body: scales rotations to lengths in the tolerances.
     pub length_scale: Vec<f64>,
+    /// Per DOF, whether a guide holds it (constrained: it keeps its position, zero velocity).
+    pub held: Vec<bool>,
+    /// Per DOF, the stiffness of an external spring on it (a guide's rotational spring),
+    /// `-dF/dq`, added to the Newton matrix's diagonal.
+    pub external_stiffness: Vec<f64>,
+    /// The world's [`World::dof_revision`] these tables were built for.
+    pub revision: u64,
 }
 
 impl DofData {
@@ -292,18 +313,37 @@ impl DofData {
         let mut slot = vec![u32::MAX; world.bodies().len()];
         let mut mass = Vec::with_capacity(3 * bodies.len());
         let mut length_scale = Vec::with_capacity(3 * bodies.len());
+        let mut held = Vec::with_capacity(3 * bodies.len());
+        let mut external_stiffness = Vec::with_capacity(3 * bodies.len());
         for (k, &b) in bodies.iter().enumerate() {
             slot[b as usize] = k as u32;
             let body = &world.bodies()[b as usize];
             mass.extend([body.mass, body.mass, body.inertia]);
             length_scale.extend([1.0, 1.0, body.shape.bounding_radius()]);
+            held.extend(body.guidance.held());
+            external_stiffness.extend([0.0, 0.0, body.guidance.rotational_stiffness()]);
         }
         Self {
             bodies,
             slot,
             mass,
             length_scale,
+            held,
+            external_stiffness,
+            revision: world.dof_revision(),
         }
+    }
+
+    /// The Newton matrix's diagonal without the contacts: `alpha^2 m + k_external` per DOF.
+    pub fn newton_diagonal(&self, alpha: f64, out: &mut Vec<f64>) {
+        let a2 = alpha * alpha;
+        out.clear();
+        out.extend(
+            self.mass
+                .iter()
+                .zip(&self.external_stiffness)
+                .map(|(m, k)| a2 * m + k),
+        );
     }
 
     pub fn len(&self) -> usize {
@@ -335,6 +375,7 @@ impl NewtonSolver {
             residual: Vec::new(),
             increment: Vec::new(),
             loads: Vec::new(),
+            diagonal: Vec::new(),
             blocks: BlockDiagonal::default(),
             sparse: SparseCache::default(),
             krylov: KrylovSolver::default(),
@@ -394,9 +435,17 @@ impl NewtonSolver {
                 s.position.x = self.q[i];
                 s.position.y = self.q[i + 1];
                 s.angle = self.q[i + 2];
-                s.velocity.x = alpha * self.q[i] + form.b_v[i];
-                s.velocity.y = alpha * self.q[i + 1] + form.b_v[i + 1];
-                s.angular_velocity = alpha * self.q[i + 2] + form.b_v[i + 2];
+                // A held DOF keeps its position (the predictor's, its current one) at rest.
+                let velocity = |c: usize| {
+                    if dofs.held[i + c] {
+                        0.0
+                    } else {
+                        alpha * self.q[i + c] + form.b_v[i + c]
+                    }
+                };
+                s.velocity.x = velocity(0);
+                s.velocity.y = velocity(1);
+                s.angular_velocity = velocity(2);
             }
             profile.stop(Stage::Update, clock);
             let forming = refresh || !reuse;
@@ -421,6 +470,13 @@ impl NewtonSolver {
                 let load = self.loads[k];
                 for c in 0..3 {
                     let i = 3 * k + c;
+                    if dofs.held[i] {
+                        // Constrained: no equation of motion (the guide's reaction, `-f`, is
+                        // whatever balances it), so no residual and, with the identity rows of
+                        // the matrix, no increment.
+                        self.residual[i] = 0.0;
+                        continue;
+                    }
                     let a = alpha * v[c] + form.b_a[i];
                     self.residual[i] = dofs.mass[i] * a - f[c];
                     let force = self.residual[i] / dofs.length_scale[i];
@@ -570,8 +626,9 @@ impl NewtonSolver {
         match self.mode {
             JacobianMode::None => {}
             JacobianMode::Block => {
+                dofs.newton_diagonal(alpha, &mut self.diagonal);
                 self.blocks
-                    .assemble(world, &self.evaluation, &dofs.mass, &dofs.slot, alpha);
+                    .assemble(world, &self.evaluation, &self.diagonal, &dofs.held, &dofs.slot);
                 profile.jacobian_updates += 1;
             }
             JacobianMode::Full => {
@@ -597,9 +654,10 @@ impl NewtonSolver {
         let clock = profile.start();
         match self.mode {
             JacobianMode::None => {
-                let a2 = alpha * alpha;
+                // Held DOFs have no residual, hence no increment.
                 for i in 0..dofs.len() {
-                    self.increment[i] = -self.residual[i] / (a2 * dofs.mass[i]);
+                    let diagonal = alpha * alpha * dofs.mass[i] + dofs.external_stiffness[i];
+                    self.increment[i] = -self.residual[i] / diagonal;
                 }
             }
             JacobianMode::Block => self.blocks.solve(&self.residual, &mut self.increment),
@@ -674,12 +732,17 @@ impl NewtonSolver {
             cache.symbolic_reuses += 1;
         }
         cache.values.clear();
+        // Rows and columns of held DOFs are the identity's (their increment is zero, and the
+        // free DOFs solve the reduced system).
         for k in 0..n / 3 {
             for r in 0..3 {
                 for c in 0..3 {
-                    cache
-                        .values
-                        .push(if r == c { a2 * dofs.mass[3 * k + r] } else { 0.0 });
+                    let i = 3 * k + r;
+                    cache.values.push(match (r == c, dofs.held[i]) {
+                        (true, true) => 1.0,
+                        (true, false) => a2 * dofs.mass[i] + dofs.external_stiffness[i],
+                        (false, _) => 0.0,
+                    });
                 }
             }
         }
@@ -695,9 +758,12 @@ impl NewtonSolver {
                 }
                 for r in 0..3 {
                     for c in 0..3 {
-                        cache
-                            .values
-                            .push(-(jac.dq[ro + r][co + c] + alpha * jac.dv[ro + r][co + c]));
+                        let (row, column) = (3 * rs as usize + r, 3 * cs as usize + c);
+                        cache.values.push(if dofs.held[row] || dofs.held[column] {
+                            0.0
+                        } else {
+                            -(jac.dq[ro + r][co + c] + alpha * jac.dv[ro + r][co + c])
+                        });
                     }
                 }
             }

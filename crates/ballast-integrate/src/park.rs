@@ -119,7 +119,14 @@ impl Park {
             self.a_now.clear();
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let f = self.solver.evaluation.body_forces[b as usize];
-                self.a_now.extend((0..3).map(|c| f[c] / dofs.mass[3 * k + c]));
+                // A held DOF does not accelerate (its guide's reaction cancels `f`).
+                self.a_now.extend((0..3).map(|c| {
+                    if dofs.held[3 * k + c] {
+                        0.0
+                    } else {
+                        f[c] / dofs.mass[3 * k + c]
+                    }
+                }));
             }
         }
         let t_new = world.time() + h;

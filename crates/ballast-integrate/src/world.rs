@@ -17,7 +17,7 @@
 //! 5. the integrator (`crate::explicit`, `crate::park`) advances the states, evaluating forces
 //!    through [`World::evaluate`], which calls the force law of every element.
 
-use crate::body::{Body, BodyKind};
+use crate::body::{Body, BodyKind, Guidance};
 use crate::error::StepError;
 use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
@@ -313,6 +313,10 @@ pub struct World {
     #[serde(skip)]
     spare_keys: Vec<ElementKey>,
     elements: ContactElements,
+    /// Changes whenever the degrees of freedom change (a body added, a guidance set), so that
+    /// integrators know when to rebuild their DOF tables.
+    #[serde(default)]
+    dof_revision: u64,
     /// Whether the states changed (bodies added, states set from outside, a checkpoint
     /// restored) since contacts were last detected for them.
     #[serde(skip, default = "stale")]
@@ -363,6 +367,7 @@ impl World {
             spare_placements: Vec::new(),
             spare_keys: Vec::new(),
             elements: ContactElements::new(),
+            dof_revision: 0,
             contacts_stale: true,
         })
     }
@@ -418,8 +423,10 @@ impl World {
             applied_force: def.applied_force,
             exciter: def.exciter.map(Box::new),
             load_cycle: None,
+            guidance: Guidance::Free,
         });
         self.states.push(state);
+        self.dof_revision += 1;
         self.invalidate_contacts();
         Ok(id as u32)
     }
@@ -428,6 +435,61 @@ impl World {
     /// constant applied force.
     pub fn set_load_cycle(&mut self, id: usize, cycle: Option<crate::motion::LoadCycle>) {
         self.bodies[id].load_cycle = cycle;
+    }
+
+    /// Guides dynamic body `id` (does nothing to a fixed or driven body). The velocities of the
+    /// held DOFs are set to zero; a rotational spring's rest angle is the body's angle now.
+    pub fn set_guidance(&mut self, id: usize, guidance: Guidance) {
+        if !self.bodies[id].is_dynamic() {
+            return;
+        }
+        let state = &mut self.states[id];
+        let guidance = match guidance {
+            Guidance::RotationalSpring { stiffness, .. } => Guidance::RotationalSpring {
+                stiffness,
+                rest_angle: state.angle,
+            },
+            other => other,
+        };
+        let held = guidance.held();
+        if held[0] {
+            state.velocity.x = 0.0;
+        }
+        if held[1] {
+            state.velocity.y = 0.0;
+        }
+        if held[2] {
+            state.angular_velocity = 0.0;
+        }
+        self.bodies[id].guidance = guidance;
+        self.dof_revision += 1;
+        self.invalidate_contacts();
+    }
+
+    /// A number that changes whenever the degrees of freedom change (bodies added, guidance
+    /// set).
+    pub fn dof_revision(&self) -> u64 {
+        self.dof_revision
+    }
+
+    /// The guide's reaction on body `id` from an evaluation at the current states: the force
+    /// along x (N) and the moment (N m) the guide exerts, `(None)` for an unguided body. On a held
+    /// DOF the acceleration is zero, so the reaction is `m a - F = -F`, minus the net contact and
+    /// external force there; a rotational spring's moment is its torque.
+    pub fn guide_reaction(&self, id: usize, evaluation: &Evaluation) -> Option<(f64, f64)> {
+        let body = &self.bodies[id];
+        if !body.is_dynamic() || !body.guidance.is_guided() {
+            return None;
+        }
+        let held = body.guidance.held();
+        let f = evaluation.body_forces[id];
+        let force_x = if held[0] { -f[0] } else { 0.0 };
+        let moment = if held[2] {
+            -f[2]
+        } else {
+            body.guidance.spring_torque(self.states[id].angle)
+        };
+        Some((force_x, moment))
     }
 
     /// The bodies.
@@ -756,10 +818,11 @@ impl World {
         let gravity = self.gravity;
         self.bodies
             .par_iter()
+            .zip(states.par_iter())
             .with_min_len(1024)
-            .map(|b| {
+            .map(|(b, s)| {
                 let w = external_force_on(b, gravity, t);
-                [w.x, w.y, 0.0]
+                [w.x, w.y, b.guidance.spring_torque(s.angle)]
             })
             .collect_into_vec(&mut out.body_forces);
         // Serial scatter in element order: deterministic whatever the thread count.
@@ -821,9 +884,11 @@ impl World {
             .sum()
     }
 
-    /// Elastic energy stored in the contact springs, J, from an evaluation at the current states.
+    /// Elastic energy stored in the contact springs and the guides' rotational springs, J, from
+    /// an evaluation at the current states.
     pub fn elastic_energy(&self, evaluation: &Evaluation) -> f64 {
-        self.elements
+        let contacts: f64 = self
+            .elements
             .as_slice()
             .iter()
             .zip(&evaluation.contact_forces)
@@ -831,7 +896,18 @@ impl World {
                 let d = f.depth.max(0.0);
                 0.5 * e.law.normal_stiffness * d * d + 0.5 * e.law.tangential_stiffness * f.spring * f.spring
             })
-            .sum()
+            .sum();
+        let guides: f64 = self
+            .bodies
+            .iter()
+            .zip(&self.states)
+            .map(|(b, s)| {
+                let torque = b.guidance.spring_torque(s.angle);
+                let k = b.guidance.rotational_stiffness();
+                if k > 0.0 { 0.5 * torque * torque / k } else { 0.0 }
+            })
+            .sum();
+        contacts + guides
     }
 
     /// Power delivered to the bodies by driven bodies through contacts, W, for an evaluation at

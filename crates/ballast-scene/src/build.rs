@@ -396,6 +396,7 @@ pub fn place_sleepers(scene: &Scene, built: &mut Built) -> Result<(), BuildError
         let id = built.world.add_body(d)? as usize;
         if let SleeperDrive::Free { load_cycle, .. } = &sleeper.drive {
             built.world.set_load_cycle(id, *load_cycle);
+            built.world.set_guidance(id, sleeper.guidance.to_simulator());
         }
         built.ids.push(Some(sleeper.id as u32), Role::Sleeper);
     }

@@ -28,7 +28,8 @@ use toml::de::DeTable;
 pub use error::{ErrorKind, Position, SceneError};
 pub use model::{
     Body, ColorBy, Container, Drive, Fill, FillMethod, FillTarget, Grading, Integrator, Jacobian, Material,
-    Motion, Output, Scene, Simulation, Sleeper, SleeperDrive, StoneShape, Vibration, VibrationMode, Wall,
+    Motion, Output, Scene, Simulation, Sleeper, SleeperDrive, SleeperGuidance, StoneShape, Vibration,
+    VibrationMode, Wall,
 };
 pub use stability::{
     AUTO_EXPLICIT_FRACTION, AUTO_PARK_STEP_TIMES_OMEGA, AUTO_STEPS_PER_VIBRATION_PERIOD,

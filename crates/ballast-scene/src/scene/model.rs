@@ -533,6 +533,40 @@ pub enum SleeperDrive {
     Prescribed(Motion),
 }
 
+/// How a free sleeper is guided, as rails fastened to it guide it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SleeperGuidance {
+    /// Vertical translation only (x and angle held): a sleeper fastened to two stiff rails.
+    #[default]
+    Vertical,
+    /// Vertical translation and free rotation (x held).
+    VerticalRotating,
+    /// Vertical translation, rotation against a rotational spring standing for the rails'
+    /// bending (x held): a torque `-stiffness (theta - theta_0)`, `theta_0` the angle at
+    /// placement.
+    RotationalSpring {
+        /// N m/rad (> 0), per `thickness` of the sleeper's material like its load.
+        stiffness: f64,
+    },
+    /// No guide: a free rigid body with 3 DOF.
+    Free,
+}
+
+impl SleeperGuidance {
+    /// The simulator's guidance (the spring's rest angle is set when the sleeper is placed).
+    pub fn to_simulator(&self) -> ballast_integrate::Guidance {
+        match *self {
+            Self::Vertical => ballast_integrate::Guidance::Vertical,
+            Self::VerticalRotating => ballast_integrate::Guidance::VerticalRotating,
+            Self::RotationalSpring { stiffness } => ballast_integrate::Guidance::RotationalSpring {
+                stiffness,
+                rest_angle: 0.0,
+            },
+            Self::Free => ballast_integrate::Guidance::Free,
+        }
+    }
+}
+
 /// One `[[sleeper]]`, resolved: a rectangle placed on top of the settled bed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sleeper {
@@ -554,4 +588,7 @@ pub struct Sleeper {
     pub inertia: f64,
     /// How it moves.
     pub drive: SleeperDrive,
+    /// How it is guided (a free sleeper; default vertical; [`SleeperGuidance::Free`] for a
+    /// sleeper with a prescribed motion, which ignores it).
+    pub guidance: SleeperGuidance,
 }

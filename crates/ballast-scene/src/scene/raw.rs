@@ -166,8 +166,57 @@ pub(crate) struct RawSleeper {
     pub material: Option<String>,
     pub load: Option<f64>,
     pub load_cycle: Option<RawLoadCycle>,
+    pub guidance: Option<RawGuidance>,
     pub vibration: Option<RawVibration>,
     pub motion: Option<RawMotion>,
+}
+
+/// A sleeper's `guidance`: a word, or `{ rotational_stiffness = k }`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum RawGuidance {
+    Vertical,
+    VerticalRotating,
+    Free,
+    RotationalSpring { rotational_stiffness: f64 },
+}
+
+/// The words `guidance` accepts.
+const GUIDANCE_WORDS: &[&str] = &["vertical", "vertical-rotating", "free"];
+
+impl<'de> Deserialize<'de> for RawGuidance {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct GuidanceVisitor;
+        impl<'de> Visitor<'de> for GuidanceVisitor {
+            type Value = RawGuidance;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("\"vertical\", \"vertical-rotating\", \"free\" or { rotational_stiffness = ... }")
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<RawGuidance, E> {
+                match v {
+                    "vertical" => Ok(RawGuidance::Vertical),
+                    "vertical-rotating" => Ok(RawGuidance::VerticalRotating),
+                    "free" => Ok(RawGuidance::Free),
+                    other => Err(E::unknown_variant(other, GUIDANCE_WORDS)),
+                }
+            }
+            fn visit_map<A: de::MapAccess<'de>>(self, mut map: A) -> Result<RawGuidance, A::Error> {
+                let mut stiffness = None;
+                while let Some(key) = map.next_key::<String>()? {
+                    if key != "rotational_stiffness" {
+                        return Err(de::Error::unknown_field(&key, &["rotational_stiffness"]));
+                    }
+                    if stiffness.is_some() {
+                        return Err(de::Error::duplicate_field("rotational_stiffness"));
+                    }
+                    stiffness = Some(map.next_value::<f64>()?);
+                }
+                let rotational_stiffness =
+                    stiffness.ok_or_else(|| de::Error::missing_field("rotational_stiffness"))?;
+                Ok(RawGuidance::RotationalSpring { rotational_stiffness })
+            }
+        }
+        deserializer.deserialize_any(GuidanceVisitor)
+    }
 }
 
 /// A sleeper's `load_cycle`.

@@ -11,11 +11,12 @@ use super::error::ErrorKind;
 use super::locate::{KeyPath, nearest};
 use super::model::{
     ColorBy, Container, Drive, Fill, FillMethod, FillTarget, Grading, Integrator, Jacobian, Material, Motion,
-    Output, Scene, Simulation, Sleeper, SleeperDrive, StoneShape, Vibration, VibrationMode, Wall,
+    Output, Scene, Simulation, Sleeper, SleeperDrive, SleeperGuidance, StoneShape, Vibration, VibrationMode,
+    Wall,
 };
 use super::raw::{
-    Pair, RawBody, RawContainer, RawFill, RawLoadCycle, RawMaterial, RawMotion, RawOutput, RawScene,
-    RawSimulation, RawSleeper, RawTimeStep, RawVibration,
+    Pair, RawBody, RawContainer, RawFill, RawGuidance, RawLoadCycle, RawMaterial, RawMotion, RawOutput,
+    RawScene, RawSimulation, RawSleeper, RawTimeStep, RawVibration,
 };
 use super::stability;
 
@@ -869,6 +870,7 @@ fn sleeper(
             for (key, given) in [
                 ("load", raw.load.is_some()),
                 ("load_cycle", raw.load_cycle.is_some()),
+                ("guidance", raw.guidance.is_some()),
                 ("vibration", raw.vibration.is_some()),
             ] {
                 if given {
@@ -901,6 +903,18 @@ fn sleeper(
             },
         },
     };
+    let guidance = match raw.guidance {
+        _ if matches!(drive, SleeperDrive::Prescribed(_)) => SleeperGuidance::Free,
+        None | Some(RawGuidance::Vertical) => SleeperGuidance::Vertical,
+        Some(RawGuidance::VerticalRotating) => SleeperGuidance::VerticalRotating,
+        Some(RawGuidance::Free) => SleeperGuidance::Free,
+        Some(RawGuidance::RotationalSpring { rotational_stiffness }) => SleeperGuidance::RotationalSpring {
+            stiffness: positive(
+                &path.key("guidance").key("rotational_stiffness"),
+                rotational_stiffness,
+            )?,
+        },
+    };
     let shape = Polygon::rectangle(width, height).map_err(|e| {
         problem(
             &path.key("height"),
@@ -919,6 +933,7 @@ fn sleeper(
         mass,
         inertia: mass * (width * width + height * height) / 12.0,
         drive,
+        guidance,
     })
 }
 
