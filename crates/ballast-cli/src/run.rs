@@ -118,6 +118,15 @@ pub struct Sample {
     pub box_y: f64,
     /// Mean settlement of the sleepers since placement, m (empty without sleepers).
     pub sleeper_settlement: Option<f64>,
+    /// Downward load the sleepers carry now (constant or cyclic, without their weight and
+    /// exciters), summed over the sleepers, N (empty without sleepers).
+    pub sleeper_load: Option<f64>,
+    /// Horizontal force each sleeper's guide (the rails) exerts on it, N, one per sleeper in id
+    /// order (0 for a free sleeper).
+    pub guide_force_x: crate::rows::PerSleeper,
+    /// Moment each sleeper's guide exerts on it, N m (the held rotation's reaction, or the
+    /// rotational spring's torque; 0 for a free or freely rotating sleeper).
+    pub guide_moment: crate::rows::PerSleeper,
     /// Energy dissipated so far (input minus stored), J.
     pub dissipated_energy: f64,
     /// Accepted steps so far.
@@ -276,7 +285,7 @@ pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
 /// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
 /// that state changes shape, so that an older or newer checkpoint is refused in one line
 /// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 /// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
 /// writing program's version (one length byte, then UTF-8), then the run state in postcard
@@ -1023,6 +1032,18 @@ fn sample(
                 / tracker.sleeper_rest.len() as f64,
         )
     };
+    let sleeper_load = (!tracker.sleeper_rest.is_empty()).then(|| {
+        tracker
+            .sleeper_rest
+            .iter()
+            .map(|&(i, _)| -world.bodies()[i].load_at(t).y)
+            .sum::<f64>()
+    });
+    let reactions: Vec<(f64, f64)> = tracker
+        .sleeper_rest
+        .iter()
+        .map(|&(i, _)| world.guide_reaction(i, &evaluation).unwrap_or((0.0, 0.0)))
+        .collect();
     let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(&evaluation);
     tracker.samples.push(Sample {
         t,
@@ -1037,6 +1058,9 @@ fn sample(
         box_x,
         box_y,
         sleeper_settlement,
+        sleeper_load,
+        guide_force_x: crate::rows::PerSleeper(reactions.iter().map(|r| r.0).collect()),
+        guide_moment: crate::rows::PerSleeper(reactions.iter().map(|r| r.1).collect()),
         dissipated_energy: tracker.initial_energy + tracker.placed_energy + tracker.energy_input - stored,
         steps: tracker.steps,
     });

@@ -527,18 +527,54 @@ pub struct Fill {
 /// How a sleeper moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SleeperDrive {
-    /// A free rigid body under gravity, a constant downward `load` (N) on its centroid, and,
-    /// with `exciter`, the harmonic force `m * a(t)` of an unbalanced-mass vibrator, `a(t)` the
-    /// acceleration of that vibration (the force that would shake the sleeper alone in the air
-    /// with the vibration's amplitude).
+    /// A free rigid body under gravity, a constant downward `load` (N) on its centroid or, with
+    /// `load_cycle`, a cyclic one, and, with `exciter`, the harmonic force `m * a(t)` of an
+    /// unbalanced-mass vibrator, `a(t)` the acceleration of that vibration (the force that would
+    /// shake the sleeper alone in the air with the vibration's amplitude).
     Free {
-        /// Downward load, N (>= 0, default 0).
+        /// Downward load, N (>= 0, default 0; 0 with `load_cycle`).
         load: f64,
+        /// Cyclic downward load, if any (instead of `load`).
+        load_cycle: Option<ballast_integrate::LoadCycle>,
         /// Vibrator, if any.
         exciter: Option<Vibration>,
     },
     /// Kinematic, from its resting pose on the bed.
     Prescribed(Motion),
+}
+
+/// How a free sleeper is guided, as rails fastened to it guide it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SleeperGuidance {
+    /// Vertical translation only (x and angle held): a sleeper fastened to two stiff rails.
+    #[default]
+    Vertical,
+    /// Vertical translation and free rotation (x held).
+    VerticalRotating,
+    /// Vertical translation, rotation against a rotational spring standing for the rails'
+    /// bending (x held): a torque `-stiffness (theta - theta_0)`, `theta_0` the angle at
+    /// placement.
+    RotationalSpring {
+        /// N m/rad (> 0), per `thickness` of the sleeper's material like its load.
+        stiffness: f64,
+    },
+    /// No guide: a free rigid body with 3 DOF.
+    Free,
+}
+
+impl SleeperGuidance {
+    /// The simulator's guidance (the spring's rest angle is set when the sleeper is placed).
+    pub fn to_simulator(&self) -> ballast_integrate::Guidance {
+        match *self {
+            Self::Vertical => ballast_integrate::Guidance::Vertical,
+            Self::VerticalRotating => ballast_integrate::Guidance::VerticalRotating,
+            Self::RotationalSpring { stiffness } => ballast_integrate::Guidance::RotationalSpring {
+                stiffness,
+                rest_angle: 0.0,
+            },
+            Self::Free => ballast_integrate::Guidance::Free,
+        }
+    }
 }
 
 /// One `[[sleeper]]`, resolved: a rectangle placed on top of the settled bed.
@@ -562,4 +598,7 @@ pub struct Sleeper {
     pub inertia: f64,
     /// How it moves.
     pub drive: SleeperDrive,
+    /// How it is guided (a free sleeper; default vertical; [`SleeperGuidance::Free`] for a
+    /// sleeper with a prescribed motion, which ignores it).
+    pub guidance: SleeperGuidance,
 }

@@ -11,11 +11,12 @@ use super::error::ErrorKind;
 use super::locate::{KeyPath, nearest};
 use super::model::{
     ColorBy, Container, Drive, Fill, FillMethod, FillTarget, Grading, Integrator, Jacobian, Material, Motion,
-    Output, Scene, Simulation, Sleeper, SleeperDrive, StoneShape, Vibration, VibrationMode, Wall,
+    Output, Scene, Simulation, Sleeper, SleeperDrive, SleeperGuidance, StoneShape, Vibration, VibrationMode,
+    Wall,
 };
 use super::raw::{
-    Pair, RawBody, RawContainer, RawFill, RawMaterial, RawMotion, RawOutput, RawScene, RawSimulation,
-    RawSleeper, RawTimeStep, RawVibration,
+    Pair, RawBody, RawContainer, RawFill, RawGuidance, RawLoadCycle, RawMaterial, RawMotion, RawOutput,
+    RawScene, RawSimulation, RawSleeper, RawTimeStep, RawVibration,
 };
 use super::stability;
 
@@ -876,6 +877,8 @@ fn sleeper(
         Some(m) => {
             for (key, given) in [
                 ("load", raw.load.is_some()),
+                ("load_cycle", raw.load_cycle.is_some()),
+                ("guidance", raw.guidance.is_some()),
                 ("vibration", raw.vibration.is_some()),
             ] {
                 if given {
@@ -892,10 +895,32 @@ fn sleeper(
         }
         None => SleeperDrive::Free {
             load: non_negative(&path.key("load"), raw.load.unwrap_or(0.0))?,
+            load_cycle: match &raw.load_cycle {
+                None => None,
+                Some(_) if raw.load.is_some() => {
+                    return Err(conflict(
+                        &path.key("load_cycle"),
+                        "give either a constant `load` or a `load_cycle`, not both",
+                    ));
+                }
+                Some(cycle) => Some(load_cycle(&path.key("load_cycle"), cycle, duration, warnings)?),
+            },
             exciter: match &raw.vibration {
                 None => None,
                 Some(v) => Some(vibration(&path.key("vibration"), v, duration, warnings)?),
             },
+        },
+    };
+    let guidance = match raw.guidance {
+        _ if matches!(drive, SleeperDrive::Prescribed(_)) => SleeperGuidance::Free,
+        None | Some(RawGuidance::Vertical) => SleeperGuidance::Vertical,
+        Some(RawGuidance::VerticalRotating) => SleeperGuidance::VerticalRotating,
+        Some(RawGuidance::Free) => SleeperGuidance::Free,
+        Some(RawGuidance::RotationalSpring { rotational_stiffness }) => SleeperGuidance::RotationalSpring {
+            stiffness: positive(
+                &path.key("guidance").key("rotational_stiffness"),
+                rotational_stiffness,
+            )?,
         },
     };
     let shape = Polygon::rectangle(width, height).map_err(|e| {
@@ -916,6 +941,41 @@ fn sleeper(
         mass,
         inertia: mass * (width * width + height * height) / 12.0,
         drive,
+        guidance,
+    })
+}
+
+/// A sleeper's cyclic load: `0 <= min <= max`, `frequency > 0`, `start >= 0`.
+fn load_cycle(
+    path: &KeyPath,
+    raw: &RawLoadCycle,
+    duration: f64,
+    warnings: &mut Vec<String>,
+) -> Check<ballast_integrate::LoadCycle> {
+    let min = non_negative(&path.key("min"), raw.min)?;
+    let max = finite(&path.key("max"), raw.max)?;
+    if max < min {
+        return Err(problem(
+            &path.key("max"),
+            ErrorKind::InvalidValue,
+            format!("max = {} N is below min = {} N", show(max), show(min)),
+        ));
+    }
+    let frequency = positive(&path.key("frequency"), raw.frequency)?;
+    let start = non_negative(&path.key("start"), raw.start.unwrap_or(0.0))?;
+    if start >= duration {
+        warnings.push(format!(
+            "key `{}`: the load cycle starts at {} s, not before the end of the simulation ({} s)",
+            path.key("start"),
+            show(start),
+            show(duration)
+        ));
+    }
+    Ok(ballast_integrate::LoadCycle {
+        min,
+        max,
+        frequency,
+        start,
     })
 }
 
