@@ -1,5 +1,6 @@
 //! `cargo xtask golden`: every example of `examples/` run at CI's shortened duration
-//! (`--duration 0.05 --max-fill-time 0.1`, as `.ci/run` does), each output file compared byte
+//! (`--duration 0.05 --max-fill-time 0.1`, shorter for the examples of [`SHORTER`]; `.ci/run`
+//! runs it), each output file compared byte
 //! for byte, by its SHA-256 digest, with the digests recorded in `tests/golden/examples.sha256`.
 //! `--record` writes that file instead.
 //!
@@ -39,6 +40,19 @@ pub struct Args {
 pub const DURATION: f64 = 0.05;
 /// CI's cap on the fill's settling time, s.
 pub const MAX_FILL_TIME: f64 = 0.1;
+
+/// Examples CI runs shorter still, `(name, duration, max fill time)`: their stiff contacts
+/// (k_n = 1e9 N/m) take explicit steps of about 1.4 us on 1000 stones, so CI's usual 0.15 s of
+/// simulated time would be 100,000 steps each; these keep them near 30 s.
+pub const SHORTER: [(&str, f64, f64); 2] = [("sleeper-cyclic", 0.01, 0.02), ("settle-stiff", 0.01, 0.02)];
+
+/// CI's `(duration, max fill time)` for the example called `name`.
+pub fn shortened(name: &str) -> (f64, f64) {
+    SHORTER
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map_or((DURATION, MAX_FILL_TIME), |&(_, d, f)| (d, f))
+}
 /// Keys of `summary.json` that depend on the clock or the machine, not on the simulation.
 pub const UNSTABLE_SUMMARY_KEYS: [&str; 4] = ballast_cli::report::MACHINE_KEYS;
 /// The golden file, relative to the workspace root.
@@ -104,19 +118,24 @@ fn digests_of(name: &str, out: &Path) -> anyhow::Result<BTreeMap<String, String>
     Ok(digests)
 }
 
-/// Runs one example into `out` (emptied first).
-/// Runs the example at `path` at CI's duration into `out` (emptied first), in this process.
+/// Runs the example at `path` at CI's duration ([`shortened`]) into `out` (emptied first), in
+/// this process.
 pub fn run_example(path: &Path, out: &Path) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
     let scene = scene::parse_scene(&text, &path.display().to_string()).map_err(|e| anyhow::anyhow!("{e}"))?;
     if out.exists() {
         std::fs::remove_dir_all(out).with_context(|| out.display().to_string())?;
     }
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let (duration, max_fill_time) = shortened(&name);
     let options = RunOptions {
         out_dir: out.to_path_buf(),
         quiet: true,
-        duration: Some(DURATION),
-        max_fill_time: Some(MAX_FILL_TIME),
+        duration: Some(duration),
+        max_fill_time: Some(max_fill_time),
         checkpoint_every: None,
     };
     let pool = rayon::ThreadPoolBuilder::new()

@@ -25,6 +25,7 @@ pub mod report;
 pub mod rows;
 pub mod run;
 pub mod settings;
+pub mod settlement;
 pub mod timeseries_plot;
 pub mod vtk;
 

@@ -92,7 +92,7 @@ pub(crate) fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
 }
 
 /// One row of `timeseries.csv`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Sample {
     /// Time, s: from `-fill_time` to 0 while filling, then from 0 to `duration`.
     pub t: f64,
@@ -877,6 +877,15 @@ fn finish(
     // encoding can take longer than a short run); only summary.json and the pages come after.
     crate::settings::RunSettings::of(scene).write(out)?;
     outputs::write_final_outputs(scene, &built, &tracker.samples, &tracker.track, &tracker.pvd, out)?;
+    // A sleeper under a cyclic load: its settlement cycle by cycle.
+    let load_cycle = scene.sleepers.iter().find_map(|s| match &s.drive {
+        scene::SleeperDrive::Free { load_cycle, .. } => *load_cycle,
+        _ => None,
+    });
+    if let Some(load) = load_cycle {
+        let rows = crate::settlement::per_cycle(&tracker.samples, &load);
+        crate::settlement::write_settlement(out, &rows)?;
+    }
     let last = tracker.samples.last().cloned();
     let summary = Summary {
         scene: scene_path,
