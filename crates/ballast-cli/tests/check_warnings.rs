@@ -201,3 +201,34 @@ track = {track}
     assert!(!check.iter().any(|w| w.contains(missing)), "{check:#?}");
     assert!(run.iter().any(|w| w.contains(missing)), "{run:#?}");
 }
+
+#[test]
+fn check_notes_that_density_scaling_is_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = |scaling: &str| {
+        format!(
+            "[simulation]\nduration = 0.01\nintegrator = \"explicit\"\n{scaling}\n\
+             [[material]]\nname = \"granite\"\ndensity = 2700.0\nnormal_stiffness = 1e7\n\
+             restitution = 0.5\nfriction = 0.5\n\
+             [[body]]\nvertices = [[0, 0], [0.1, 0], [0.1, 0.1], [0, 0.1]]\n"
+        )
+    };
+    for (scaling, noted) in [("", false), ("density_scaling = 100.0", true)] {
+        let path = dir.path().join("scaled.toml");
+        std::fs::write(&path, scene(scaling)).expect("write scene");
+        let check = ballast(&["check".as_ref(), path.as_os_str()]);
+        assert!(
+            check.status.success(),
+            "{}",
+            String::from_utf8_lossy(&check.stderr)
+        );
+        let notes = note_lines(&check);
+        assert_eq!(
+            notes.iter().any(|n| n
+                .contains("simulation.density_scaling = 100: every body's inertia is 100 times")
+                && n.contains("10 times lower")),
+            noted,
+            "{scaling}: {notes:#?}"
+        );
+    }
+}

@@ -456,6 +456,46 @@ fn guidance_defaults_to_vertical_and_takes_its_words_or_a_spring() {
 }
 
 #[test]
+fn density_scaling_lengthens_the_automatic_steps_by_its_square_root() {
+    for integrator in ["explicit", "park"] {
+        let scene_with = |scaling: &str| {
+            let text = sleeper_scene("").replace(
+                "duration = 1.0\n",
+                &format!("duration = 1.0\nintegrator = \"{integrator}\"\n{scaling}"),
+            );
+            parse(&text)
+        };
+        let plain = scene_with("");
+        assert_eq!(plain.simulation.density_scaling, 1.0);
+        let scaled = scene_with("density_scaling = 100.0\n");
+        assert_eq!(scaled.simulation.density_scaling, 100.0);
+        let ratio = scaled.simulation.dt / plain.simulation.dt;
+        assert!((ratio - 10.0).abs() < 1e-9, "{integrator}: {ratio}");
+        let (a, b) = (
+            stiffest_contact(&plain).expect("a contact"),
+            stiffest_contact(&scaled).expect("a contact"),
+        );
+        assert!((a.omega / b.omega - 10.0).abs() < 1e-9);
+        // The damping ratio does not change: the dashpot is sized for the scaled mass.
+        assert!((a.damping_ratio - b.damping_ratio).abs() < 1e-12);
+    }
+    for (value, fragment) in [
+        ("0.5", "key `simulation.density_scaling`: must be at least 1"),
+        (
+            "nan",
+            "key `simulation.density_scaling`: must be a finite number, got nan",
+        ),
+    ] {
+        let text = sleeper_scene("").replace(
+            "duration = 1.0\n",
+            &format!("duration = 1.0\ndensity_scaling = {value}\n"),
+        );
+        let e = parse_err(&text).to_string();
+        assert!(e.contains(fragment), "`{e}` lacks `{fragment}`");
+    }
+}
+
+#[test]
 fn the_stiffest_contact_is_two_small_stones_and_sets_the_limits() {
     let scene = parse(FULL);
     // Two of the smallest stones (30 mm, area 0.6 s^2, rectangle model r^2/I = 3/m) meet: each

@@ -294,7 +294,8 @@ pub(crate) struct DofData {
     pub bodies: Vec<u32>,
     /// Index of each body among the dynamic ones (`u32::MAX` if none).
     pub slot: Vec<u32>,
-    /// `(m, m, I)` per dynamic body, flattened.
+    /// `(m, m, I)` per dynamic body, flattened: the inertia of Newton's law, scaled by the
+    /// world's density scaling.
     pub mass: Vec<f64>,
     /// `(1, 1, radius)` per dynamic body: scales rotations to lengths in the tolerances.
     pub length_scale: Vec<f64>,
@@ -315,10 +316,11 @@ impl DofData {
         let mut length_scale = Vec::with_capacity(3 * bodies.len());
         let mut held = Vec::with_capacity(3 * bodies.len());
         let mut external_stiffness = Vec::with_capacity(3 * bodies.len());
+        let scaling = world.density_scaling();
         for (k, &b) in bodies.iter().enumerate() {
             slot[b as usize] = k as u32;
             let body = &world.bodies()[b as usize];
-            mass.extend([body.mass, body.mass, body.inertia]);
+            mass.extend([scaling * body.mass, scaling * body.mass, scaling * body.inertia]);
             length_scale.extend([1.0, 1.0, body.shape.bounding_radius()]);
             held.extend(body.guidance.held());
             external_stiffness.extend([0.0, 0.0, body.guidance.rotational_stiffness()]);
@@ -608,9 +610,10 @@ impl NewtonSolver {
     /// bed kept its kinetic energy up).
     fn compute_loads(&mut self, world: &World, dofs: &DofData, t: f64) {
         self.loads.clear();
-        self.loads.extend(dofs.bodies.iter().enumerate().map(|(k, &b)| {
+        self.loads.extend(dofs.bodies.iter().map(|&b| {
             let external = world.external_force(b as usize, t).length();
-            external.max(dofs.mass[3 * k])
+            // The real mass: density scaling changes inertia, not the loads.
+            external.max(world.bodies()[b as usize].mass)
         }));
     }
 

@@ -313,10 +313,14 @@ pub struct World {
     #[serde(skip)]
     spare_keys: Vec<ElementKey>,
     elements: ContactElements,
-    /// Changes whenever the degrees of freedom change (a body added, a guidance set), so that
-    /// integrators know when to rebuild their DOF tables.
+    /// Changes whenever the degrees of freedom change (a body added, a guidance set, the density
+    /// scaling set), so that integrators know when to rebuild their DOF tables.
     #[serde(default)]
     dof_revision: u64,
+    /// Factor on the inertia (mass and moment of inertia) of every dynamic body in Newton's law,
+    /// `>= 1` (1: none); weights and loads keep the real mass ([`World::set_density_scaling`]).
+    #[serde(default = "no_scaling")]
+    density_scaling: f64,
     /// Whether the states changed (bodies added, states set from outside, a checkpoint
     /// restored) since contacts were last detected for them.
     #[serde(skip, default = "stale")]
@@ -325,6 +329,10 @@ pub struct World {
 
 fn stale() -> bool {
     true
+}
+
+fn no_scaling() -> f64 {
+    1.0
 }
 
 impl World {
@@ -368,6 +376,7 @@ impl World {
             spare_keys: Vec::new(),
             elements: ContactElements::new(),
             dof_revision: 0,
+            density_scaling: 1.0,
             contacts_stale: true,
         })
     }
@@ -466,8 +475,27 @@ impl World {
         self.invalidate_contacts();
     }
 
+    /// Density (mass) scaling for quasi-static loading (PFC's mass scaling, Yade's
+    /// `densityScaling`): the integrators use `scaling` times every dynamic body's mass and
+    /// moment of inertia in Newton's law, `s m a = F`, and the dashpots sized from a
+    /// restitution use the scaled masses too, so that an impact still has the restitution the
+    /// material asks for. Gravity, applied loads and exciters keep the real mass (the weight is
+    /// `m g`), so a static equilibrium is unchanged while every motion is `sqrt(scaling)` times
+    /// slower and a free fall accelerates at `g / scaling`; the explicit stable step grows by
+    /// `sqrt(scaling)`. The energies reported ([`World::kinetic_energy`]) use the real masses.
+    /// Must be called before contacts form (it sets the dashpots of new elements only).
+    pub fn set_density_scaling(&mut self, scaling: f64) {
+        self.density_scaling = scaling;
+        self.dof_revision += 1;
+    }
+
+    /// The density scaling (1: none).
+    pub fn density_scaling(&self) -> f64 {
+        self.density_scaling
+    }
+
     /// A number that changes whenever the degrees of freedom change (bodies added, guidance
-    /// set).
+    /// set, density scaling set).
     pub fn dof_revision(&self) -> u64 {
         self.dof_revision
     }
@@ -483,9 +511,10 @@ impl World {
         }
         let held = body.guidance.held();
         let f = evaluation.body_forces[id];
-        let force_x = if held[0] { -f[0] } else { 0.0 };
+        // `0.0 - f`, not `-f`: no reaction of `-0` in the output files.
+        let force_x = if held[0] { 0.0 - f[0] } else { 0.0 };
         let moment = if held[2] {
-            -f[2]
+            0.0 - f[2]
         } else {
             body.guidance.spring_torque(self.states[id].angle)
         };
@@ -593,14 +622,17 @@ impl World {
 
     /// Effective mass of a pair, kg: `m1 m2 / (m1 + m2)`, or the dynamic body's mass against a
     /// fixed or driven one.
+    /// With density scaling, the scaled (inertial) masses: the dashpot that gives a
+    /// restitution is sized for the inertia it acts on.
     fn effective_mass(&self, a: usize, b: usize) -> f64 {
+        let s = self.density_scaling;
         match (self.bodies[a].is_dynamic(), self.bodies[b].is_dynamic()) {
             (true, true) => {
-                let (ma, mb) = (self.bodies[a].mass, self.bodies[b].mass);
+                let (ma, mb) = (s * self.bodies[a].mass, s * self.bodies[b].mass);
                 ma * mb / (ma + mb)
             }
-            (true, false) => self.bodies[a].mass,
-            (false, true) => self.bodies[b].mass,
+            (true, false) => s * self.bodies[a].mass,
+            (false, true) => s * self.bodies[b].mass,
             (false, false) => 0.0,
         }
     }
@@ -862,7 +894,8 @@ impl World {
         external_force_on(&self.bodies[id], self.gravity, t)
     }
 
-    /// Kinetic energy of the dynamic bodies, J.
+    /// Kinetic energy of the dynamic bodies, J, with their real masses (not the scaled inertia
+    /// of [`World::set_density_scaling`]).
     pub fn kinetic_energy(&self) -> f64 {
         self.bodies
             .iter()

@@ -168,6 +168,7 @@ fn def(shape: Polygon, material: usize, kind: BodyKind) -> BodyDef {
 pub fn build(scene: &Scene) -> Result<Built, BuildError> {
     let detection = DetectionSettings::for_method(method_of(scene));
     let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
+    world.set_density_scaling(scene.simulation.density_scaling);
     let mut ids = BodyIds::default();
     let mut floor = None;
     let mut box_origin = Vec2::ZERO;

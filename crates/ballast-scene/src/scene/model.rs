@@ -109,6 +109,10 @@ pub struct Simulation {
     pub newton_increment_tolerance: f64,
     /// Iteration cap per step (default 50); a step that does not converge is a fault.
     pub max_newton_iterations: usize,
+    /// Density (mass) scaling `s >= 1` for quasi-static loading (default 1: none): the inertia
+    /// of every dynamic body is `s` times its mass in Newton's law, its weight and loads are not
+    /// (`ballast_integrate::World::set_density_scaling`).
+    pub density_scaling: f64,
 }
 
 /// What the particles are coloured by in frames.

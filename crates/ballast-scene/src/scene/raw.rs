@@ -44,6 +44,7 @@ pub(crate) struct RawSimulation {
     pub newton_tolerance: Option<f64>,
     pub newton_increment_tolerance: Option<f64>,
     pub max_newton_iterations: Option<usize>,
+    pub density_scaling: Option<f64>,
 }
 
 /// `[output]`.

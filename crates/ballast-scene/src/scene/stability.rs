@@ -189,8 +189,17 @@ fn immovable_bodies(scene: &Scene) -> Vec<ImmovableBody> {
 
 /// The contact of the scene with the smallest explicit stability limit, or `None` when no
 /// contact can occur (no moving body, or one moving body and nothing to hit).
+///
+/// With `density_scaling = s` the moving bodies' inertia is `s` times their mass (and the
+/// dashpots are sized for it), so every frequency is `sqrt(s)` times lower.
 pub fn stiffest_contact(scene: &Scene) -> Option<ContactFrequency> {
-    stiffest_contact_among(&scene.materials, moving_bodies(scene), immovable_bodies(scene))
+    let s = scene.simulation.density_scaling;
+    let mut moving = moving_bodies(scene);
+    for body in &mut moving {
+        body.inverse_mass /= s;
+        body.inverse_translational_mass /= s;
+    }
+    stiffest_contact_among(&scene.materials, moving, immovable_bodies(scene))
 }
 
 /// The stiffest contact among the pairs of `moving` bodies (each with itself when it is one of

@@ -465,6 +465,17 @@ fn simulation(
             "must be at least 1",
         ));
     }
+    let density_scaling = finite(&path.key("density_scaling"), raw.density_scaling.unwrap_or(1.0))?;
+    if density_scaling < 1.0 {
+        return Err(problem(
+            &path.key("density_scaling"),
+            ErrorKind::InvalidValue,
+            format!(
+                "must be at least 1 (1: no scaling; it multiplies the inertia), got {}",
+                show(density_scaling)
+            ),
+        ));
+    }
     let simulation = Simulation {
         duration,
         dt: given_dt.unwrap_or(f64::NAN),
@@ -483,6 +494,7 @@ fn simulation(
             raw.newton_increment_tolerance.unwrap_or(1e-9),
         )?,
         max_newton_iterations,
+        density_scaling,
     };
     Ok((simulation, given_dt))
 }

@@ -19,7 +19,28 @@ pub fn scene_warnings(scene: &Scene) -> Vec<String> {
 /// printed as `note: ...`, not counted among the warnings (a rain fill commonly starts taller
 /// than its box, and a warning on every such scene would teach users to ignore warnings).
 pub fn scene_notes(scene: &Scene) -> Vec<String> {
-    stretched_walls(scene).into_iter().collect()
+    stretched_walls(scene)
+        .into_iter()
+        .chain(density_scaling(scene))
+        .collect()
+}
+
+/// Density scaling is on: say what it does to the motion and that it is for slow loading only.
+fn density_scaling(scene: &Scene) -> Option<String> {
+    let s = scene.simulation.density_scaling;
+    (s != 1.0).then(|| {
+        format!(
+            "simulation.density_scaling = {}: every body's inertia is {} times its mass (weights and \
+             loads are real), so contact frequencies are {} times lower, the automatic step {} times \
+             longer and a free fall accelerates at g / {}; for slow, quasi-static loading only \
+             (docs/scene-format.md, \"Density scaling\")",
+            short(s),
+            short(s),
+            short(s.sqrt()),
+            short(s.sqrt()),
+            short(s)
+        )
+    })
 }
 
 /// The side walls are extended upwards when the fill's initial column of stones is taller than
