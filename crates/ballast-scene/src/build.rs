@@ -204,6 +204,7 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
     // The world starts with the fill (when there is one) and detects as its method does.
     let detection = DetectionSettings::for_method(fill_method_of(scene));
     let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
+    world.set_density_scaling(scene.simulation.density_scaling);
     let mut ids = BodyIds::default();
     let mut floor = None;
     let mut box_origin = Vec2::ZERO;
