@@ -8,7 +8,10 @@ fn scene() -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/determinism.toml");
     let text = std::fs::read_to_string(path).unwrap();
     let text = text
-        .replace("integrator = \"park\"\njacobian = \"block\"", "integrator = \"explicit\"")
+        .replace(
+            "integrator = \"park\"\njacobian = \"block\"",
+            "integrator = \"explicit\"",
+        )
         .replace("dt = 2.5e-4", "dt = \"auto\"")
         .replace("every = 0.01", "every = 0.001");
     // No box vibration: the load cycle is the excitation.
@@ -28,11 +31,21 @@ fn a_cyclically_loaded_sleeper_gets_its_settlement_per_cycle() {
     std::fs::write(&scene_path, scene()).unwrap();
     let out = tmp.path().join("out");
     let output = Command::new(env!("CARGO_BIN_EXE_ballast"))
-        .args(["run".as_ref(), scene_path.as_os_str(), "--out".as_ref(), out.as_os_str(), "--quiet".as_ref()])
+        .args([
+            "run".as_ref(),
+            scene_path.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--quiet".as_ref(),
+        ])
         .args(["--duration", "0.1", "--max-fill-time", "0.2"])
         .output()
         .unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let text = std::fs::read_to_string(out.join("settlement.csv")).unwrap();
     let mut lines = text.lines();
     assert_eq!(lines.next(), Some("cycle,peak_settlement,residual_settlement"));
@@ -44,7 +57,13 @@ fn a_cyclically_loaded_sleeper_gets_its_settlement_per_cycle() {
     for (k, row) in rows.iter().enumerate() {
         assert_eq!(row[0], (k + 1) as f64);
         // The peak is under the axle load, the residual back at the preload: never deeper.
-        assert!(row[1] >= row[2], "cycle {}: peak {} below residual {}", k + 1, row[1], row[2]);
+        assert!(
+            row[1] >= row[2],
+            "cycle {}: peak {} below residual {}",
+            k + 1,
+            row[1],
+            row[2]
+        );
     }
     // The residual is the last sampled settlement of the cycle (t <= 0.02 s for the first).
     let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
