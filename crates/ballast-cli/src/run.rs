@@ -629,10 +629,9 @@ fn drive(
         };
         if filling && !matches!(state.phase, Phase::Fill(_)) {
             fill_ended = Some(started.elapsed());
-            // The main phase's method from here on (the fill may have had its own).
-            if build::fill_method_of(scene) != build::method_of(scene) {
-                integrator = build::integrator_of(scene);
-                build::detect_for(&mut state.built.world, build::method_of(scene));
+            // The main phase's method and inertia from here on (the fill may have had its own).
+            if let Some(main) = build::main_phase_settings(&mut state.built.world, scene) {
+                integrator = main;
             }
         }
         if let Err(fault) = stepped? {

@@ -124,3 +124,34 @@ fn a_run_fills_with_the_fills_method_and_continues_with_the_scenes() {
     let iterations = |s: &Value| s["newton_iterations_total"].as_u64().unwrap();
     assert!(iterations(&own) < iterations(&same));
 }
+
+#[test]
+fn a_scaled_main_phase_starts_from_the_bed_an_unscaled_fill_made() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (plain_dir, scaled_dir) = (tmp.path().join("plain"), tmp.path().join("scaled"));
+    std::fs::create_dir_all(&plain_dir).unwrap();
+    std::fs::create_dir_all(&scaled_dir).unwrap();
+    let scaled_text = scene_text().replace("seed =", "density_scaling = 100.0\nseed =");
+    assert_ne!(scaled_text, scene_text());
+    let parsed = parse_scene(&scaled_text, "inline.toml").unwrap();
+    assert_eq!(parsed.fill.as_ref().unwrap().density_scaling, 1.0);
+    let plain = run(&scene_text(), &plain_dir);
+    let scaled = run(&scaled_text, &scaled_dir);
+    // The fill is the same rain, bitwise: it kept the real inertia.
+    for key in ["fill_porosity", "fill_time", "stone_count"] {
+        assert_eq!(plain[key], scaled[key], "{key}: {plain} against {scaled}");
+    }
+    // The main phase moved with the scaled inertia.
+    assert_ne!(plain["final_porosity"], scaled["final_porosity"]);
+    // With the fill scaled too, the fill itself changes.
+    let both_dir = tmp.path().join("both");
+    std::fs::create_dir_all(&both_dir).unwrap();
+    let both = run(
+        &scaled_text.replace(
+            "settle_max_time = 0.4\n",
+            "settle_max_time = 0.4\ndensity_scaling = 100.0\n",
+        ),
+        &both_dir,
+    );
+    assert_ne!(plain["fill_porosity"], both["fill_porosity"], "{both}");
+}

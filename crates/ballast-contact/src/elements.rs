@@ -151,6 +151,30 @@ impl ContactElements {
         changes
     }
 
+    /// Gives every live element the law `law(key)`, keeping its geometry and history (for a
+    /// change of the pair laws, e.g. dashpots sized for new masses).
+    pub fn set_laws(&mut self, law: impl Fn(&ElementKey) -> ContactLaw) {
+        for element in &mut self.elements {
+            element.law = law(&element.key);
+        }
+    }
+
+    /// The keys of `detected` (sorted, as for [`ContactElements::synchronize`]) that are
+    /// *arrivals*: a vertex touching a body it had no element with in the live set. A key that
+    /// differs from a live one only by its edge is the same vertex sliding onto a neighbouring
+    /// edge of the same body (its history is transferred), not an arrival.
+    pub fn arrivals<'a>(&'a self, detected: &'a [ElementKey]) -> impl Iterator<Item = &'a ElementKey> + 'a {
+        let live = &self.elements;
+        let mut cursor = 0;
+        detected.iter().filter(move |key| {
+            let prefix = key.prefix();
+            while cursor < live.len() && live[cursor].key.prefix() < prefix {
+                cursor += 1;
+            }
+            !(cursor < live.len() && live[cursor].key.prefix() == prefix)
+        })
+    }
+
     /// Commits the state of an accepted step: `forces[i]` is the evaluation of element `i`.
     pub fn commit(&mut self, forces: &[ContactForce]) {
         debug_assert_eq!(forces.len(), self.elements.len());
@@ -243,6 +267,20 @@ mod tests {
             edge_body,
             edge,
         }
+    }
+
+    #[test]
+    fn arrivals_are_vertices_new_to_a_body_not_corner_transfers() {
+        let mut elements = ContactElements::new();
+        elements.synchronize(&[key(0, 1, 1, 0), key(2, 0, 1, 3)], along(Vec2::X));
+        // (0,1) against body 1 slides onto edge 1 (a transfer); vertex 2 of body 0 and the
+        // vertex of body 2 against body 3 arrive; (2,0) against body 1 continues.
+        let mut detected = vec![key(0, 1, 1, 1), key(0, 2, 1, 0), key(2, 0, 1, 3), key(2, 0, 3, 0)];
+        detected.sort();
+        let arrivals: Vec<ElementKey> = elements.arrivals(&detected).copied().collect();
+        assert_eq!(arrivals, vec![key(0, 2, 1, 0), key(2, 0, 3, 0)]);
+        assert_eq!(elements.arrivals(&[]).count(), 0);
+        assert_eq!(ContactElements::new().arrivals(&detected).count(), detected.len());
     }
 
     /// Gives every new element the edge direction `direction`.

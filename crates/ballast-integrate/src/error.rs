@@ -42,6 +42,20 @@ pub enum StepError {
         /// Last increment, m.
         increment: f64,
     },
+    /// A new contact's vertex was already inside its edge at the end of an implicit step, so
+    /// its force started a step late (`crate::world::LateArrivals`); retried as halves while
+    /// the retry depth allows, accepted and counted after that.
+    #[error(
+        "t = {time:.6} s: {count} contact(s) arrived within one step, the deepest at {deepest_fraction:.3} of the sensitivity depth"
+    )]
+    LateArrival {
+        /// Time, s.
+        time: f64,
+        /// Late arrivals.
+        count: usize,
+        /// The deepest, as a fraction of the depth of sensitivity.
+        deepest_fraction: f64,
+    },
     /// The sparse linear solver failed.
     #[error("sparse linear solve failed: {0}")]
     LinearSolve(String),

@@ -52,6 +52,11 @@ pub struct StepReport {
     pub substeps: usize,
     /// Faults that were recovered by retrying with smaller steps.
     pub retries: usize,
+    /// Late arrivals accepted (Park only, [`crate::world::LateArrivals`]): at the deepest retry,
+    /// or with [`Integrator::retry_late_arrivals`] off.
+    pub late_arrivals: usize,
+    /// The deepest of them, as a fraction of the depth of sensitivity.
+    pub deepest_late_arrival: f64,
 }
 
 /// Integrates a [`World`] with one method.
@@ -64,6 +69,11 @@ pub struct Integrator {
     profile: StepProfile,
     /// Retry a faulty step as two halves, at most this many times nested (0 = no retry).
     pub max_halvings: u32,
+    /// Treat a late arrival of an implicit step as a fault to retry as halves (while
+    /// `max_halvings` allows): the step near an impact then shrinks until each vertex moves
+    /// less than the detection margin per step, which keeps an impact's restitution (on by
+    /// default).
+    pub retry_late_arrivals: bool,
 }
 
 impl std::fmt::Debug for DofData {
@@ -88,6 +98,7 @@ impl Integrator {
             park: Park::new(mode, newton),
             profile: StepProfile::default(),
             max_halvings: 0,
+            retry_late_arrivals: true,
         }
     }
 
@@ -163,7 +174,7 @@ impl Integrator {
         halvings: u32,
         report: &mut StepReport,
     ) -> Result<(), StepError> {
-        match self.try_step(world, h, report) {
+        match self.try_step(world, h, halvings > 0, report) {
             Ok(()) => Ok(()),
             Err(_) if halvings > 0 => {
                 report.retries += 1;
@@ -179,7 +190,13 @@ impl Integrator {
 
     /// One attempt, as the stages of the paper's loop: the world changes only if the step is
     /// accepted.
-    fn try_step(&mut self, world: &mut World, h: f64, report: &mut StepReport) -> Result<(), StepError> {
+    fn try_step(
+        &mut self,
+        world: &mut World,
+        h: f64,
+        can_retry: bool,
+        report: &mut StepReport,
+    ) -> Result<(), StepError> {
         let profile = &mut self.profile;
         // Bodies are only ever appended, so the history of the existing dynamic bodies stays
         // valid; Park restarts by itself when the number of DOFs changes.
@@ -236,6 +253,22 @@ impl Integrator {
                 vertex_body,
                 edge_body,
             });
+        }
+        // An implicit step must not let a contact arrive unseen (the margin's condition).
+        if let Method::Park(_) = self.method {
+            let late = world.late_arrivals(&detection);
+            if late.count > 0 {
+                if self.retry_late_arrivals && can_retry {
+                    self.give_back(detection.into_states());
+                    return Err(StepError::LateArrival {
+                        time: t_new,
+                        count: late.count,
+                        deepest_fraction: late.deepest_fraction,
+                    });
+                }
+                report.late_arrivals += late.count;
+                report.deepest_late_arrival = report.deepest_late_arrival.max(late.deepest_fraction);
+            }
         }
         report.detection = detection.report;
 

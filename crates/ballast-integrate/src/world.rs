@@ -163,6 +163,21 @@ pub struct DetectionReport {
     pub deep_pair: Option<(u32, u32)>,
 }
 
+/// New contacts whose vertex was already inside its edge at the end of the step that found them
+/// (depth > 0). Park's step solves with the elements that exist at its start, so such a contact
+/// exerted no force during that step: its onset is a step late and the energy `k delta^2 / 2` it
+/// stores was never paid for by the approach (a dropped stiff block then rebounds livelier than
+/// its restitution). The implicit margin ([`IMPLICIT_MARGIN_FRACTION`]) prevents that as long as a
+/// step moves a vertex less than the margin relative to its edge; a late arrival says it moved
+/// more.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LateArrivals {
+    /// Late arrivals.
+    pub count: usize,
+    /// The deepest of them, as a fraction of its pair's depth of sensitivity `d`.
+    pub deepest_fraction: f64,
+}
+
 /// The contacts found at the end of a proposed step (stages 1-3), holding the states they were
 /// found for: [`World::accept_step`] consumes it, so a step can only be accepted with the
 /// contacts of its own end; dropping it rejects the step.
@@ -494,10 +509,14 @@ impl World {
     /// `m g`), so a static equilibrium is unchanged while every motion is `sqrt(scaling)` times
     /// slower and a free fall accelerates at `g / scaling`; the explicit stable step grows by
     /// `sqrt(scaling)`. The energies reported ([`World::kinetic_energy`]) use the real masses.
-    /// Must be called before contacts form (it sets the dashpots of new elements only).
+    /// May be called at any time: the live elements' dashpots are sized again for the new
+    /// masses (a fill without scaling followed by a scaled main phase).
     pub fn set_density_scaling(&mut self, scaling: f64) {
         self.density_scaling = scaling;
         self.dof_revision += 1;
+        let mut elements = std::mem::take(&mut self.elements);
+        elements.set_laws(|key| self.describe(key).1);
+        self.elements = elements;
     }
 
     /// The density scaling (1: none).
@@ -767,6 +786,27 @@ impl World {
         let depth = pair_cell_params(&self.materials, &self.bodies, self.detection, a, b).depth;
         law.damping_ramp_depth = DAMPING_RAMP_FRACTION * depth;
         (geometry, law)
+    }
+
+    /// The late arrivals of a detection (see [`LateArrivals`]): its new contacts (not corner
+    /// transfers of a live one) whose vertex is already inside the edge. Costs one force-law
+    /// evaluation per new contact.
+    pub fn late_arrivals(&self, detection: &Detection) -> LateArrivals {
+        let states = &detection.states;
+        let mut late = LateArrivals::default();
+        for key in self.elements.arrivals(&detection.keys) {
+            let (geometry, law) = self.describe(key);
+            let (vb, eb) = (key.vertex_body as usize, key.edge_body as usize);
+            let input = ContactInput::new(&law, &geometry, 0.0, 0.0, &states[vb], &states[eb]);
+            let depth = contact_force(&input).depth;
+            if depth > 0.0 {
+                let (a, b) = (vb.min(eb), vb.max(eb));
+                let d = pair_cell_params(&self.materials, &self.bodies, self.detection, a, b).depth;
+                late.count += 1;
+                late.deepest_fraction = late.deepest_fraction.max(depth / d);
+            }
+        }
+        late
     }
 
     /// Stage 4 for a detection: creates, keeps (with history) and destroys force elements, and

@@ -122,3 +122,33 @@ fn a_block_at_rest_on_a_floor_presses_with_its_real_weight() {
         );
     }
 }
+
+#[test]
+fn scaling_set_after_contacts_formed_sizes_their_dashpots_for_the_scaled_mass() {
+    let mut world = world(1.0);
+    world
+        .add_body(block(-1.0, -0.2, 2.0, 0.2, BodyKind::Fixed))
+        .unwrap();
+    // Resting 0.1 mm into the floor: both bottom corners are in contact.
+    world
+        .add_body(block(-0.05, -1e-4, 0.1, 0.05, BodyKind::Dynamic))
+        .unwrap();
+    world.refresh_contacts(&mut StepProfile::default()).unwrap();
+    let dashpots = |world: &World| -> Vec<f64> {
+        world
+            .elements()
+            .as_slice()
+            .iter()
+            .map(|e| e.law.normal_damping)
+            .collect()
+    };
+    let before = dashpots(&world);
+    assert_eq!(before.len(), 2, "both corners touch");
+    world.set_density_scaling(100.0);
+    let after = dashpots(&world);
+    // c = 2 zeta sqrt(k m): ten times the damping for a hundred times the mass, so the
+    // restitution the material asks for holds in the scaled main phase.
+    for (b, a) in before.iter().zip(&after) {
+        assert!((a / b - 10.0).abs() < 1e-12, "{a} against {b}");
+    }
+}

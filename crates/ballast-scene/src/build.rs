@@ -143,6 +143,27 @@ fn integrator_with(method: Method, scene: &Scene) -> Integrator {
     integrator
 }
 
+/// The density scaling the world starts with: the fill's when there is one, else the scene's.
+pub fn fill_density_scaling_of(scene: &Scene) -> f64 {
+    scene
+        .fill
+        .as_ref()
+        .map_or(scene.simulation.density_scaling, |fill| fill.density_scaling)
+}
+
+/// Switches `world` from the fill's settings to the main phase's (detection margin of the
+/// main method, density scaling) when the fill had its own; returns the main phase's
+/// integrator when its method differs from the fill's.
+pub fn main_phase_settings(world: &mut ballast_integrate::World, scene: &Scene) -> Option<Integrator> {
+    if world.density_scaling() != scene.simulation.density_scaling {
+        world.set_density_scaling(scene.simulation.density_scaling);
+    }
+    (fill_method_of(scene) != method_of(scene)).then(|| {
+        detect_for(world, method_of(scene));
+        integrator_of(scene)
+    })
+}
+
 /// Makes `world` detect as `method` does (Park with its outward margin), keeping the other
 /// detection settings.
 pub fn detect_for(world: &mut ballast_integrate::World, method: Method) {
@@ -204,7 +225,9 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
     // The world starts with the fill (when there is one) and detects as its method does.
     let detection = DetectionSettings::for_method(fill_method_of(scene));
     let mut world = World::new(materials_of(scene), scene.simulation.gravity, detection)?;
-    world.set_density_scaling(scene.simulation.density_scaling);
+    // ... and with the fill's inertia (`[fill] density_scaling`, the main phase's is set when it
+    // starts: `main_phase_settings`).
+    world.set_density_scaling(fill_density_scaling_of(scene));
     let mut ids = BodyIds::default();
     let mut floor = None;
     let mut box_origin = Vec2::ZERO;

@@ -526,6 +526,10 @@ pub struct Fill {
     pub dt: f64,
     /// Whether the fill's step was chosen automatically.
     pub dt_is_auto: bool,
+    /// The fill's density scaling (`density_scaling`, default 1: none, whatever the main
+    /// phase's): a rain is a fall, and scaled inertia makes a fall `s` times slower in
+    /// acceleration; scaling is for the quasi-static loading after it.
+    pub density_scaling: f64,
 }
 
 /// How a sleeper moves.

@@ -140,6 +140,7 @@ pub(crate) struct RawFill {
     pub integrator: Option<Integrator>,
     pub jacobian: Option<Jacobian>,
     pub dt: Option<RawTimeStep>,
+    pub density_scaling: Option<f64>,
 }
 
 /// `[fill.grading]`.

@@ -193,7 +193,12 @@ fn immovable_bodies(scene: &Scene) -> Vec<ImmovableBody> {
 /// With `density_scaling = s` the moving bodies' inertia is `s` times their mass (and the
 /// dashpots are sized for it), so every frequency is `sqrt(s)` times lower.
 pub fn stiffest_contact(scene: &Scene) -> Option<ContactFrequency> {
-    let s = scene.simulation.density_scaling;
+    stiffest_contact_with_scaling(scene, scene.simulation.density_scaling)
+}
+
+/// [`stiffest_contact`] with the moving bodies' inertia scaled by `s` instead of the main
+/// phase's scaling (the fill's own, `[fill] density_scaling`).
+pub fn stiffest_contact_with_scaling(scene: &Scene, s: f64) -> Option<ContactFrequency> {
     let mut moving = moving_bodies(scene);
     for body in &mut moving {
         body.inverse_mass /= s;

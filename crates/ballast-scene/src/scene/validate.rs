@@ -389,12 +389,20 @@ pub(crate) fn validate(raw: RawScene) -> Check<Scene> {
             &mut warnings,
         )?,
     }
-    // The fill's method and step (docs/scene-format.md, `[fill]`).
+    // The fill's method and step (docs/scene-format.md, `[fill]`), its frequencies with its own
+    // inertia.
+    let fill_stiffest = match scene.fill.as_ref() {
+        Some(fill) if fill.density_scaling != simulation.density_scaling => {
+            stability::stiffest_contact_with_scaling(&scene, fill.density_scaling)
+        }
+        _ => stiffest.clone(),
+    };
     if let (Some(fill), Some(raw_fill)) = (scene.fill.as_mut(), raw.fill.as_ref()) {
         let fill_path = root.key("fill");
         fill.integrator = raw_fill.integrator.unwrap_or(simulation.integrator);
         fill.jacobian = raw_fill.jacobian.unwrap_or(simulation.jacobian);
         let same_method = fill.integrator == simulation.integrator && fill.jacobian == simulation.jacobian;
+        let same_inertia = fill.density_scaling == simulation.density_scaling;
         match raw_fill.dt {
             Some(RawTimeStep::Seconds(dt)) => {
                 let dt = positive(&fill_path.key("dt"), dt)?;
@@ -402,16 +410,29 @@ pub(crate) fn validate(raw: RawScene) -> Check<Scene> {
                     &fill_path.key("dt"),
                     dt,
                     fill.integrator,
-                    stiffest.as_ref(),
+                    fill_stiffest.as_ref(),
                     &mut warnings,
                 )?;
                 (fill.dt, fill.dt_is_auto) = (dt, false);
             }
-            None if same_method => (fill.dt, fill.dt_is_auto) = (simulation.dt, given_dt.is_none()),
+            // The scene's step as given (checked against the fill's own inertia), or its
+            // automatic one when the inertia is the same too.
+            None if same_method && (given_dt.is_some() || same_inertia) => {
+                if !same_inertia {
+                    check_given_step(
+                        &dt_path,
+                        simulation.dt,
+                        fill.integrator,
+                        fill_stiffest.as_ref(),
+                        &mut warnings,
+                    )?;
+                }
+                (fill.dt, fill.dt_is_auto) = (simulation.dt, given_dt.is_none());
+            }
             // The box is at rest while it is filled: no vibration limits the step.
             _ => {
                 fill.dt = stability::auto_time_step_of(
-                    stiffest.as_ref(),
+                    fill_stiffest.as_ref(),
                     fill.integrator,
                     None,
                     fill.settle_max_time,
@@ -473,17 +494,7 @@ fn simulation(
             "must be at least 1",
         ));
     }
-    let density_scaling = finite(&path.key("density_scaling"), raw.density_scaling.unwrap_or(1.0))?;
-    if density_scaling < 1.0 {
-        return Err(problem(
-            &path.key("density_scaling"),
-            ErrorKind::InvalidValue,
-            format!(
-                "must be at least 1 (1: no scaling; it multiplies the inertia), got {}",
-                show(density_scaling)
-            ),
-        ));
-    }
+    let density_scaling = density_scaling_at(&path.key("density_scaling"), raw.density_scaling)?;
     let simulation = Simulation {
         duration,
         dt: given_dt.unwrap_or(f64::NAN),
@@ -1178,6 +1189,22 @@ fn stone_shape(path: &KeyPath, raw: Option<&super::raw::RawShape>) -> Check<Ston
 
 /// Checks a given time step against the stiffest contact: above the explicit limit is an
 /// error, a Park step that cannot resolve the contact a warning.
+/// A `density_scaling` key: at least 1 (default 1, no scaling).
+fn density_scaling_at(path: &KeyPath, value: Option<f64>) -> Check<f64> {
+    let scaling = finite(path, value.unwrap_or(1.0))?;
+    if scaling < 1.0 {
+        return Err(problem(
+            path,
+            ErrorKind::InvalidValue,
+            format!(
+                "must be at least 1 (1: no scaling; it multiplies the inertia), got {}",
+                show(scaling)
+            ),
+        ));
+    }
+    Ok(scaling)
+}
+
 fn check_given_step(
     path: &KeyPath,
     dt: f64,
@@ -1335,6 +1362,7 @@ fn fill(
         jacobian: raw.jacobian.unwrap_or(Jacobian::Block),
         dt: f64::NAN,
         dt_is_auto: true,
+        density_scaling: density_scaling_at(&path.key("density_scaling"), raw.density_scaling)?,
     })
 }
 

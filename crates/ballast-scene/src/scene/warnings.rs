@@ -33,12 +33,17 @@ fn density_scaling(scene: &Scene) -> Option<String> {
             "simulation.density_scaling = {}: every body's inertia is {} times its mass (weights and \
              loads are real), so contact frequencies are {} times lower, the automatic step {} times \
              longer and a free fall accelerates at g / {}; for slow, quasi-static loading only \
-             (docs/scene-format.md, \"Density scaling\")",
+             (docs/scene-format.md, \"Density scaling\"){}",
             short(s),
             short(s),
             short(s.sqrt()),
             short(s.sqrt()),
-            short(s)
+            short(s),
+            match scene.fill.as_ref().map(|f| f.density_scaling) {
+                Some(f) if f == s => String::new(),
+                Some(f) => format!("; the fill runs with fill.density_scaling = {}", short(f)),
+                None => String::new(),
+            }
         )
     })
 }

@@ -1,0 +1,134 @@
+//! Late arrivals (`ballast_integrate::LateArrivals`): a Park step that moves a vertex past the
+//! detection margin and into its edge lets the contact start a step late. A stiff block thrown
+//! at a floor so fast that one step carries its corners through the margin: with the retry on,
+//! those steps are retried as halves until the corners' elements exist before they touch, and
+//! the block rebounds no livelier than its contact law; with it off the late arrivals are
+//! counted and the rebound is livelier.
+
+use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_geom::{Polygon, Vec2};
+use ballast_integrate::*;
+
+const K: f64 = 1e9;
+const RESTITUTION: f64 = 0.3;
+const DEPTH: f64 = 0.002;
+const SPEED: f64 = 5.0;
+
+fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
+    Polygon::try_new(vec![
+        Vec2::new(x0, y0),
+        Vec2::new(x1, y0),
+        Vec2::new(x1, y1),
+        Vec2::new(x0, y1),
+    ])
+    .unwrap()
+}
+
+/// A 0.1 x 0.05 m steel block, flat, 1.7 mm above a fixed floor (so that a step of 1 mm ends
+/// 0.7 mm above it, outside the 0.5 mm margin, and the next 0.3 mm inside), moving down at [`SPEED`], no
+/// gravity; and its contact frequency on its two corners.
+fn thrown_block() -> (World, f64) {
+    let material = Material {
+        name: "steel".into(),
+        density: 7850.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: K,
+            normal_damping: NormalDamping::Restitution(RESTITUTION),
+            friction: 0.0,
+            tangential_stiffness: 0.5 * K,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: DEPTH,
+    };
+    let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
+    let mut world = World::new(vec![material], Vec2::ZERO, detection).unwrap();
+    let body = |shape, kind, velocity| BodyDef {
+        shape,
+        material: 0,
+        kind,
+        velocity,
+        angular_velocity: 0.0,
+        applied_force: Vec2::ZERO,
+        exciter: None,
+    };
+    world
+        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .unwrap();
+    world
+        .add_body(body(
+            rectangle(-0.05, 0.0017, 0.05, 0.0517),
+            BodyKind::Dynamic,
+            Vec2::new(0.0, -SPEED),
+        ))
+        .unwrap();
+    let mass = 7850.0 * 0.1 * 0.05;
+    (world, (2.0 * K / mass).sqrt())
+}
+
+struct Throw {
+    restitution: f64,
+    late_arrivals: usize,
+    deepest: f64,
+    retries: usize,
+}
+
+/// Throws the block with Park-full at `h omega = 1.4` (each step moves it 0.5 d, twice the
+/// margin) and returns its rebound speed over the impact speed.
+fn throw(retry_late_arrivals: bool) -> Throw {
+    let (mut world, omega) = thrown_block();
+    let mut integrator = Integrator::new(Method::Park(JacobianMode::Full), NewtonSettings::default());
+    integrator.max_halvings = DEFAULT_MAX_HALVINGS;
+    integrator.retry_late_arrivals = retry_late_arrivals;
+    let h = 0.5 * DEPTH / SPEED;
+    assert!((h * omega - 1.43).abs() < 0.01, "h omega = {}", h * omega);
+    let mut out = Throw {
+        restitution: 0.0,
+        late_arrivals: 0,
+        deepest: 0.0,
+        retries: 0,
+    };
+    for _ in 0..200 {
+        let report = integrator.step(&mut world, h).unwrap();
+        out.late_arrivals += report.late_arrivals;
+        out.deepest = out.deepest.max(report.deepest_late_arrival);
+        out.retries += report.retries;
+        let s = world.states()[1];
+        if s.position.y - 0.025 > 0.0015 && s.velocity.y > 0.0 {
+            out.restitution = s.velocity.y / SPEED;
+            return out;
+        }
+    }
+    panic!("the block did not rebound");
+}
+
+#[test]
+fn a_contact_that_would_arrive_within_a_step_is_retried_until_its_element_exists() {
+    let retried = throw(true);
+    assert_eq!(retried.late_arrivals, 0, "every late arrival was retried");
+    assert!(retried.retries > 0, "the impact step was retried as halves");
+    // Park damps what its step does not resolve: never livelier than the law.
+    assert!(
+        retried.restitution <= RESTITUTION + 0.02,
+        "e = {} with the retry",
+        retried.restitution
+    );
+}
+
+#[test]
+fn without_the_retry_late_arrivals_are_counted_and_the_rebound_is_livelier() {
+    let retried = throw(true);
+    let accepted = throw(false);
+    assert_eq!(accepted.late_arrivals, 2, "both bottom corners arrive late");
+    assert!(
+        accepted.deepest > 0.0 && accepted.deepest < 1.0,
+        "deepest {}",
+        accepted.deepest
+    );
+    assert!(
+        accepted.restitution > retried.restitution + 0.05,
+        "e = {} without the retry, {} with it",
+        accepted.restitution,
+        retried.restitution
+    );
+}
