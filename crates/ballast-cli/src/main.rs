@@ -289,14 +289,20 @@ fn print_check(path: &Path, scene: &Scene) {
         None => println!("  no contact can occur; step {:.3e} s", scene.simulation.dt),
     }
     if let Some(f) = &scene.fill {
-        let omega = scene::stiffest_contact(scene).map_or(0.0, |c| c.omega);
+        // The fill's frequency with its own inertia (`[fill] density_scaling`).
+        let omega = scene::stiffest_contact_with_scaling(scene, f.density_scaling).map_or(0.0, |c| c.omega);
         println!(
-            "  fill step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian",
+            "  fill step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian{}",
             f.dt,
             if f.dt_is_auto { "auto" } else { "given" },
             f.dt * omega,
             f.integrator,
-            f.jacobian
+            f.jacobian,
+            if f.density_scaling == 1.0 {
+                String::new()
+            } else {
+                format!(", density scaling {}", f.density_scaling)
+            }
         );
     }
     println!(

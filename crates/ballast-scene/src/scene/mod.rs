@@ -36,6 +36,7 @@ pub use stability::{
     AUTO_STEPS_WITHOUT_CONTACT, ContactFrequency, ImmovableBody, MODEL_STONE_LEVER_FACTOR, MovingBody,
     SMALLEST_STONE_AREA_FACTOR, auto_time_step, auto_time_step_of, contact_frequency, critical_step,
     explicit_stability_limit, highest_frequency, stiffest_contact, stiffest_contact_among,
+    stiffest_contact_with_scaling,
 };
 pub use validate::{
     BED_AREA_FRACTION, DEFAULT_DEPTH, DEFAULT_DEPTH_FRACTION, DEFAULT_SETTLE_MAX_TIME,
