@@ -95,9 +95,12 @@ fn checks_can_fail() {
 
 #[test]
 fn stability_sweep_finds_the_explicit_limit_of_the_impact() {
-    // Smoke test of `cargo xtask stability`: the impact scene only. The explicit method is
-    // bounded by its damped limit 2 (sqrt(1 + zeta^2) - zeta) = 1.31 (zeta = 0.40 for e = 0.5)
-    // and by the energy a late-created contact element carries, so the limit lies near 1.
+    // `cargo xtask stability` on the impact scene only. Linear theory brackets the explicit
+    // method's limit: every `h omega` below the damped limit 2 (sqrt(1 + zeta^2) - zeta) = 1.31
+    // (zeta = 0.40 for e = 0.5) is stable, and an undamped oscillator is unstable above 2
+    // (damping only lowers that). The impact lasts a few steps, too few for an instability just
+    // above 1.31 to grow, so the sweep finds the limit between the two: measured 1.467 stable,
+    // 1.600 failed (the bisection's bracket), asserted to within 5 %.
     let setups = xtask::stability::setups(true).expect("scenes");
     let impact = setups.iter().find(|s| s.name == "impact").expect("impact scene");
     let (limit, trials) = xtask::stability::sweep(impact, Method::Explicit, &mut |_| {});
@@ -105,10 +108,17 @@ fn stability_sweep_finds_the_explicit_limit_of_the_impact() {
     let failed = limit.failed.expect("a failed step below the cap");
     assert!(stable.h < failed.h);
     assert!(
-        (0.5..2.0).contains(&stable.h_omega),
-        "largest stable h omega {} ({} trials)",
+        stable.h_omega >= 1.31 && failed.h_omega <= 2.0,
+        "theory: stable {} below 1.31 or failed {} above 2 ({} trials)",
         stable.h_omega,
+        failed.h_omega,
         trials.len()
+    );
+    assert!(
+        (stable.h_omega - 1.467).abs() <= 0.05 * 1.467 && (failed.h_omega - 1.6).abs() <= 0.05 * 1.6,
+        "largest stable h omega {}, smallest failed {}: measured 1.467 and 1.600",
+        stable.h_omega,
+        failed.h_omega
     );
 }
 
