@@ -30,5 +30,6 @@ pub use park::ParkHistory;
 pub use profile::{Stage, StepProfile};
 pub use world::{
     BodyDef, DEFAULT_SKIN_FRACTION, Detection, DetectionReport, DetectionSettings, Evaluation,
-    IMPLICIT_MARGIN_FRACTION, Jacobians, LateArrivals, Material, World, WorldError,
+    IMPLICIT_MARGIN_FRACTION, Jacobians, LATE_ARRIVAL_DEPTH_FRACTION, LateArrivals, Material, World,
+    WorldError,
 };

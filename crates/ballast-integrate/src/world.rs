@@ -163,6 +163,10 @@ pub struct DetectionReport {
     pub deep_pair: Option<(u32, u32)>,
 }
 
+/// Depth, as a fraction of the depth of sensitivity `d`, below which a new contact found inside
+/// its edge is not a late arrival ([`LateArrivals`]).
+pub const LATE_ARRIVAL_DEPTH_FRACTION: f64 = 0.01;
+
 /// New contacts whose vertex was already inside its edge at the end of the step that found them
 /// (depth > 0). Park's step solves with the elements that exist at its start, so such a contact
 /// exerted no force during that step: its onset is a step late and the energy `k delta^2 / 2` it
@@ -170,6 +174,11 @@ pub struct DetectionReport {
 /// its restitution). The implicit margin ([`IMPLICIT_MARGIN_FRACTION`]) prevents that as long as a
 /// step moves a vertex less than the margin relative to its edge; a late arrival says it moved
 /// more.
+///
+/// Only arrivals deeper than [`LATE_ARRIVAL_DEPTH_FRACTION`] of `d` count: in a bed at rest,
+/// vertices barely inside an edge (1e-8 m on a resting 1000-stone bed) are found as new contacts
+/// when a corner contact changes which body's vertex carries it, with no motion behind them and
+/// negligible energy; retrying those made Park-Krylov retry four times per step there.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LateArrivals {
     /// Late arrivals.
@@ -802,6 +811,9 @@ impl World {
             if depth > 0.0 {
                 let (a, b) = (vb.min(eb), vb.max(eb));
                 let d = pair_cell_params(&self.materials, &self.bodies, self.detection, a, b).depth;
+                if depth <= LATE_ARRIVAL_DEPTH_FRACTION * d {
+                    continue;
+                }
                 late.count += 1;
                 late.deepest_fraction = late.deepest_fraction.max(depth / d);
             }
