@@ -5,22 +5,15 @@
 //! reversed contact sticking solves the step.
 
 use ballast_contact::{ContactMaterial, NormalDamping};
-use ballast_geom::{Polygon, Vec2};
+use ballast_geom::Vec2;
 use ballast_integrate::*;
+
+mod common;
+use common::{body, rectangle};
 
 const G: f64 = 9.81;
 const K: f64 = 1e6;
 const FRICTION: f64 = 0.5;
-
-fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
-    Polygon::try_new(vec![
-        Vec2::new(x0, y0),
-        Vec2::new(x1, y0),
-        Vec2::new(x1, y1),
-        Vec2::new(x0, y1),
-    ])
-    .unwrap()
-}
 
 /// A 50 x 100 mm block resting at its static sink on a fixed floor, sliding at `speed`.
 fn sliding_block(speed: f64) -> (World, f64) {
@@ -39,15 +32,6 @@ fn sliding_block(speed: f64) -> (World, f64) {
     };
     let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
     let mut world = World::new(vec![material], Vec2::new(0.0, -G), detection).unwrap();
-    let body = |shape, kind, velocity| BodyDef {
-        shape,
-        material: 0,
-        kind,
-        velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    };
     world
         .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
         .unwrap();

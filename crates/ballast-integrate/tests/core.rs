@@ -7,6 +7,9 @@ use ballast_contact::{ContactMaterial, NormalDamping};
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
+mod common;
+use common::{body, rectangle};
+
 const G: f64 = 9.81;
 const K: f64 = 1e6;
 
@@ -26,28 +29,6 @@ fn material(depth: f64) -> Material {
     }
 }
 
-fn def(shape: Polygon, kind: BodyKind, velocity: Vec2) -> BodyDef {
-    BodyDef {
-        shape,
-        material: 0,
-        kind,
-        velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
-}
-
-fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
-    Polygon::try_new(vec![
-        Vec2::new(x0, y0),
-        Vec2::new(x1, y0),
-        Vec2::new(x1, y1),
-        Vec2::new(x0, y1),
-    ])
-    .unwrap()
-}
-
 /// A 50 x 100 mm block standing on a floor, sunk by 1.5 times its static sink: it bounces on
 /// its two frictionless, undamped corner contacts, a linear oscillator
 /// `y'' = -g + (2 k / m) (h_b / 2 - y)` while both stay in contact.
@@ -59,12 +40,12 @@ fn block_on_floor() -> World {
     )
     .unwrap();
     world
-        .add_body(def(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
         .unwrap();
     let mass = 2600.0 * 0.05 * 0.1;
     let sink = 1.5 * mass * G / (2.0 * K);
     world
-        .add_body(def(
+        .add_body(body(
             rectangle(-0.025, -sink, 0.025, 0.1 - sink),
             BodyKind::Dynamic,
             Vec2::ZERO,
@@ -183,14 +164,14 @@ fn pile() -> World {
         rectangle(-0.05, 0.0, 0.0, 0.4),
         rectangle(0.3, 0.0, 0.35, 0.4),
     ] {
-        world.add_body(def(wall, BodyKind::Fixed, Vec2::ZERO)).unwrap();
+        world.add_body(body(wall, BodyKind::Fixed, Vec2::ZERO)).unwrap();
     }
     for k in 0..12 {
         let (x, y) = (0.03 + 0.06 * (k % 4) as f64, 0.03 + 0.05 * (k / 4) as f64);
         let shape = Polygon::regular(5 + k % 3, 0.022).unwrap();
         let moved =
             Polygon::try_new(shape.vertices().iter().map(|&p| p + Vec2::new(x, y)).collect()).unwrap();
-        let mut body = def(
+        let mut body = body(
             moved,
             BodyKind::Dynamic,
             Vec2::new(0.2 * (k as f64 - 5.5) / 5.5, -0.5),
@@ -272,10 +253,10 @@ fn a_restored_history_continues_bitwise_and_a_lost_one_does_not() {
 fn falling_square() -> World {
     let mut world = World::new(vec![material(0.006)], Vec2::ZERO, DetectionSettings::default()).unwrap();
     world
-        .add_body(def(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
         .unwrap();
     world
-        .add_body(def(
+        .add_body(body(
             rectangle(-0.01, 0.0005, 0.01, 0.0205),
             BodyKind::Dynamic,
             Vec2::new(0.0, -1.0),
@@ -340,7 +321,7 @@ fn flying(speeds: &[f64]) -> World {
     for (k, &speed) in speeds.iter().enumerate() {
         let x = k as f64;
         world
-            .add_body(def(
+            .add_body(body(
                 rectangle(x, 0.0, x + 0.02, 0.02),
                 BodyKind::Dynamic,
                 Vec2::new(speed, 0.0),

@@ -6,23 +6,16 @@
 //! counted and the rebound is livelier.
 
 use ballast_contact::{ContactMaterial, NormalDamping};
-use ballast_geom::{Polygon, Vec2};
+use ballast_geom::Vec2;
 use ballast_integrate::*;
+
+mod common;
+use common::{body, rectangle};
 
 const K: f64 = 1e9;
 const RESTITUTION: f64 = 0.3;
 const DEPTH: f64 = 0.002;
 const SPEED: f64 = 5.0;
-
-fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
-    Polygon::try_new(vec![
-        Vec2::new(x0, y0),
-        Vec2::new(x1, y0),
-        Vec2::new(x1, y1),
-        Vec2::new(x0, y1),
-    ])
-    .unwrap()
-}
 
 /// A 0.1 x 0.05 m steel block, flat, 1.7 mm above a fixed floor (so that a step of 1 mm ends
 /// 0.7 mm above it, outside the 0.5 mm margin, and the next 0.3 mm inside), moving down at [`SPEED`], no
@@ -43,15 +36,6 @@ fn thrown_block() -> (World, f64) {
     };
     let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
     let mut world = World::new(vec![material], Vec2::ZERO, detection).unwrap();
-    let body = |shape, kind, velocity| BodyDef {
-        shape,
-        material: 0,
-        kind,
-        velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    };
     world
         .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
         .unwrap();

@@ -6,6 +6,9 @@ use ballast_contact::{ContactMaterial, NormalDamping};
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
+mod common;
+use common::body;
+
 fn material() -> Material {
     Material {
         name: "granite".into(),
@@ -19,18 +22,6 @@ fn material() -> Material {
             tangential_damping: 0.0,
         },
         sensitivity_depth: 0.004,
-    }
-}
-
-fn body(shape: Polygon, kind: BodyKind, velocity: Vec2) -> BodyDef {
-    BodyDef {
-        shape,
-        material: 0,
-        kind,
-        velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
     }
 }
 
