@@ -33,10 +33,10 @@ pub use model::{
 };
 pub use stability::{
     AUTO_EXPLICIT_FRACTION, AUTO_PARK_STEP_TIMES_OMEGA, AUTO_STEPS_PER_VIBRATION_PERIOD,
-    AUTO_STEPS_WITHOUT_CONTACT, ContactFrequency, ImmovableBody, MODEL_STONE_LEVER_FACTOR, MovingBody,
-    SMALLEST_STONE_AREA_FACTOR, auto_time_step, auto_time_step_of, contact_frequency, critical_step,
-    explicit_stability_limit, highest_frequency, stiffest_contact, stiffest_contact_among,
-    stiffest_contact_with_scaling,
+    AUTO_STEPS_WITHOUT_CONTACT, AutoStepLimit, ContactFrequency, ImmovableBody, MODEL_STONE_LEVER_FACTOR,
+    MovingBody, SMALLEST_STONE_AREA_FACTOR, auto_step_explanation, auto_time_step, auto_time_step_limited_by,
+    auto_time_step_of, contact_frequency, critical_step, explicit_stability_limit, highest_frequency,
+    stiffest_contact, stiffest_contact_among, stiffest_contact_with_scaling,
 };
 pub use validate::{
     BED_AREA_FRACTION, DEFAULT_DEPTH, DEFAULT_DEPTH_FRACTION, DEFAULT_SETTLE_MAX_TIME,

@@ -334,17 +334,81 @@ pub fn auto_time_step_of(
     highest_frequency: Option<f64>,
     duration: f64,
 ) -> f64 {
-    let mut dt = match stiffest {
-        None => duration / AUTO_STEPS_WITHOUT_CONTACT,
+    auto_time_step_limited_by(stiffest, integrator, highest_frequency, duration).0
+}
+
+/// What set an automatic step ([`auto_time_step_limited_by`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AutoStepLimit {
+    /// The stiffest contact (the explicit stability limit, or Park's `h omega`).
+    Contact,
+    /// The vibration of this frequency, Hz.
+    Vibration(f64),
+    /// No contact can occur: a thousandth of the duration.
+    NoContact,
+    /// The duration itself.
+    Duration,
+}
+
+/// [`auto_time_step_of`] with what limited it.
+pub fn auto_time_step_limited_by(
+    stiffest: Option<&ContactFrequency>,
+    integrator: Integrator,
+    highest_frequency: Option<f64>,
+    duration: f64,
+) -> (f64, AutoStepLimit) {
+    let mut step = match stiffest {
+        None => (duration / AUTO_STEPS_WITHOUT_CONTACT, AutoStepLimit::NoContact),
         Some(c) => match integrator {
-            Integrator::Explicit => AUTO_EXPLICIT_FRACTION * c.critical_step,
-            Integrator::Park => AUTO_PARK_STEP_TIMES_OMEGA / c.omega,
+            Integrator::Explicit => (AUTO_EXPLICIT_FRACTION * c.critical_step, AutoStepLimit::Contact),
+            Integrator::Park => (AUTO_PARK_STEP_TIMES_OMEGA / c.omega, AutoStepLimit::Contact),
         },
     };
     if let Some(f) = highest_frequency {
-        dt = dt.min(1.0 / (f * AUTO_STEPS_PER_VIBRATION_PERIOD));
+        let vibration = 1.0 / (f * AUTO_STEPS_PER_VIBRATION_PERIOD);
+        if vibration < step.0 {
+            step = (vibration, AutoStepLimit::Vibration(f));
+        }
     }
-    dt.min(duration)
+    if duration < step.0 {
+        step = (duration, AutoStepLimit::Duration);
+    }
+    step
+}
+
+/// Why the scene's automatic step is what it is, in one line for `ballast check` (`None` when
+/// the step was given).
+pub fn auto_step_explanation(scene: &Scene) -> Option<String> {
+    if !scene.simulation.dt_is_auto {
+        return None;
+    }
+    let stiffest = stiffest_contact(scene);
+    let (_, limit) = auto_time_step_limited_by(
+        stiffest.as_ref(),
+        scene.simulation.integrator,
+        highest_frequency(scene),
+        scene.simulation.duration,
+    );
+    Some(match (limit, scene.simulation.integrator) {
+        (AutoStepLimit::Contact, Integrator::Explicit) => format!(
+            "why: {AUTO_EXPLICIT_FRACTION} of the explicit stability limit of the stiffest contact, \
+             the usual DEM margin"
+        ),
+        (AutoStepLimit::Contact, Integrator::Park) => format!(
+            "why: h omega = {AUTO_PARK_STEP_TIMES_OMEGA} of the stiffest contact, so that an impact is \
+             resolved and rebounds with its restitution (docs/dynamics.md, section 9); a slow, \
+             quasi-static scene may give a larger dt (with jacobian = \"krylov\", h omega = 7 matched \
+             the explicit porosity on a settling bed: docs/performance.md)"
+        ),
+        (AutoStepLimit::Vibration(f), _) => format!(
+            "why: 1/{AUTO_STEPS_PER_VIBRATION_PERIOD} of the period of the {f} Hz vibration, \
+             shorter than what the contacts need"
+        ),
+        (AutoStepLimit::NoContact, _) => {
+            format!("why: no contact can occur, so 1/{AUTO_STEPS_WITHOUT_CONTACT} of the duration")
+        }
+        (AutoStepLimit::Duration, _) => "why: the whole duration in one step".to_string(),
+    })
 }
 
 /// The highest vibration frequency in the scene, Hz.
@@ -373,6 +437,42 @@ pub fn highest_frequency(scene: &Scene) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_automatic_step_names_what_limited_it() {
+        let contact = contact_frequency(
+            &ContactLaw {
+                normal_stiffness: 1e8,
+                ..Default::default()
+            },
+            1.0,
+            "a stone on the floor".into(),
+        );
+        let omega = contact.omega;
+        let park = |f, duration| auto_time_step_limited_by(Some(&contact), Integrator::Park, f, duration);
+        assert_eq!(
+            park(None, 1.0),
+            (AUTO_PARK_STEP_TIMES_OMEGA / omega, AutoStepLimit::Contact)
+        );
+        // A 45 Hz vibration allows 1/900 s, far above 0.25 / 1e4 s: the contact still limits.
+        assert_eq!(park(Some(45.0), 1.0).1, AutoStepLimit::Contact);
+        // A vibration fast enough to need shorter steps than the contact limits instead.
+        let fast = 1.0 / (AUTO_STEPS_PER_VIBRATION_PERIOD * 0.5 * AUTO_PARK_STEP_TIMES_OMEGA / omega);
+        assert_eq!(park(Some(fast), 1.0).1, AutoStepLimit::Vibration(fast));
+        assert_eq!(park(None, 1e-6), (1e-6, AutoStepLimit::Duration));
+        assert_eq!(
+            auto_time_step_limited_by(None, Integrator::Explicit, None, 2.0),
+            (2.0 / AUTO_STEPS_WITHOUT_CONTACT, AutoStepLimit::NoContact)
+        );
+        let explicit = auto_time_step_limited_by(Some(&contact), Integrator::Explicit, None, 1.0);
+        assert_eq!(
+            explicit,
+            (
+                AUTO_EXPLICIT_FRACTION * contact.critical_step,
+                AutoStepLimit::Contact
+            )
+        );
+    }
 
     /// The rule without a scene gives, bit for bit, what a scene file of the same bodies
     /// gives: a fill of one granite against the walls of a vibrated box (the benchmark beds of
