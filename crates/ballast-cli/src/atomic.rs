@@ -26,8 +26,10 @@ pub const TEMP_MARKER: &str = ".tmp.";
 /// Writes `bytes` to `path` atomically: the target is either left untouched (on error) or
 /// replaced by the complete new content.
 ///
-/// The parent directory must exist. Errors are the underlying I/O errors with the path added
-/// to their message.
+/// The parent directory must exist. Errors are the underlying I/O errors (their kind kept, so a
+/// full disk is still [`io::ErrorKind::StorageFull`]) with the target's path added to their
+/// message; the temporary file's name is never shown ([`without_path_prefix`] drops the path
+/// again for a caller that adds it itself).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     write_atomic_with(path, |writer| writer.write_all(bytes))
 }
@@ -87,10 +89,10 @@ where
     write(&mut writer)?;
     let file = writer
         .into_inner()
-        .map_err(|error| with_path(error.into_error(), temp_path))?;
+        .map_err(|error| with_path(error.into_error(), path))?;
     // fsync before rename: otherwise a crash after the rename can expose a renamed but empty
     // file on file systems that reorder metadata and data writes.
-    file.sync_all().map_err(|error| with_path(error, temp_path))?;
+    file.sync_all().map_err(|error| with_path(error, path))?;
     drop(file);
     fs::rename(temp_path, path).map_err(|error| with_path(error, path))?;
     sync_directory(path);
@@ -118,7 +120,8 @@ fn create_temp_next_to(path: &Path) -> io::Result<(PathBuf, File)> {
         match OpenOptions::new().write(true).create_new(true).open(&temp_path) {
             Ok(file) => return Ok((temp_path, file)),
             Err(error) if error.kind() == io::ErrorKind::AlreadyExists => continue,
-            Err(error) => return Err(with_path(error, &temp_path)),
+            // The target's name: the temporary one means nothing to the user.
+            Err(error) => return Err(with_path(error, path)),
         }
     }
     Err(io::Error::new(
@@ -144,6 +147,13 @@ fn sync_directory(path: &Path) {
 
 fn with_path(error: io::Error, path: &Path) -> io::Error {
     io::Error::new(error.kind(), format!("{}: {error}", path.display()))
+}
+
+/// `message` without a leading `path: `, for a caller that names `path` itself (so that an
+/// error of [`write_atomic`] does not name its file twice).
+pub fn without_path_prefix(message: &str, path: &Path) -> String {
+    let prefix = format!("{}: ", path.display());
+    message.strip_prefix(&prefix).unwrap_or(message).to_owned()
 }
 
 #[cfg(test)]
@@ -220,6 +230,33 @@ mod tests {
             .join("x.txt");
         let error = write_atomic(&target, b"x").expect_err("must fail");
         assert_eq!(error.kind(), io::ErrorKind::NotFound);
+    }
+
+    #[test]
+    fn an_error_names_the_target_not_the_temporary_file() {
+        let directory = scratch_dir("error-name");
+        let target = directory.join("data.csv");
+        let result: io::Result<()> = write_atomic_with(&target, |writer| {
+            writer.write_all(b"x")?;
+            // A writer error surfacing at the flush, as a full disk does.
+            Err(io::Error::new(
+                io::ErrorKind::StorageFull,
+                "no space left on device",
+            ))
+        });
+        let error = result.expect_err("must fail");
+        assert_eq!(error.kind(), io::ErrorKind::StorageFull);
+        let blocked = directory.join("blocked").join("x.txt");
+        fs::write(directory.join("blocked"), b"a file, not a directory").expect("write");
+        let error = write_atomic(&blocked, b"x").expect_err("a file as the parent");
+        let message = error.to_string();
+        assert!(
+            message.starts_with(&format!("{}: ", blocked.display())),
+            "{message}"
+        );
+        assert!(!message.contains(TEMP_MARKER), "{message}");
+        assert!(!without_path_prefix(&message, &blocked).contains(&*blocked.to_string_lossy()));
+        fs::remove_dir_all(&directory).ok();
     }
 
     #[test]

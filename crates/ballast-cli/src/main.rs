@@ -50,6 +50,10 @@ enum Command {
         /// simulated time; `ballast resume DIR` continues from it.
         #[arg(long, allow_negative_numbers = true)]
         checkpoint_every: Option<f64>,
+        /// Most bytes of output the run may be expected to write (default: the scene's
+        /// `output.max_bytes`, 2e9); `ballast check` prints the estimate.
+        #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
+        max_output: Option<f64>,
     },
     /// Continue a run from the checkpoint in its output directory.
     Resume {
@@ -95,16 +99,18 @@ fn main() -> ExitCode {
             duration,
             max_fill_time,
             checkpoint_every,
+            max_output,
         } => {
-            for (flag, value) in [
-                ("--duration", duration),
-                ("--max-fill-time", max_fill_time),
-                ("--checkpoint-every", checkpoint_every),
+            for (flag, value, unit) in [
+                ("--duration", duration, "seconds"),
+                ("--max-fill-time", max_fill_time, "seconds"),
+                ("--checkpoint-every", checkpoint_every, "seconds"),
+                ("--max-output", max_output, "bytes"),
             ] {
                 if let Some(d) = value
                     && !(d.is_finite() && d > 0.0)
                 {
-                    eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
+                    eprintln!("error: {flag}: must be a positive number of {unit}, got {d}");
                     return ExitCode::from(2);
                 }
             }
@@ -112,6 +118,23 @@ fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return code,
             };
+            // Before anything is written: a run that would fill a disk is refused.
+            let estimate = ballast_cli::outputs::estimate_output(&scene, max_fill_time);
+            let (limit, source) = match max_output {
+                Some(bytes) => (bytes, "--max-output"),
+                None => (scene.output.max_bytes, "output.max_bytes"),
+            };
+            if estimate.bytes > limit {
+                eprintln!(
+                    "error: {}: the run would write {}, more than the limit of {} ({source}); \
+                     sample less often (output.every), drop frames or vtk, or raise the limit with \
+                     [output] max_bytes or --max-output BYTES",
+                    path.display(),
+                    estimate.describe(),
+                    ballast_cli::outputs::human_bytes(limit),
+                );
+                return ExitCode::from(2);
+            }
             scene::warnings::print_warnings(&scene);
             let stem = path
                 .file_stem()
@@ -128,6 +151,9 @@ fn main() -> ExitCode {
             if let Err(e) = ballast_cli::outputs::claim_output_dir(&out_dir, force) {
                 eprintln!("error: {e}");
                 return ExitCode::from(2);
+            }
+            if let Err(code) = install_stop_handlers() {
+                return code;
             }
             let options = RunOptions {
                 out_dir: out_dir.clone(),
@@ -160,6 +186,9 @@ fn main() -> ExitCode {
                     checkpoint.display()
                 );
                 return ExitCode::from(2);
+            }
+            if let Err(code) = install_stop_handlers() {
+                return code;
             }
             // The thread count does not change the numbers; use all cores.
             match run::resume(&dir, quiet) {
@@ -214,11 +243,24 @@ fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary,
             }
             ExitCode::SUCCESS
         }
+        Err(e @ run::RunError::Interrupted { signal, .. }) => {
+            // Not an error: the line says where the outputs are and how to continue.
+            eprintln!("{e}");
+            ExitCode::from(signal.exit_code())
+        }
         Err(e) => {
             eprintln!("error: {}: {e}", path.display());
             ExitCode::from(1)
         }
     }
+}
+
+/// SIGINT and SIGTERM stop a run between two steps with a checkpoint (`run::install_stop_handlers`).
+fn install_stop_handlers() -> Result<(), ExitCode> {
+    run::install_stop_handlers().map_err(|e| {
+        eprintln!("error: cannot install the handlers of SIGINT and SIGTERM: {e}");
+        ExitCode::from(1)
+    })
 }
 
 fn print_check(path: &Path, scene: &Scene) {
@@ -303,5 +345,18 @@ fn print_check(path: &Path, scene: &Scene) {
         "  steps: {} for {} s",
         (scene.simulation.duration / scene.simulation.dt).round(),
         scene.simulation.duration
+    );
+    let estimate = ballast_cli::outputs::estimate_output(scene, None);
+    println!(
+        "  expected output: {}{}",
+        estimate.describe(),
+        if estimate.bytes > scene.output.max_bytes {
+            format!(
+                "; more than output.max_bytes ({}): `ballast run` refuses it",
+                ballast_cli::outputs::human_bytes(scene.output.max_bytes)
+            )
+        } else {
+            String::new()
+        }
     );
 }

@@ -498,3 +498,143 @@ pub fn claim_output_dir(dir: &Path, force: bool) -> Result<(), OutputDirError> {
     std::fs::remove_file(&probe).map_err(not_writable)?;
     Ok(())
 }
+
+/// What a run of a scene is expected to write: `ballast check` prints it, and `ballast run`
+/// refuses a scene whose [`OutputEstimate::bytes`] exceed `output.max_bytes` (or
+/// `--max-output`), so that a small `output.every` with frames on cannot fill a disk by
+/// accident. The counts are upper bounds (a fill may settle before its allowance); the bytes
+/// are approximate, from the sizes per row and per picture measured on the examples
+/// (`docs/outputs.md`, "How much a run writes").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutputEstimate {
+    /// Samples, rows of `timeseries.csv`: the fill's at most, plus the main phase's.
+    pub samples: u64,
+    /// Rows of `track.csv`.
+    pub track_rows: u64,
+    /// Files of `states/` (with frames or VTK).
+    pub state_files: u64,
+    /// Pictures of `frames/`.
+    pub frames: u64,
+    /// Files of `vtk/`.
+    pub vtk_files: u64,
+    /// Frames of `animation.gif`.
+    pub gif_frames: u64,
+    /// Bodies of the world, walls included (the fill's estimated stones).
+    pub bodies: u64,
+    /// Approximate bytes of every output together, B.
+    pub bytes: f64,
+}
+
+/// Bytes of one row of `timeseries.csv` (measured: 17 columns, 180 to 260 B).
+const TIMESERIES_ROW_BYTES: f64 = 260.0;
+/// Bytes of one row of `track.csv` (8 columns).
+const TRACK_ROW_BYTES: f64 = 150.0;
+/// Bytes of one body's row of a state file (9 columns).
+const STATE_ROW_BYTES: f64 = 170.0;
+/// Bytes per vertex of a body in a VTK file (three coordinates, connectivity) and per body
+/// (its fields).
+const VTK_VERTEX_BYTES: f64 = 60.0;
+const VTK_BODY_BYTES: f64 = 200.0;
+/// Bytes per pixel of a frame (PNG of flat-coloured polygons; the frames are
+/// [`FRAME_WIDTH_PX`] wide).
+const FRAME_BYTES_PER_PIXEL: f64 = 0.25;
+/// Width of the frames, px (`crate::replay`).
+const FRAME_WIDTH_PX: f64 = 800.0;
+/// Bytes per pixel of a frame of the GIF after the first (only the changed rectangle is
+/// stored; measured 3.6 MB for 101 frames of 560 x 883 px).
+const GIF_BYTES_PER_PIXEL: f64 = 0.08;
+/// Bytes of a checkpoint per body (state, Park's history, contacts), and of the fixed
+/// outputs (shapes, pictures of the end, the report), B.
+const CHECKPOINT_BODY_BYTES: f64 = 2000.0;
+const FIXED_BYTES: f64 = 5e5;
+
+/// The outputs a run of `scene` would write, its fill capped at `max_fill_time` s (the
+/// command line's `--max-fill-time`).
+pub fn estimate_output(scene: &Scene, max_fill_time: Option<f64>) -> OutputEstimate {
+    let every = scene.output.every;
+    // One sample per `every`, at least a step apart (crate::run samples at `every.max(h)`).
+    // (The relative 1e-9 keeps 0.3 / 0.02 = 14.999999999999998 from losing a sample.)
+    let count = |span: f64, h: f64| (span / every.max(h) * (1.0 + 1e-9)).floor() as u64 + 1;
+    let fill_samples = scene.fill.as_ref().map_or(0, |f| {
+        let allowance = max_fill_time.map_or(f.settle_max_time, |cap| cap.min(f.settle_max_time));
+        count(allowance, f.dt)
+    });
+    let samples = fill_samples + count(scene.simulation.duration, scene.simulation.dt);
+    let stones = scene.fill.as_ref().map_or(0, |f| f.estimated_count) as u64;
+    let walls = scene.container.as_ref().map_or(0, |c| c.walls.len()) as u64;
+    let bodies = stones + (scene.bodies.len() + scene.sleepers.len()) as u64 + walls;
+    let mean_vertices = scene.fill.as_ref().map_or(8.0, |f| {
+        (f.shape.min_vertices + f.shape.max_vertices) as f64 / 2.0
+    });
+    let pictured = scene.output.frames || scene.output.vtk;
+    let state_files = if pictured { samples } else { 0 };
+    let frames = if scene.output.frames { samples } else { 0 };
+    let vtk_files = if scene.output.vtk { samples } else { 0 };
+    let gif_frames = if scene.output.frames && scene.output.gif {
+        samples.div_ceil(scene.output.gif_frame_step as u64)
+    } else {
+        0
+    };
+    // The pictures' height from the box's aspect (a square without a box).
+    let aspect = scene
+        .container
+        .as_ref()
+        .map_or(1.0, |c| (c.height / c.width).clamp(0.1, 10.0));
+    let frame_pixels = FRAME_WIDTH_PX * (FRAME_WIDTH_PX * aspect + 80.0);
+    let gif_width = f64::from(scene.output.gif_width).min(FRAME_WIDTH_PX);
+    let gif_pixels = gif_width * gif_width * aspect;
+    let track_rows = samples * scene.output.track.len() as u64;
+    let n = bodies as f64;
+    let bytes = FIXED_BYTES
+        + samples as f64 * TIMESERIES_ROW_BYTES
+        + track_rows as f64 * TRACK_ROW_BYTES
+        + (state_files + 1) as f64 * n * STATE_ROW_BYTES
+        + vtk_files as f64 * n * (mean_vertices * VTK_VERTEX_BYTES + VTK_BODY_BYTES)
+        + frames as f64 * frame_pixels * FRAME_BYTES_PER_PIXEL
+        + gif_frames as f64 * gif_pixels * GIF_BYTES_PER_PIXEL
+        + n * CHECKPOINT_BODY_BYTES;
+    OutputEstimate {
+        samples,
+        track_rows,
+        state_files,
+        frames,
+        vtk_files,
+        gif_frames,
+        bodies,
+        bytes,
+    }
+}
+
+/// `bytes` in decimal units: `812 kB`, `1.3 GB`.
+pub fn human_bytes(bytes: f64) -> String {
+    const UNITS: [&str; 5] = ["B", "kB", "MB", "GB", "TB"];
+    let mut value = bytes;
+    let mut unit = 0;
+    while value >= 1000.0 && unit + 1 < UNITS.len() {
+        value /= 1000.0;
+        unit += 1;
+    }
+    if unit == 0 || value >= 100.0 {
+        format!("{value:.0} {}", UNITS[unit])
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
+    }
+}
+
+impl OutputEstimate {
+    /// One phrase: `101 samples (101 state files, 101 frames, 0 VTK files, 101 GIF frames,
+    /// 303 track rows), about 35 MB`.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} samples ({} state files, {} frames, {} VTK files, {} GIF frames, {} track rows) of {} bodies, about {}",
+            self.samples,
+            self.state_files,
+            self.frames,
+            self.vtk_files,
+            self.gif_frames,
+            self.track_rows,
+            self.bodies,
+            human_bytes(self.bytes)
+        )
+    }
+}

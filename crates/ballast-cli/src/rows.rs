@@ -392,7 +392,7 @@ pub enum TableError {
 fn io_error(path: &Path, e: impl fmt::Display) -> TableError {
     TableError::Io {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message: crate::atomic::without_path_prefix(&e.to_string(), path),
     }
 }
 

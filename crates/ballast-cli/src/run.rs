@@ -29,6 +29,8 @@ use ballast_integrate::{Integrator, StepError};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, LazyLock};
 use std::time::Instant;
 use thiserror::Error;
 
@@ -81,13 +83,103 @@ pub enum RunError {
     /// written.
     #[error("simulation stopped: {0}; outputs up to the last good state are in {1}")]
     Fault(String, PathBuf),
+    /// An output could not be written while running (a full disk, an output folder that has
+    /// become unwritable): the run stopped at once, leaving the last checkpoint as it was.
+    #[error("{error}; {checkpoint}")]
+    Unwritable {
+        /// The write that failed ([`RunError::Output`] or [`RunError::Table`]).
+        error: Box<RunError>,
+        /// What became of the last checkpoint, in words.
+        checkpoint: String,
+    },
+    /// Stopped by SIGINT or SIGTERM between two steps: a checkpoint and every output for the
+    /// time reached were written; `ballast resume DIR` continues.
+    #[error(
+        "interrupted by {} at t = {time:.6} s: a checkpoint and the outputs up to there are in {}; continue with: ballast resume {}",
+        signal.name(), dir.display(), dir.display()
+    )]
+    Interrupted {
+        /// The signal.
+        signal: StopSignal,
+        /// The time reached, s (negative in the fill).
+        time: f64,
+        /// The output directory.
+        dir: PathBuf,
+    },
+}
+
+/// A signal that asks a run to stop between two steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopSignal {
+    /// SIGINT (Ctrl-C).
+    Interrupt,
+    /// SIGTERM (`kill`, a batch scheduler's warning).
+    Terminate,
+}
+
+impl StopSignal {
+    /// The signal's name, `SIGINT` or `SIGTERM`.
+    pub fn name(self) -> &'static str {
+        match self {
+            StopSignal::Interrupt => "SIGINT",
+            StopSignal::Terminate => "SIGTERM",
+        }
+    }
+
+    /// The signal's number.
+    fn number(self) -> i32 {
+        match self {
+            StopSignal::Interrupt => signal_hook::consts::SIGINT,
+            StopSignal::Terminate => signal_hook::consts::SIGTERM,
+        }
+    }
+
+    /// The exit code of a run it stopped: 128 plus the signal's number, as a shell reports a
+    /// process killed by it (130 for SIGINT, 143 for SIGTERM).
+    pub fn exit_code(self) -> u8 {
+        (128 + self.number()) as u8
+    }
+}
+
+/// Number of the signal that asked the run to stop (0: none), set by the handlers that
+/// [`install_stop_handlers`] registers and read by the run loop between steps.
+static STOP_REQUESTED: LazyLock<Arc<AtomicUsize>> = LazyLock::new(|| Arc::new(AtomicUsize::new(0)));
+
+/// Set by the first SIGINT or SIGTERM: it arms the immediate exit on the second.
+static STOP_ARMED: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// Registers the handlers of SIGINT and SIGTERM for `ballast run` and `resume`. The first
+/// signal only sets a flag: the run finishes its step, writes a checkpoint and its outputs and
+/// returns [`RunError::Interrupted`]. A second one ends the process at once (`_exit`) with that
+/// signal's exit code; the files already written stay whole, since every write is a temporary
+/// file renamed over its target ([`crate::atomic`]). Without these handlers (the library used
+/// from elsewhere) a run never stops on its own.
+pub fn install_stop_handlers() -> std::io::Result<()> {
+    use signal_hook::flag;
+    for signal in [StopSignal::Interrupt, StopSignal::Terminate] {
+        let number = signal.number();
+        // The order matters: the exit is registered first, so the first signal finds it
+        // unarmed and the second armed (signal_hook::flag::register_conditional_shutdown).
+        flag::register_conditional_shutdown(number, i32::from(signal.exit_code()), Arc::clone(&STOP_ARMED))?;
+        flag::register(number, Arc::clone(&STOP_ARMED))?;
+        flag::register_usize(number, Arc::clone(&STOP_REQUESTED), number as usize)?;
+    }
+    Ok(())
+}
+
+/// The signal that asked the run to stop, if any.
+fn stop_requested() -> Option<StopSignal> {
+    let number = STOP_REQUESTED.load(Ordering::SeqCst) as i32;
+    [StopSignal::Interrupt, StopSignal::Terminate]
+        .into_iter()
+        .find(|s| s.number() == number)
 }
 
 /// A [`RunError::Output`] for `path`.
 pub(crate) fn output_error(path: &Path, e: impl std::fmt::Display) -> RunError {
     RunError::Output {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message: crate::atomic::without_path_prefix(&e.to_string(), path),
     }
 }
 
@@ -198,7 +290,8 @@ pub struct Summary {
     pub threads: usize,
     /// Seed.
     pub seed: u64,
-    /// How the run ended: `completed` or the fault.
+    /// How the run ended: `completed`, `stopped: ` and the fault, or `interrupted: ` and the
+    /// signal with the time reached.
     pub status: String,
 }
 
@@ -339,6 +432,43 @@ fn decode_checkpoint(bytes: &[u8]) -> Result<RunState, String> {
     Ok(state)
 }
 
+/// Test helper (issue 13, point 1): the checkpoint `bytes` decoded, with the x velocity of the
+/// body of scene id `body` raised by `delta` m/s in the world's state and in Park's history of
+/// velocities (where Park takes it from; not in the samples the checkpoint carries), encoded
+/// again; and the time of the checkpoint, s, on the world clock. A resume that ignored the
+/// checkpoint's state would not see the change.
+#[doc(hidden)]
+pub fn checkpoint_with_changed_velocity(
+    bytes: &[u8],
+    body: u32,
+    delta: f64,
+) -> Result<(Vec<u8>, f64), String> {
+    let mut state = decode_checkpoint(bytes)?;
+    let world_index = state
+        .built
+        .ids
+        .world_of_scene(body)
+        .ok_or_else(|| format!("no body {body} in the checkpoint"))?;
+    let velocity = &mut state.built.world.states_mut()[world_index].velocity.x;
+    let (old, new) = (*velocity, *velocity + delta);
+    *velocity = new;
+    // Park's history is private to ballast-integrate; postcard writes its numbers as 8
+    // little-endian bytes, so the body's velocity is changed where its bits occur there.
+    let mut history = postcard::to_allocvec(&state.history).map_err(|e| e.to_string())?;
+    let mut at = 0;
+    while at + 8 <= history.len() {
+        if history[at..at + 8] == old.to_le_bytes() {
+            history[at..at + 8].copy_from_slice(&new.to_le_bytes());
+            at += 8;
+        } else {
+            at += 1;
+        }
+    }
+    state.history = postcard::from_bytes(&history).map_err(|e| e.to_string())?;
+    let time = state.built.world.time();
+    Ok((encode_checkpoint(&state).map_err(|e| e.to_string())?, time))
+}
+
 /// The scene as run: the file's scene with the command line's caps applied.
 fn effective_scene(scene: &Scene, max_fill_time: Option<f64>) -> Scene {
     let mut capped = scene.clone();
@@ -464,7 +594,53 @@ fn write_checkpoint(state: &mut RunState, integrator: &Integrator, out: &Path) -
     let bytes = encode_checkpoint(state).map_err(|e| output_error(&path, e))?;
     write_atomic(&path, &bytes).map_err(|e| output_error(&path, e))?;
     // Keep the time series on disk in step with the checkpoint.
-    write_timeseries(out, &state.tracker.samples)
+    write_timeseries(out, &state.tracker.samples)?;
+    stop_if_test_hook_says_so();
+    Ok(())
+}
+
+/// Test hook (issue 13, point 1): with `BALLAST_TEST_STOP_AFTER_CHECKPOINTS=k` in the
+/// environment, `ballast run` and `ballast resume` exit at once right after writing the k-th
+/// checkpoint of the process (and its time series), as if killed with SIGKILL there: no
+/// destructor runs and nothing more is written. The exit code is [`TEST_STOP_EXIT_CODE`], so a
+/// test can tell this stop from a run that ended first. Not for users.
+#[doc(hidden)]
+pub const TEST_STOP_AFTER_CHECKPOINTS: &str = "BALLAST_TEST_STOP_AFTER_CHECKPOINTS";
+
+/// Exit code of the [`TEST_STOP_AFTER_CHECKPOINTS`] hook's stop.
+#[doc(hidden)]
+pub const TEST_STOP_EXIT_CODE: i32 = 86;
+
+/// Test hook: with `BALLAST_TEST_PAUSE_AFTER_STOP_CHECKPOINT` set, a run stopped by a signal
+/// waits (at most a minute) after writing its checkpoint and before its other outputs, after
+/// saying so on stderr, so that a test can send the second signal at a known point. Not for
+/// users.
+#[doc(hidden)]
+pub const TEST_PAUSE_AFTER_STOP_CHECKPOINT: &str = "BALLAST_TEST_PAUSE_AFTER_STOP_CHECKPOINT";
+
+/// Waits if [`TEST_PAUSE_AFTER_STOP_CHECKPOINT`] is set (a second signal ends the wait and the
+/// process).
+fn pause_if_test_hook_says_so() {
+    if std::env::var_os(TEST_PAUSE_AFTER_STOP_CHECKPOINT).is_some() {
+        eprintln!("{TEST_PAUSE_AFTER_STOP_CHECKPOINT}: paused after the checkpoint");
+        std::thread::sleep(std::time::Duration::from_secs(60));
+    }
+}
+
+/// Checkpoints written by this process (for [`TEST_STOP_AFTER_CHECKPOINTS`]).
+static CHECKPOINTS_WRITTEN: AtomicU64 = AtomicU64::new(0);
+
+/// Exits the process if this checkpoint is the one [`TEST_STOP_AFTER_CHECKPOINTS`] names.
+fn stop_if_test_hook_says_so() {
+    let written = CHECKPOINTS_WRITTEN.fetch_add(1, Ordering::SeqCst) + 1;
+    let stop_after = std::env::var(TEST_STOP_AFTER_CHECKPOINTS)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    if stop_after == Some(written) {
+        eprintln!("{TEST_STOP_AFTER_CHECKPOINTS}: stopped after checkpoint {written}");
+        // `exit` runs no destructor of any thread: what is on disk is what a SIGKILL leaves.
+        std::process::exit(TEST_STOP_EXIT_CODE);
+    }
 }
 
 /// Restamps what the fill sampled so far (time series, tracked bodies, VTK collection, state
@@ -608,8 +784,46 @@ impl Progress {
     }
 }
 
-/// The run loop from `state` to the end, then the final outputs.
+/// The run loop from `state` to the end, then the final outputs. An output that cannot be
+/// written (a full disk, a folder gone or read-only) stops the run at once; the error then says
+/// whether the last checkpoint is intact.
 fn drive(
+    scene: &Scene,
+    state: RunState,
+    integrator: Integrator,
+    options: &RunOptions,
+) -> Result<Summary, RunError> {
+    drive_to_the_end(scene, state, integrator, options).map_err(|e| match e {
+        RunError::Output { .. } | RunError::Table(_) => RunError::Unwritable {
+            error: Box::new(e),
+            checkpoint: last_checkpoint(&options.out_dir),
+        },
+        other => other,
+    })
+}
+
+/// What [`RunError::Unwritable`] says of the checkpoint in `dir`: intact (it decodes) and of
+/// which time, or missing.
+fn last_checkpoint(dir: &Path) -> String {
+    let path = dir.join(CHECKPOINT_FILE);
+    match std::fs::read(&path) {
+        Ok(bytes) => match decode_checkpoint(&bytes) {
+            Ok(state) => format!(
+                "the last checkpoint, {} (t = {:.6} s), is intact: once the folder can be written, `ballast resume {}` continues from it",
+                path.display(),
+                state.built.world.time(),
+                dir.display()
+            ),
+            Err(e) => format!("{}: {e}", path.display()),
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            "there is no checkpoint (--checkpoint-every keeps one)".to_owned()
+        }
+        Err(e) => format!("no checkpoint could be read at {} ({e})", path.display()),
+    }
+}
+
+fn drive_to_the_end(
     scene: &Scene,
     mut state: RunState,
     mut integrator: Integrator,
@@ -620,10 +834,10 @@ fn drive(
     let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
     // Wall time of the fill (when this process ran it to its end) and of the main phase.
     let mut fill_ended = None;
-    let fault = loop {
+    let ending = loop {
         let filling = matches!(state.phase, Phase::Fill(_));
         let stepped = match state.phase {
-            Phase::Done => break None,
+            Phase::Done => break Ending::Completed,
             Phase::Fill(mut fill) => fill.step(scene, &mut state, &mut integrator, out, &progress),
             Phase::Main(mut main) => main.step(scene, &mut state, &mut integrator, out, &progress),
         };
@@ -636,7 +850,22 @@ fn drive(
             }
         }
         if let Err(fault) = stepped? {
-            break Some(fault);
+            break Ending::Fault(fault);
+        }
+        if let Some(signal) = stop_requested()
+            && !matches!(state.phase, Phase::Done)
+        {
+            // Between two steps: the state is whole, and a checkpoint of it resumes bitwise.
+            let time = state.built.world.time();
+            progress.bar.suspend(|| {
+                eprintln!(
+                    "{} at t = {time:.6} s: writing a checkpoint and the outputs (a second signal stops at once)",
+                    signal.name()
+                )
+            });
+            write_checkpoint(&mut state, &integrator, out)?;
+            pause_if_test_hook_says_so();
+            break Ending::Interrupted(signal);
         }
     };
     let stepping = started.elapsed();
@@ -647,7 +876,7 @@ fn drive(
         .bar
         .set_message("writing the final outputs (frames, animation, report)");
     progress.bar.tick();
-    let finished = finish(scene, state, fault, started, out);
+    let finished = finish(scene, state, ending, started, out);
     progress.bar.finish_and_clear();
     finished
 }
@@ -847,12 +1076,22 @@ impl MainPhase {
     }
 }
 
-/// The end of a run, completed or stopped by `fault`: the summary, the final outputs and
-/// `summary.json`.
+/// How the run loop ended.
+enum Ending {
+    /// At the end of the main phase.
+    Completed,
+    /// On a numerical fault that retries did not cure.
+    Fault(StepError),
+    /// On a signal, with a checkpoint written.
+    Interrupted(StopSignal),
+}
+
+/// The end of a run, completed, stopped by a fault or interrupted: the summary, the final
+/// outputs and `summary.json`.
 fn finish(
     scene: &Scene,
     state: RunState,
-    fault: Option<StepError>,
+    ending: Ending,
     started: Instant,
     out: &Path,
 ) -> Result<Summary, RunError> {
@@ -869,9 +1108,11 @@ fn finish(
         main_wall_time_s,
         ..
     } = state;
-    let status = match &fault {
-        Some(e) => format!("stopped: {}", describe_fault(e, &built.ids)),
-        None => String::from("completed"),
+    let time = built.world.time();
+    let status = match &ending {
+        Ending::Fault(e) => format!("stopped: {}", describe_fault(e, &built.ids)),
+        Ending::Interrupted(signal) => format!("interrupted: {} at t = {time:.6} s", signal.name()),
+        Ending::Completed => String::from("completed"),
     };
     // The final outputs first, so that the wall time includes writing them (the animation's
     // encoding can take longer than a short run); only summary.json and the pages come after.
@@ -929,9 +1170,14 @@ fn finish(
     let path = out.join("summary.json");
     write_atomic(&path, &json).map_err(|e| output_error(&path, e))?;
     crate::report::write_pages(out)?;
-    match fault {
-        Some(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.to_path_buf())),
-        None => Ok(summary),
+    match ending {
+        Ending::Fault(e) => Err(RunError::Fault(describe_fault(&e, &built.ids), out.to_path_buf())),
+        Ending::Interrupted(signal) => Err(RunError::Interrupted {
+            signal,
+            time,
+            dir: out.to_path_buf(),
+        }),
+        Ending::Completed => Ok(summary),
     }
 }
 

@@ -1,17 +1,134 @@
-//! Checkpoint and resume: a run killed with SIGKILL at a random point and resumed ends bitwise
-//! identical to the uninterrupted run (bodies, time series, tracks, and the summary apart from
-//! the wall time).
+//! Checkpoint and resume with a deterministic stop (issue 13, point 1).
+//!
+//! The test hook `BALLAST_TEST_STOP_AFTER_CHECKPOINTS=k` makes `ballast run` (or `resume`) exit
+//! right after writing its k-th checkpoint, without writing anything more, as a SIGKILL there
+//! would; its exit code says that the hook stopped it, so a run that ended first fails the test.
+//! Here, with Park (block Jacobian) and the explicit method, on `tests/scenes/checkpoint.toml`
+//! with a checkpoint every 0.05 s (7 in the fill, from -0.35 s to -0.05 s on the fill's clock,
+//! which the Park fill uses up and the explicit one nearly, and 5 in the main phase, 0.05 s to
+//! 0.25 s):
+//!
+//! - a run stopped after its 1st and 3rd checkpoint (in the fill) and after its 8th and 12th
+//!   (the first and last of the main phase), resumed, ends bitwise like the uninterrupted run;
+//! - a resumed run stopped again and resumed again ends the same;
+//! - the stopped run's checkpoint, decoded, with one body's velocity changed in the world's
+//!   state (and Park's history) and encoded again, resumes to different bodies and to different samples after the
+//!   checkpoint, but to the same samples before it: the state comes from the checkpoint, not
+//!   from re-running its scene text.
+//!
+//! `resume_checkpoints.rs` covers the other side: SIGKILL from outside on a polled checkpoint,
+//! and the last checkpoint of a completed run changed byte by byte (Park's history too).
 
+use ballast_cli::run::{TEST_STOP_AFTER_CHECKPOINTS, TEST_STOP_EXIT_CODE, checkpoint_with_changed_velocity};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 fn binary() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_ballast"))
 }
 
-fn scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml")
+/// Checkpoint interval of these tests, s of simulated time.
+const EVERY: &str = "0.05";
+/// Checkpoints of the fill at `EVERY` (the fill is cut at its 0.4 s allowance, at t = 0).
+const FILL_CHECKPOINTS: u64 = 7;
+/// Checkpoints of the main phase at `EVERY` (0.3 s; none at the end).
+const MAIN_CHECKPOINTS: u64 = 5;
+/// `fill.settle_max_time` of tests/scenes/checkpoint.toml, s: the fill's clock starts at minus it.
+const FILL_ALLOWANCE: f64 = 0.4;
+/// Id of the tracked body of tests/scenes/checkpoint.toml (`output.track`).
+const TRACKED: u32 = 3;
+
+/// `tests/scenes/checkpoint.toml` with the given integrator, written into `dir`.
+fn scene(dir: &Path, integrator: &str) -> PathBuf {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains("integrator = \"park\""));
+    let text = match integrator {
+        "explicit" => text
+            .replace("integrator = \"park\"", "integrator = \"explicit\"")
+            .replace("jacobian = \"block\"\n", ""),
+        _ => text,
+    };
+    let path = dir.join(format!("{integrator}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Runs `ballast ARGS`, stopped by the hook after checkpoint `stop_after` if given; returns the
+/// exit code and stderr.
+fn ballast(args: &[&str], stop_after: Option<u64>) -> (Option<i32>, String) {
+    let mut command = Command::new(binary());
+    command.args(args).env_remove(TEST_STOP_AFTER_CHECKPOINTS);
+    if let Some(k) = stop_after {
+        command.env(TEST_STOP_AFTER_CHECKPOINTS, k.to_string());
+    }
+    let output = command.output().unwrap();
+    (
+        output.status.code(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+fn succeeds(args: &[&str]) {
+    let (code, stderr) = ballast(args, None);
+    assert_eq!(code, Some(0), "ballast {args:?} failed: {stderr}");
+}
+
+/// `ballast run` with checkpoints every [`EVERY`], or without any.
+fn run_args<'a>(scene: &'a Path, out: &'a Path, checkpoints: bool) -> Vec<&'a str> {
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    if checkpoints {
+        args.extend(["--checkpoint-every", EVERY]);
+    }
+    args
+}
+
+fn resume_args(dir: &Path) -> Vec<&str> {
+    vec!["resume", dir.to_str().unwrap(), "--quiet"]
+}
+
+/// Runs `args` with the hook set to `k` and checks that the hook stopped it there: its exit
+/// code (a run that ended first fails), no final outputs, and the last sample of the time series
+/// written with the checkpoint in `phase`.
+fn stop_after_checkpoint(args: &[&str], out: &Path, k: u64, phase: &str) {
+    let (code, stderr) = ballast(args, Some(k));
+    assert_eq!(
+        code,
+        Some(TEST_STOP_EXIT_CODE),
+        "ballast {args:?} was to stop after checkpoint {k}; it ended otherwise: {stderr}"
+    );
+    assert!(
+        stderr.contains(&format!("stopped after checkpoint {k}")),
+        "{stderr}"
+    );
+    assert!(
+        !out.join("bodies.csv").exists(),
+        "the stopped run wrote its final outputs"
+    );
+    assert!(
+        !out.join("summary.json").exists(),
+        "the stopped run wrote its summary"
+    );
+    assert_eq!(
+        last_phase(out).as_deref(),
+        Some(phase),
+        "checkpoint {k} is not in the {phase}"
+    );
+}
+
+/// Phase (`fill` or `main`) of the last sample in `dir/timeseries.csv`.
+fn last_phase(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("timeseries.csv")).ok()?;
+    let header: Vec<&str> = text.lines().next()?.split(',').collect();
+    let column = header.iter().position(|h| *h == "phase")?;
+    let last = text.lines().skip(1).filter(|l| !l.is_empty()).last()?;
+    last.split(',').nth(column).map(str::to_string)
 }
 
 fn summary_without_wall_time(dir: &Path) -> String {
@@ -23,96 +140,137 @@ fn summary_without_wall_time(dir: &Path) -> String {
         .join("\n")
 }
 
-#[test]
-fn killed_and_resumed_run_is_bitwise_identical() {
-    let temp = tempfile::tempdir().unwrap();
-    let reference = temp.path().join("reference");
-    let status = Command::new(binary())
-        .args([
-            "run",
-            scene().to_str().unwrap(),
-            "--out",
-            reference.to_str().unwrap(),
-            "--quiet",
-        ])
-        .status()
-        .unwrap();
-    assert!(status.success());
-
-    // Kill points spread over the run: a pseudo-random fraction of the reference's wall time
-    // (from the clock, so each test run kills at a different point).
-    let started = Instant::now();
-    let wall = {
-        let s = std::fs::read_to_string(reference.join("summary.json")).unwrap();
-        let v: serde_json::Value = serde_json::from_str(&s).unwrap();
-        v["wall_time_s"].as_f64().unwrap()
-    };
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    let fraction = 0.3 + 0.5 * (nanos % 1000) as f64 / 1000.0;
-    let killed = temp.path().join("killed");
-    let mut child = Command::new(binary())
-        .args([
-            "run",
-            scene().to_str().unwrap(),
-            "--out",
-            killed.to_str().unwrap(),
-            "--quiet",
-            "--checkpoint-every",
-            "0.01",
-        ])
-        .spawn()
-        .unwrap();
-    let kill_at = Duration::from_secs_f64(wall * fraction);
-    while started.elapsed() < kill_at {
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let finished_before_kill = child.try_wait().unwrap().is_some();
-    let _ = child.kill(); // SIGKILL on Unix
-    let _ = child.wait();
-    if !finished_before_kill {
-        assert!(
-            killed.join("checkpoint.bin").exists(),
-            "no checkpoint after {kill_at:?}"
-        );
-        assert!(
-            !killed.join("bodies.csv").exists(),
-            "the killed run should not have finished"
-        );
-        let status = Command::new(binary())
-            .args(["resume", killed.to_str().unwrap(), "--quiet"])
-            .status()
-            .unwrap();
-        assert!(status.success());
-    }
-    for file in ["bodies.csv", "timeseries.csv", "track.csv"] {
+/// The files that must equal the uninterrupted run's byte for byte (the summary without its
+/// wall times).
+fn assert_same_outputs(reference: &Path, resumed: &Path, label: &str) {
+    for file in [
+        "bodies.csv",
+        "timeseries.csv",
+        "track.csv",
+        "final_state.csv",
+        "contacts.csv",
+    ] {
         let a = std::fs::read(reference.join(file)).unwrap();
-        let b = std::fs::read(killed.join(file)).unwrap();
-        assert!(
-            a == b,
-            "{file} differs after resume (killed at {fraction:.2} of the run)"
-        );
+        let b = std::fs::read(resumed.join(file)).unwrap_or_else(|e| panic!("{label}: {file}: {e}"));
+        assert!(a == b, "{label}: {file} differs from the uninterrupted run");
     }
     assert_eq!(
-        summary_without_wall_time(&reference),
-        summary_without_wall_time(&killed)
+        summary_without_wall_time(reference),
+        summary_without_wall_time(resumed),
+        "{label}: summary.json"
     );
+}
+
+/// The checkpoint of the stopped run in `stopped`, decoded, with the tracked body's x velocity
+/// raised by 0.05 m/s, resumed in a copy of the directory: different final bodies, the same
+/// `track.csv` rows up to the checkpoint and different ones after it.
+fn assert_checkpoint_state_is_resumed(reference: &Path, stopped: &Path, label: &str) {
+    let altered = stopped.with_extension("altered");
+    std::fs::create_dir(&altered).unwrap();
+    for entry in std::fs::read_dir(stopped).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(entry.path(), altered.join(entry.file_name())).unwrap();
+        }
+    }
+    let checkpoint = std::fs::read(stopped.join("checkpoint.bin")).unwrap();
+    let (changed, world_time) = checkpoint_with_changed_velocity(&checkpoint, TRACKED, 0.05).unwrap();
+    std::fs::write(altered.join("checkpoint.bin"), changed).unwrap();
+    succeeds(&resume_args(&altered));
+    let read = |dir: &Path, file: &str| std::fs::read_to_string(dir.join(file)).unwrap();
+    assert_ne!(
+        read(reference, "bodies.csv"),
+        read(&altered, "bodies.csv"),
+        "{label}: a changed velocity in the checkpoint did not change the result"
+    );
+    // The fill's samples are restamped at its end (world time minus the time at which it
+    // ended), which the change may move: the rows are placed on the world clock by the
+    // reference's end of the fill, and compared without their time.
+    let summary: serde_json::Value = serde_json::from_str(&read(reference, "summary.json")).unwrap();
+    let fill_end = summary["fill_time"].as_f64().unwrap() - FILL_ALLOWANCE;
+    let (reference_track, altered_track) = (read(reference, "track.csv"), read(&altered, "track.csv"));
+    let mut before = 0;
+    let mut changed_after = 0;
+    for (a, b) in reference_track.lines().zip(altered_track.lines()).skip(1) {
+        let t: f64 = a.split(',').next().unwrap().parse().unwrap();
+        let world_t = if t < 0.0 { t + fill_end } else { t };
+        let state = |row: &str| row.split_once(',').unwrap().1.to_owned();
+        if world_t <= world_time {
+            assert_eq!(
+                state(a),
+                state(b),
+                "{label}: a sample before the checkpoint (t = {world_time}) changed"
+            );
+            before += 1;
+        } else if a != b {
+            changed_after += 1;
+        }
+    }
+    assert!(
+        before > 0,
+        "{label}: no sample before the checkpoint at t = {world_time}"
+    );
+    assert!(
+        changed_after > 0,
+        "{label}: no sample after the checkpoint changed"
+    );
+}
+
+/// Stops a run after each checkpoint of `stops` (with the phase it must be in), resumes it and
+/// compares with the uninterrupted run; proves on each stop that its checkpoint's state is used.
+fn stopped_runs_resume_bitwise(integrator: &str, stops: &[(u64, &str)]) {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = scene(temp.path(), integrator);
+    let reference = temp.path().join("reference");
+    succeeds(&run_args(&scene, &reference, false));
+    for &(k, phase) in stops {
+        let label = format!("{integrator}, stopped after checkpoint {k} ({phase})");
+        let stopped = temp.path().join(format!("stopped-{k}"));
+        stop_after_checkpoint(&run_args(&scene, &stopped, true), &stopped, k, phase);
+        assert_checkpoint_state_is_resumed(&reference, &stopped, &label);
+        succeeds(&resume_args(&stopped));
+        assert_same_outputs(&reference, &stopped, &label);
+    }
+}
+
+#[test]
+fn park_runs_stopped_after_a_checkpoint_of_the_fill_or_the_main_phase_resume_bitwise() {
+    stopped_runs_resume_bitwise(
+        "park",
+        &[
+            (1, "fill"),
+            (3, "fill"),
+            (FILL_CHECKPOINTS + 1, "main"),
+            (FILL_CHECKPOINTS + MAIN_CHECKPOINTS, "main"),
+        ],
+    );
+}
+
+#[test]
+fn explicit_runs_stopped_after_a_checkpoint_of_the_fill_or_the_main_phase_resume_bitwise() {
+    stopped_runs_resume_bitwise("explicit", &[(3, "fill"), (FILL_CHECKPOINTS + 1, "main")]);
+}
+
+/// A resume stopped again by the hook (after its own 4th checkpoint, the first of the main
+/// phase), then resumed, still ends bitwise like the uninterrupted run.
+#[test]
+fn a_resumed_run_stopped_again_resumes_bitwise() {
+    let temp = tempfile::tempdir().unwrap();
+    let scene = scene(temp.path(), "park");
+    let reference = temp.path().join("reference");
+    succeeds(&run_args(&scene, &reference, false));
+    let stopped = temp.path().join("stopped");
+    stop_after_checkpoint(&run_args(&scene, &stopped, true), &stopped, 4, "fill");
+    stop_after_checkpoint(&resume_args(&stopped), &stopped, 4, "main");
+    succeeds(&resume_args(&stopped));
+    assert_same_outputs(&reference, &stopped, "stopped twice");
 }
 
 #[test]
 fn resume_without_checkpoint_is_a_clear_error() {
     let temp = tempfile::tempdir().unwrap();
-    let out = Command::new(binary())
-        .args(["resume", temp.path().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+    let (code, stderr) = ballast(&["resume", temp.path().to_str().unwrap()], None);
+    assert_eq!(code, Some(2));
     assert!(stderr.contains("no checkpoint"), "{stderr}");
     assert_eq!(stderr.lines().count(), 1);
 }

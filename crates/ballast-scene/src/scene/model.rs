@@ -148,11 +148,16 @@ pub struct Output {
     pub gif_frame_step: usize,
     /// Colours of the GIF's one palette (default [`Output::DEFAULT_GIF_COLORS`]).
     pub gif_colors: u32,
+    /// Most bytes of output a run may be expected to write, B (default
+    /// [`Output::DEFAULT_MAX_BYTES`]): `ballast run` refuses a scene whose estimate is larger.
+    pub max_bytes: f64,
 }
 
 impl Output {
     /// Default `gif_width`, px.
     pub const DEFAULT_GIF_WIDTH: u32 = 560;
+    /// Default `max_bytes`: 2 GB.
+    pub const DEFAULT_MAX_BYTES: f64 = 2e9;
     /// Default `gif_colors`.
     pub const DEFAULT_GIF_COLORS: u32 = 64;
     /// Allowed `gif_width`, px.

@@ -61,6 +61,7 @@ pub(crate) struct RawOutput {
     pub gif_width: Option<i64>,
     pub gif_frame_step: Option<i64>,
     pub gif_colors: Option<i64>,
+    pub max_bytes: Option<f64>,
 }
 
 /// One `[[material]]`.

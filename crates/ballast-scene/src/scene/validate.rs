@@ -1428,6 +1428,10 @@ fn output(
             Output::GIF_COLORS_RANGE,
             "colours",
         )?,
+        max_bytes: match raw.and_then(|r| r.max_bytes) {
+            Some(b) => positive(&path.key("max_bytes"), b)?,
+            None => Output::DEFAULT_MAX_BYTES,
+        },
     })
 }
 
