@@ -8,17 +8,12 @@
 //! as root here and in CI); where `mount` is refused those two tests print why and return. The
 //! folder replaced by a file runs anywhere.
 
+mod common;
+
+use common::{assert_same_outputs, binary, checkpoint_scene as scene, succeeds};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-fn binary() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ballast"))
-}
-
-fn scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml")
-}
 
 fn run_args(out: &Path, checkpoints: bool) -> Vec<String> {
     let mut args: Vec<String> = [
@@ -34,15 +29,6 @@ fn run_args(out: &Path, checkpoints: bool) -> Vec<String> {
         args.extend(["--checkpoint-every".into(), "0.05".into()]);
     }
     args
-}
-
-fn succeeds(args: &[&str]) {
-    let output = Command::new(binary()).args(args).output().unwrap();
-    assert!(
-        output.status.success(),
-        "ballast {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
 }
 
 /// A tmpfs of `size` mounted on `at`, unmounted when dropped.
@@ -142,20 +128,12 @@ fn assert_resumes_bitwise(from: &Path, to: &Path, reference: &Path) {
         }
     }
     succeeds(&["resume", to.to_str().unwrap(), "--quiet"]);
-    for file in ["bodies.csv", "timeseries.csv", "track.csv", "final_state.csv"] {
-        let a = std::fs::read(reference.join(file)).unwrap();
-        let b = std::fs::read(to.join(file)).unwrap();
-        assert!(
-            a == b,
-            "{file} differs from the uninterrupted run after the resume"
-        );
-    }
+    assert_same_outputs(reference, to, "resumed after the failed write");
 }
 
 fn reference(temp: &Path) -> PathBuf {
     let reference = temp.join("reference");
-    let args = run_args(&reference, false);
-    succeeds(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    succeeds(&run_args(&reference, false));
     reference
 }
 

@@ -20,12 +20,11 @@
 //! and the last checkpoint of a completed run changed byte by byte (Park's history too).
 
 use ballast_cli::run::{TEST_STOP_AFTER_CHECKPOINTS, TEST_STOP_EXIT_CODE, checkpoint_with_changed_velocity};
+mod common;
+
+use common::{assert_same_outputs, binary};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn binary() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ballast"))
-}
 
 /// Checkpoint interval of these tests, s of simulated time.
 const EVERY: &str = "0.05";
@@ -40,8 +39,7 @@ const TRACKED: u32 = 3;
 
 /// `tests/scenes/checkpoint.toml` with the given integrator, written into `dir`.
 fn scene(dir: &Path, integrator: &str) -> PathBuf {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml");
-    let text = std::fs::read_to_string(path).unwrap();
+    let text = std::fs::read_to_string(common::checkpoint_scene()).unwrap();
     assert!(text.contains("integrator = \"park\""));
     let text = match integrator {
         "explicit" => text
@@ -129,36 +127,6 @@ fn last_phase(dir: &Path) -> Option<String> {
     let column = header.iter().position(|h| *h == "phase")?;
     let last = text.lines().skip(1).filter(|l| !l.is_empty()).last()?;
     last.split(',').nth(column).map(str::to_string)
-}
-
-fn summary_without_wall_time(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains("wall_time_s"))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
-/// The files that must equal the uninterrupted run's byte for byte (the summary without its
-/// wall times).
-fn assert_same_outputs(reference: &Path, resumed: &Path, label: &str) {
-    for file in [
-        "bodies.csv",
-        "timeseries.csv",
-        "track.csv",
-        "final_state.csv",
-        "contacts.csv",
-    ] {
-        let a = std::fs::read(reference.join(file)).unwrap();
-        let b = std::fs::read(resumed.join(file)).unwrap_or_else(|e| panic!("{label}: {file}: {e}"));
-        assert!(a == b, "{label}: {file} differs from the uninterrupted run");
-    }
-    assert_eq!(
-        summary_without_wall_time(reference),
-        summary_without_wall_time(resumed),
-        "{label}: summary.json"
-    );
 }
 
 /// The checkpoint of the stopped run in `stopped`, decoded, with the tracked body's x velocity

@@ -10,18 +10,13 @@
 //! same code and leaves a checkpoint that resumes bitwise.
 
 use ballast_cli::run::TEST_PAUSE_AFTER_STOP_CHECKPOINT;
+mod common;
+
+use common::{assert_same_outputs, binary, checkpoint_scene as scene, succeeds};
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-fn binary() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ballast"))
-}
-
-fn scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml")
-}
 
 fn run_args(out: &Path, checkpoint_every: Option<&str>) -> Vec<String> {
     let mut args: Vec<String> = [
@@ -37,15 +32,6 @@ fn run_args(out: &Path, checkpoint_every: Option<&str>) -> Vec<String> {
         args.extend(["--checkpoint-every".to_string(), every.to_string()]);
     }
     args
-}
-
-fn succeeds(args: &[String]) {
-    let output = Command::new(binary()).args(args).output().unwrap();
-    assert!(
-        output.status.success(),
-        "ballast {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
 }
 
 /// The last sample of `dir/timeseries.csv`: phase and time (the fill's on its own clock,
@@ -121,34 +107,6 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-fn summary_without_wall_time(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains("wall_time_s"))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
-fn assert_same_outputs(reference: &Path, resumed: &Path, label: &str) {
-    for file in [
-        "bodies.csv",
-        "timeseries.csv",
-        "track.csv",
-        "final_state.csv",
-        "contacts.csv",
-    ] {
-        let a = std::fs::read(reference.join(file)).unwrap();
-        let b = std::fs::read(resumed.join(file)).unwrap_or_else(|e| panic!("{label}: {file}: {e}"));
-        assert!(a == b, "{label}: {file} differs from the uninterrupted run");
-    }
-    assert_eq!(
-        summary_without_wall_time(reference),
-        summary_without_wall_time(resumed),
-        "{label}: summary.json"
-    );
-}
-
 /// The interrupted run's exit code, its lines, and its outputs for the time reached: a
 /// summary that says so, at the time of `final_state.csv`.
 fn assert_interrupted(out: &Path, code: Option<i32>, stderr: &str, signal: &str, label: &str) {
@@ -207,7 +165,7 @@ fn interrupted_runs_resume_bitwise(stops: &[(When, &str, Option<&str>)]) {
         let out = temp.path().join(format!("stopped-{i}"));
         let (code, stderr) = interrupt(&run_args(&out, every), &out, when, signal);
         assert_interrupted(&out, code, &stderr, signal, &label);
-        succeeds(&["resume".into(), out.to_str().unwrap().into(), "--quiet".into()]);
+        succeeds(&["resume", out.to_str().unwrap(), "--quiet"]);
         assert_eq!(summary(&out)["status"], "completed", "{label}");
         assert_same_outputs(&reference, &out, &label);
     }
@@ -284,6 +242,6 @@ fn a_second_sigint_stops_at_once_and_leaves_a_checkpoint_that_resumes_bitwise() 
             "{file}: the second signal did not stop at once"
         );
     }
-    succeeds(&["resume".into(), out.to_str().unwrap().into(), "--quiet".into()]);
+    succeeds(&["resume", out.to_str().unwrap(), "--quiet"]);
     assert_same_outputs(&reference, &out, "after a second SIGINT");
 }
