@@ -330,6 +330,9 @@ fn print_check(path: &Path, scene: &Scene) {
         }
         None => println!("  no contact can occur; step {:.3e} s", scene.simulation.dt),
     }
+    if let Some(why) = scene::auto_step_explanation(scene) {
+        println!("    {why}");
+    }
     if let Some(f) = &scene.fill {
         // The fill's frequency with its own inertia (`[fill] density_scaling`).
         let omega = scene::stiffest_contact_with_scaling(scene, f.density_scaling).map_or(0.0, |c| c.omega);

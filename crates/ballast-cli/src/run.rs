@@ -274,6 +274,12 @@ pub struct Summary {
     pub lost_bodies: usize,
     /// Steps retried after a fault.
     pub retries: u64,
+    /// Contacts that arrived within one Park step even at the deepest retry, so that their force
+    /// started a step late (docs/dynamics.md, section 9; 0 for the explicit method).
+    pub late_arrivals: u64,
+    /// Mean settlement of the sleepers at the end, m (`null` without sleepers): the last sample
+    /// of `timeseries.csv`'s `sleeper_settlement`.
+    pub sleeper_settlement: Option<f64>,
     /// Integrator.
     pub integrator: String,
     /// Jacobian mode (Park).
@@ -304,6 +310,8 @@ struct Tracker {
     newton: u64,
     evaluations: u64,
     retries: u64,
+    /// Late arrivals accepted at the deepest retry (`ballast_integrate::LateArrivals`).
+    late_arrivals: u64,
     max_contacts: usize,
     max_penetration: f64,
     /// Work of driven bodies, applied loads and exciters so far, J.
@@ -378,7 +386,7 @@ pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
 /// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
 /// that state changes shape, so that an older or newer checkpoint is refused in one line
 /// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
-pub const CHECKPOINT_FORMAT: u32 = 2;
+pub const CHECKPOINT_FORMAT: u32 = 3;
 
 /// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
 /// writing program's version (one length byte, then UTF-8), then the run state in postcard
@@ -512,6 +520,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         newton: 0,
         evaluations: 0,
         retries: 0,
+        late_arrivals: 0,
         max_contacts: 0,
         max_penetration: 0.0,
         energy_input: 0.0,
@@ -1127,6 +1136,15 @@ fn finish(
         crate::settlement::write_settlement(out, &rows)?;
     }
     let last = tracker.samples.last().cloned();
+    let mut warnings = warnings;
+    if tracker.late_arrivals > 0 {
+        warnings.push(format!(
+            "{} contact(s) arrived within one step even at an eighth of dt: their force started a \
+             step late, and an impact may have rebounded livelier than its restitution; a smaller \
+             dt avoids it (summary.json late_arrivals; docs/dynamics.md, section 9)",
+            tracker.late_arrivals
+        ));
+    }
     let summary = Summary {
         scene: scene_path,
         bodies: built.ids.scene_of_world.iter().filter(|s| s.is_some()).count(),
@@ -1149,6 +1167,8 @@ fn finish(
         max_contacts: tracker.max_contacts,
         lost_bodies: lost_bodies(scene, &built),
         retries: tracker.retries,
+        late_arrivals: tracker.late_arrivals,
+        sleeper_settlement: last.as_ref().and_then(|s| s.sleeper_settlement),
         integrator: match scene.simulation.integrator {
             scene::Integrator::Park => "park".into(),
             scene::Integrator::Explicit => "explicit".into(),
@@ -1222,6 +1242,7 @@ fn advance(
     tracker.newton += report.newton_iterations as u64;
     tracker.evaluations += report.force_evaluations as u64;
     tracker.retries += report.retries as u64;
+    tracker.late_arrivals += report.late_arrivals as u64;
     tracker.max_contacts = tracker.max_contacts.max(built.world.elements().len());
     let evaluation = integrator.last_evaluation();
     // Work of driven bodies on the rest, and of applied loads and exciters (rectangle rule).

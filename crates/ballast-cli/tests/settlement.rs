@@ -78,4 +78,16 @@ fn a_cyclically_loaded_sleeper_gets_its_settlement_per_cycle() {
         .expect("samples in the first cycle");
     assert_eq!(at_end_of_first[column].parse::<f64>().unwrap(), rows[0][2]);
     assert!(out.join("settlement.png").exists());
+    // summary.json: the settlement at the end is the last sample's.
+    let last = series.lines().last().unwrap().split(',').collect::<Vec<_>>();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    // (The CSV holds the number to 16 significant digits.)
+    let at_end = summary["sleeper_settlement"].as_f64().expect("a settlement");
+    let sampled = last[column].parse::<f64>().unwrap();
+    assert!(
+        (at_end - sampled).abs() <= 1e-12 * sampled.abs(),
+        "{at_end} against {sampled}"
+    );
+    assert_eq!(summary["late_arrivals"].as_u64(), Some(0), "{summary}");
 }
