@@ -421,8 +421,8 @@ const FONT_FAMILY: &str = "sans-serif";
 const BACKGROUND: RGBColor = WHITE;
 const NO_DATA_CELL: RGBColor = RGBColor(215, 215, 215);
 
-/// Ten distinguishable colours (matplotlib "tab10").
-const PALETTE: [[u8; 3]; 10] = [
+/// Ten distinguishable colours (matplotlib "tab10"); also the study plots' colours.
+pub const PALETTE: [[u8; 3]; 10] = [
     [31, 119, 180],
     [255, 127, 14],
     [44, 160, 44],

@@ -4,7 +4,7 @@
 //! phase and the finishing outputs), the output files ([`outputs`] writes a run's directory,
 //! [`rows`] holds the serde row type of each CSV file), redrawing a run's pictures from its
 //! saved states ([`replay`]), the pictures themselves ([`render`], [`chart`]), VTK ([`vtk`])
-//! and atomic writes ([`atomic`]).
+//! and atomic writes ([`atomic`]); parameter studies over many runs ([`study`]).
 //!
 //! The scene side (format, validation, building, porosity, the automatic step) is the crate
 //! `ballast-scene`; its modules are re-exported here ([`scene`], [`build`], [`measure`],
@@ -26,6 +26,7 @@ pub mod rows;
 pub mod run;
 pub mod settings;
 pub mod settlement;
+pub mod study;
 pub mod timeseries_plot;
 pub mod vtk;
 

@@ -1,4 +1,5 @@
-//! The `ballast` program: `run` a scene, `check` it without running, `render` saved output.
+//! The `ballast` program: `run` a scene, `check` it without running, `render` saved output,
+//! `study` a sweep of runs.
 //!
 //! Errors are reported in one line (`file:line:column: key ...: what is wrong` for scenes) with
 //! exit code 2 for bad input and 1 for a run that stopped on a numerical fault (its outputs up
@@ -6,6 +7,7 @@
 
 use ballast_cli::run::{self, RunOptions};
 use ballast_cli::scene::{self, Scene};
+use ballast_cli::study;
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -75,6 +77,70 @@ enum Command {
         #[arg(long)]
         gif: bool,
     },
+    /// Run a parameter study: every run of a sweep over scene keys and seeds, in parallel,
+    /// gathered into study.csv, study_summary.csv and plots (docs/studies.md). A rerun skips
+    /// finished runs and resumes checkpointed ones.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Study {
+        #[command(subcommand)]
+        action: Option<StudyAction>,
+        /// The study file (TOML).
+        #[arg(required = true)]
+        study: Option<PathBuf>,
+        /// Output directory (default: the study file's `out`, else out/<study file name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once; each run gets cores / jobs threads (at least 1).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+        /// Override every run's main-phase duration, s (as `ballast run --duration`).
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// Cap every run's fill settling time, s (as `ballast run --max-fill-time`).
+        #[arg(long, allow_negative_numbers = true)]
+        max_fill_time: Option<f64>,
+        /// Every run writes a checkpoint this often (simulated s), so that a stopped study
+        /// resumes its unfinished runs (overrides the study file's `checkpoint_every`).
+        #[arg(long, allow_negative_numbers = true)]
+        checkpoint_every: Option<f64>,
+        /// Rerun the runs that failed in an earlier invocation.
+        #[arg(long)]
+        retry_failed: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyAction {
+    /// Regather a study's tables and plots from its output directory, without running.
+    Collect {
+        /// The study's output directory.
+        dir: PathBuf,
+    },
+}
+
+/// Refuses a `--duration`, `--max-fill-time` or `--checkpoint-every` that is not a positive
+/// number of seconds.
+fn check_seconds(
+    duration: Option<f64>,
+    max_fill_time: Option<f64>,
+    checkpoint_every: Option<f64>,
+) -> Result<(), ExitCode> {
+    for (flag, value) in [
+        ("--duration", duration),
+        ("--max-fill-time", max_fill_time),
+        ("--checkpoint-every", checkpoint_every),
+    ] {
+        if let Some(d) = value
+            && !(d.is_finite() && d > 0.0)
+        {
+            eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
+            return Err(ExitCode::from(2));
+        }
+    }
+    Ok(())
 }
 
 fn load(path: &Path, duration: Option<f64>) -> Result<Scene, ExitCode> {
@@ -96,17 +162,8 @@ fn main() -> ExitCode {
             max_fill_time,
             checkpoint_every,
         } => {
-            for (flag, value) in [
-                ("--duration", duration),
-                ("--max-fill-time", max_fill_time),
-                ("--checkpoint-every", checkpoint_every),
-            ] {
-                if let Some(d) = value
-                    && !(d.is_finite() && d > 0.0)
-                {
-                    eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
-                    return ExitCode::from(2);
-                }
+            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+                return code;
             }
             let scene = match load(&path, duration) {
                 Ok(s) => s,
@@ -170,6 +227,32 @@ fn main() -> ExitCode {
                 result => report(&checkpoint, &dir, quiet, result),
             }
         }
+        Command::Study {
+            action,
+            study,
+            out,
+            jobs,
+            quiet,
+            duration,
+            max_fill_time,
+            checkpoint_every,
+            retry_failed,
+        } => {
+            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+                return code;
+            }
+            let options = study::StudyOptions {
+                out,
+                jobs,
+                quiet,
+                duration,
+                max_fill_time,
+                checkpoint_every,
+                retry_failed,
+                program: None,
+            };
+            study_command(action, study, &options)
+        }
         Command::Check { scene: path } => {
             let scene = match load(&path, None) {
                 Ok(s) => s,
@@ -193,6 +276,68 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+/// `ballast study FILE` or `ballast study collect DIR`: exit 2 for bad input (nothing
+/// written), 1 when a run failed or a file could not be written.
+fn study_command(
+    action: Option<StudyAction>,
+    file: Option<PathBuf>,
+    options: &study::StudyOptions,
+) -> ExitCode {
+    let failed = |e: study::StudyError| {
+        eprintln!("error: {e}");
+        ExitCode::from(match e {
+            study::StudyError::Input(_) => 2,
+            study::StudyError::Output { .. } => 1,
+        })
+    };
+    if let Some(StudyAction::Collect { dir }) = action {
+        return match study::collect(&dir) {
+            Ok(g) => {
+                println!(
+                    "{}: {} runs ({} completed, {} failed, {} unfinished); {} plots",
+                    dir.display(),
+                    g.runs,
+                    g.completed,
+                    g.failed,
+                    g.unfinished,
+                    g.plots.len()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => failed(e),
+        };
+    }
+    let file = file.expect("clap requires the study file");
+    match study::run_study(&file, options) {
+        Ok(r) => {
+            if !options.quiet {
+                println!(
+                    "{}: {} runs ({} skipped as finished, {} completed now, {} failed, {} interrupted; {} threads each) in {:.1} s; study.csv, study_summary.csv and plots/ in {}",
+                    file.display(),
+                    r.total,
+                    r.skipped,
+                    r.completed,
+                    r.failed,
+                    r.interrupted,
+                    r.threads,
+                    r.wall_time_s,
+                    r.dir.display()
+                );
+            }
+            if r.failed > 0 {
+                eprintln!(
+                    "error: {} of {} runs failed (their run.log and status.json say why); rerun with --retry-failed",
+                    r.failed, r.total
+                );
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => failed(e),
     }
 }
 

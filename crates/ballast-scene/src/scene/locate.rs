@@ -158,8 +158,9 @@ pub(crate) fn edit_distance(a: &str, b: &str) -> usize {
 }
 
 /// The candidate nearest to `word` if it is near enough to be a likely typo: at most 2 edits,
-/// and fewer than half the word's length (so `x` does not "suggest" `dt`).
-pub(crate) fn nearest<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
+/// and fewer than half the word's length (so `x` does not "suggest" `dt`). Also used by the
+/// study files of `ballast study` for their own keys.
+pub fn nearest<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
     let lower = word.to_lowercase();
     candidates
         .iter()

@@ -42,7 +42,8 @@ pub use validate::{
     MEAN_STONE_AREA_FACTOR, PARK_UNRESOLVED_STEP_TIMES_OMEGA, POROSITY_WINDOW_STONES, SETTLE_SPEED,
 };
 
-use locate::{KeyPath, SpanIndex, nearest};
+pub use locate::nearest;
+use locate::{KeyPath, SpanIndex};
 
 /// Reads and validates the scene file at `path`.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
