@@ -228,7 +228,7 @@ fn a_grid_study_runs_skips_resumes_retries_collects_and_equals_its_runs_alone() 
     let o = study(&file, &out, &["--jobs", "2"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
     for (path, bytes, modified) in &summaries {
-        assert_eq!(&read(path), bytes);
+        assert!(read(path) == *bytes, "{} rewritten", path.display());
         assert_eq!(
             &std::fs::metadata(path).unwrap().modified().unwrap(),
             modified,
@@ -261,7 +261,7 @@ fn a_grid_study_runs_skips_resumes_retries_collects_and_equals_its_runs_alone() 
         reproducible(&before)
     );
     for (path, bytes, _) in summaries.iter().filter(|(p, _, _)| !p.starts_with(&resumed)) {
-        assert_eq!(&read(path), bytes);
+        assert!(read(path) == *bytes, "{} rewritten", path.display());
     }
 
     // A failed run stays failed (exit 1) until --retry-failed reruns it from the start.
