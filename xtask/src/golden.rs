@@ -169,6 +169,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut examples: Vec<PathBuf> = std::fs::read_dir("examples")?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        // Study files and their base scene (`study-*.toml`, docs/studies.md) are not scenes
+        // to run alone.
+        .filter(|p| {
+            !p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("study-"))
+        })
         .collect();
     examples.sort();
     ensure!(!examples.is_empty(), "no examples in examples/");

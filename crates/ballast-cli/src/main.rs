@@ -119,6 +119,11 @@ enum StudyAction {
         /// The study's output directory.
         dir: PathBuf,
     },
+    /// Say how many of a study's runs are done, running, failed, pending (writes nothing).
+    Status {
+        /// The study's output directory.
+        dir: PathBuf,
+    },
 }
 
 /// Refuses a `--duration`, `--max-fill-time` or `--checkpoint-every` that is not a positive
@@ -293,6 +298,17 @@ fn study_command(
             study::StudyError::Output { .. } => 1,
         })
     };
+    if let Some(StudyAction::Status { dir }) = &action {
+        return match study::status(dir) {
+            Ok(counts) => {
+                let total: usize = counts.iter().map(|(_, n)| n).sum();
+                let parts: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {}", s.word())).collect();
+                println!("{}: {total} runs: {}", dir.display(), parts.join(", "));
+                ExitCode::SUCCESS
+            }
+            Err(e) => failed(e),
+        };
+    }
     if let Some(StudyAction::Collect { dir }) = action {
         return match study::collect(&dir) {
             Ok(g) => {

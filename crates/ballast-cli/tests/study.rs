@@ -275,6 +275,11 @@ fn a_grid_study_runs_skips_resumes_retries_collects_and_equals_its_runs_alone() 
     assert!(!failed.join("summary.json").exists());
     let (_, rows_now) = table(&out.join("study.csv"));
     assert_eq!(rows_now[3][column("status")], "failed");
+    let o = ballast(&["study".as_ref(), "status".as_ref(), out.as_os_str()]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout)
+            .contains("8 runs: 0 pending, 0 running, 7 completed, 1 failed, 0 interrupted")
+    );
     let o = study(&file, &out, &["--retry-failed"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
     assert_eq!(

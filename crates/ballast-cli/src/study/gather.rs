@@ -113,6 +113,28 @@ pub fn collect(dir: &Path) -> Result<Gathered, StudyError> {
     })
 }
 
+/// How many runs of the study in `dir` are in each state (`ballast study status DIR`), in the
+/// order of [`RunState`]'s words: pending, running, completed, failed, interrupted. Writes
+/// nothing. A run whose `status.json` says `running` may also have been stopped with its study.
+pub fn status(dir: &Path) -> Result<Vec<(RunState, usize)>, StudyError> {
+    let manifest = Manifest::read(dir)?;
+    let states: Vec<RunState> = manifest
+        .runs
+        .iter()
+        .map(|run| gather_run(dir, run).state)
+        .collect();
+    Ok([
+        RunState::Pending,
+        RunState::Running,
+        RunState::Completed,
+        RunState::Failed,
+        RunState::Interrupted,
+    ]
+    .into_iter()
+    .map(|s| (s, states.iter().filter(|t| **t == s).count()))
+    .collect())
+}
+
 /// The state, wall time and summary of one run.
 fn gather_run<'a>(dir: &Path, run: &'a ManifestRun) -> Gathering<'a> {
     let folder = dir.join(RUNS_FOLDER).join(&run.folder);

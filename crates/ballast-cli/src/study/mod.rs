@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
-pub use gather::{Gathered, collect};
+pub use gather::{Gathered, collect, status};
 pub use runner::{StudyOptions, StudyReport, run_study};
 
 /// File name of the study's manifest in its output directory.
