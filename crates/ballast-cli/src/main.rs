@@ -109,6 +109,35 @@ enum Command {
         /// Rerun the runs that failed in an earlier invocation.
         #[arg(long)]
         retry_failed: bool,
+        /// Write the run folders and a Slurm job-array script (DIR/slurm.sh, one task per run)
+        /// and submit it with sbatch, instead of running here.
+        #[arg(long)]
+        slurm: bool,
+        /// With --slurm: only write the script.
+        #[arg(long, requires = "slurm")]
+        dry_run: bool,
+        /// With --slurm: most array tasks at once.
+        #[arg(long, requires = "slurm")]
+        array_throttle: Option<usize>,
+        /// With --slurm: time limit per task (Slurm's --time, e.g. 00:30:00).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        /// With --slurm: memory per task (Slurm's --mem, e.g. 2G).
+        #[arg(long, requires = "slurm")]
+        mem: Option<String>,
+        /// With --slurm: the partition.
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// With --slurm: the account.
+        #[arg(long, requires = "slurm")]
+        account: Option<String>,
+        /// With --slurm: cores (threads) per task (default 1).
+        #[arg(long, requires = "slurm")]
+        cpus_per_task: Option<usize>,
+        /// With --slurm: seconds before the time limit at which Slurm sends SIGTERM, so that
+        /// the run checkpoints and the task is requeued (default 120).
+        #[arg(long, requires = "slurm")]
+        signal_lead: Option<u32>,
     },
 }
 
@@ -242,6 +271,15 @@ fn main() -> ExitCode {
             max_fill_time,
             checkpoint_every,
             retry_failed,
+            slurm,
+            dry_run,
+            array_throttle,
+            time,
+            mem,
+            partition,
+            account,
+            cpus_per_task,
+            signal_lead,
         } => {
             if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
                 return code;
@@ -256,6 +294,19 @@ fn main() -> ExitCode {
                 retry_failed,
                 program: None,
             };
+            if slurm {
+                let slurm = study::SlurmOptions {
+                    dry_run,
+                    array_throttle,
+                    time,
+                    mem,
+                    partition,
+                    account,
+                    cpus_per_task,
+                    signal_lead_s: signal_lead,
+                };
+                return slurm_command(study.as_deref(), &options, &slurm);
+            }
             study_command(action, study, &options)
         }
         Command::Check { scene: path } => {
@@ -284,6 +335,43 @@ fn main() -> ExitCode {
     }
 }
 
+/// `ballast study FILE --slurm`: the folders and the batch script, submitted unless
+/// `--dry-run`.
+fn slurm_command(
+    file: Option<&Path>,
+    options: &study::StudyOptions,
+    slurm: &study::SlurmOptions,
+) -> ExitCode {
+    let Some(file) = file else {
+        eprintln!("error: --slurm: give the study file");
+        return ExitCode::from(2);
+    };
+    match study::submit(file, options, slurm) {
+        Ok(s) => {
+            println!(
+                "{}: {} array tasks ({} runs already finished){}",
+                s.script.display(),
+                s.tasks,
+                s.finished,
+                s.sbatch.map_or(" written (--dry-run)".to_owned(), |out| format!(
+                    "; sbatch: {out}"
+                ))
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => study_failure(e),
+    }
+}
+
+/// Prints a study's error; exit code 2 for bad input, 1 for a file that could not be written.
+fn study_failure(e: study::StudyError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(match e {
+        study::StudyError::Input(_) => 2,
+        study::StudyError::Output { .. } => 1,
+    })
+}
+
 /// `ballast study FILE` or `ballast study collect DIR`: exit 2 for bad input (nothing
 /// written), 1 when a run failed or a file could not be written.
 fn study_command(
@@ -291,13 +379,7 @@ fn study_command(
     file: Option<PathBuf>,
     options: &study::StudyOptions,
 ) -> ExitCode {
-    let failed = |e: study::StudyError| {
-        eprintln!("error: {e}");
-        ExitCode::from(match e {
-            study::StudyError::Input(_) => 2,
-            study::StudyError::Output { .. } => 1,
-        })
-    };
+    let failed = study_failure;
     if let Some(StudyAction::Status { dir }) = &action {
         return match study::status(dir) {
             Ok(counts) => {

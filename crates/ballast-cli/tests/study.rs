@@ -313,3 +313,92 @@ fn a_folder_holding_another_scene_or_other_run_options_is_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr_of(&o).contains("holds another scene"), "{}", stderr_of(&o));
 }
+
+#[test]
+fn slurm_dry_run_writes_the_folders_and_a_job_array_script_that_runs_a_task() {
+    let (temp, file) = study_dir(GRID);
+    let out = temp.path().join("out");
+    let o = study(
+        &file,
+        &out,
+        &[
+            "--slurm",
+            "--dry-run",
+            "--array-throttle",
+            "3",
+            "--time",
+            "00:10:00",
+            "--mem",
+            "1G",
+            "--partition",
+            "debug",
+            "--account",
+            "proj-1",
+            "--signal-lead",
+            "90",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr_of(&o));
+    let script = std::fs::read_to_string(out.join("slurm.sh")).unwrap();
+    for line in [
+        "#SBATCH --array=0-7%3",
+        "#SBATCH --cpus-per-task=1",
+        "#SBATCH --time=00:10:00",
+        "#SBATCH --mem=1G",
+        "#SBATCH --partition=debug",
+        "#SBATCH --account=proj-1",
+        "#SBATCH --signal=B:TERM@90",
+        "#SBATCH --requeue",
+        "  'friction-0.4_frequency-30_seed-1'",
+        "  'friction-0.8_frequency-50_seed-2'",
+    ] {
+        assert!(script.lines().any(|l| l == line), "`{line}` in\n{script}");
+    }
+    assert!(script.contains("--checkpoint-every 0.02"), "{script}");
+    assert!(script.contains(r#""$BALLAST" resume "$FOLDER""#), "{script}");
+    assert!(script.contains("scontrol requeue"), "{script}");
+    let runs = out.join("runs");
+    assert_eq!(
+        std::fs::read_dir(&runs)
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().is_dir())
+            .count(),
+        8
+    );
+    assert!(
+        !runs
+            .join("friction-0.4_frequency-30_seed-1/summary.json")
+            .exists(),
+        "nothing ran"
+    );
+    let o = ballast(&["study".as_ref(), "status".as_ref(), out.as_os_str()]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("8 runs: 8 pending"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    // The script's task 0, run by bash as Slurm would (without Slurm), runs its run.
+    let o = Command::new("bash")
+        .arg(out.join("slurm.sh"))
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .env("SLURM_ARRAY_JOB_ID", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr_of(&o));
+    let summary = json(&runs.join("friction-0.4_frequency-30_seed-1/summary.json"));
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(
+        json(&runs.join("friction-0.4_frequency-30_seed-1/status.json"))["state"],
+        "completed"
+    );
+    let o = ballast(&["study".as_ref(), "status".as_ref(), out.as_os_str()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("8 runs: 7 pending, 0 running, 1 completed"));
+    // A value that could add a line to the script is refused.
+    let o = study(
+        &file,
+        &temp.path().join("other"),
+        &["--slurm", "--dry-run", "--time", "1\n#SBATCH --x"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!temp.path().join("other").exists());
+}

@@ -6,10 +6,12 @@
 //! as a child process of this program by a pool of `--jobs` ([`runner`]). A rerun skips
 //! finished runs, resumes checkpointed ones and reruns failed ones only when asked. The results
 //! are gathered into `study.csv`, `study_summary.csv` and plots ([`gather`]), also by
-//! `ballast study collect DIR`.
+//! `ballast study collect DIR`. On a cluster, `--slurm` writes the run folders and a job-array
+//! batch script instead ([`slurm`]).
 
 pub mod gather;
 pub mod runner;
+pub mod slurm;
 pub mod spec;
 
 use crate::atomic::write_atomic;
@@ -19,6 +21,7 @@ use thiserror::Error;
 
 pub use gather::{Gathered, collect, status};
 pub use runner::{StudyOptions, StudyReport, run_study};
+pub use slurm::{SlurmOptions, Submitted, submit};
 
 /// File name of the study's manifest in its output directory.
 pub const MANIFEST_FILE: &str = "study.json";

@@ -184,7 +184,7 @@ pub fn run_study(file: &Path, options: &StudyOptions) -> Result<StudyReport, Stu
 }
 
 /// The manifest of a planned study.
-fn manifest_of(spec: &StudySpec, runs: &[PlannedRun], options: &StudyOptions) -> Manifest {
+pub(crate) fn manifest_of(spec: &StudySpec, runs: &[PlannedRun], options: &StudyOptions) -> Manifest {
     Manifest {
         study_file: spec.file.display().to_string(),
         description: spec.description.clone(),
@@ -219,7 +219,7 @@ fn manifest_of(spec: &StudySpec, runs: &[PlannedRun], options: &StudyOptions) ->
 /// Refuses (before anything is written) an output directory that holds another study's runs:
 /// runs made with other `--duration` or `--max-fill-time`, or a run folder whose scene
 /// differs from the one planned for it (beyond its thread count).
-fn check_directory(
+pub(crate) fn check_directory(
     dir: &Path,
     manifest: &Manifest,
     runs: &[PlannedRun],
