@@ -158,6 +158,14 @@ fn the_examples_are_plausible() {
     let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     for entry in std::fs::read_dir(&examples).expect("examples") {
         let path = entry.expect("entry").path();
+        // Study files (docs/studies.md) are not scenes; their base scene, `study-base.toml`, is.
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if name.starts_with("study-") && name != "study-base.toml" {
+            continue;
+        }
         let output = Command::new(env!("CARGO_BIN_EXE_ballast"))
             .args(["check".as_ref(), path.as_os_str()])
             .output()
