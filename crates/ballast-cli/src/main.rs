@@ -1,4 +1,5 @@
-//! The `ballast` program: `run` a scene, `check` it without running, `render` saved output.
+//! The `ballast` program: `run` a scene, `check` it without running, `render` saved output,
+//! `study` a sweep of runs.
 //!
 //! Errors are reported in one line (`file:line:column: key ...: what is wrong` for scenes) with
 //! exit code 2 for bad input and 1 for a run that stopped on a numerical fault (its outputs up
@@ -6,6 +7,7 @@
 
 use ballast_cli::run::{self, RunOptions};
 use ballast_cli::scene::{self, Scene};
+use ballast_cli::study;
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -79,6 +81,104 @@ enum Command {
         #[arg(long)]
         gif: bool,
     },
+    /// Run a parameter study: every run of a sweep over scene keys and seeds, in parallel,
+    /// gathered into study.csv, study_summary.csv and plots (docs/studies.md). A rerun skips
+    /// finished runs and resumes checkpointed ones.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Study {
+        #[command(subcommand)]
+        action: Option<StudyAction>,
+        /// The study file (TOML).
+        #[arg(required = true)]
+        study: Option<PathBuf>,
+        /// Output directory (default: the study file's `out`, else out/<study file name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once; each run gets cores / jobs threads (at least 1).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+        /// Override every run's main-phase duration, s (as `ballast run --duration`).
+        #[arg(long, allow_negative_numbers = true)]
+        duration: Option<f64>,
+        /// Cap every run's fill settling time, s (as `ballast run --max-fill-time`).
+        #[arg(long, allow_negative_numbers = true)]
+        max_fill_time: Option<f64>,
+        /// Every run writes a checkpoint this often (simulated s), so that a stopped study
+        /// resumes its unfinished runs (overrides the study file's `checkpoint_every`).
+        #[arg(long, allow_negative_numbers = true)]
+        checkpoint_every: Option<f64>,
+        /// Rerun the runs that failed in an earlier invocation.
+        #[arg(long)]
+        retry_failed: bool,
+        /// Write the run folders and a Slurm job-array script (DIR/slurm.sh, one task per run)
+        /// and submit it with sbatch, instead of running here.
+        #[arg(long)]
+        slurm: bool,
+        /// With --slurm: only write the script.
+        #[arg(long, requires = "slurm")]
+        dry_run: bool,
+        /// With --slurm: most array tasks at once.
+        #[arg(long, requires = "slurm")]
+        array_throttle: Option<usize>,
+        /// With --slurm: time limit per task (Slurm's --time, e.g. 00:30:00).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        /// With --slurm: memory per task (Slurm's --mem, e.g. 2G).
+        #[arg(long, requires = "slurm")]
+        mem: Option<String>,
+        /// With --slurm: the partition.
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// With --slurm: the account.
+        #[arg(long, requires = "slurm")]
+        account: Option<String>,
+        /// With --slurm: cores (threads) per task (default 1).
+        #[arg(long, requires = "slurm")]
+        cpus_per_task: Option<usize>,
+        /// With --slurm: seconds before the time limit at which Slurm sends SIGTERM, so that
+        /// the run checkpoints and the task is requeued (default 120).
+        #[arg(long, requires = "slurm")]
+        signal_lead: Option<u32>,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyAction {
+    /// Regather a study's tables and plots from its output directory, without running.
+    Collect {
+        /// The study's output directory.
+        dir: PathBuf,
+    },
+    /// Say how many of a study's runs are done, running, failed, pending (writes nothing).
+    Status {
+        /// The study's output directory.
+        dir: PathBuf,
+    },
+}
+
+/// Refuses a `--duration`, `--max-fill-time` or `--checkpoint-every` that is not a positive
+/// number of seconds.
+fn check_seconds(
+    duration: Option<f64>,
+    max_fill_time: Option<f64>,
+    checkpoint_every: Option<f64>,
+) -> Result<(), ExitCode> {
+    for (flag, value) in [
+        ("--duration", duration),
+        ("--max-fill-time", max_fill_time),
+        ("--checkpoint-every", checkpoint_every),
+    ] {
+        if let Some(d) = value
+            && !(d.is_finite() && d > 0.0)
+        {
+            eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
+            return Err(ExitCode::from(2));
+        }
+    }
+    Ok(())
 }
 
 fn load(path: &Path, duration: Option<f64>) -> Result<Scene, ExitCode> {
@@ -101,18 +201,14 @@ fn main() -> ExitCode {
             checkpoint_every,
             max_output,
         } => {
-            for (flag, value, unit) in [
-                ("--duration", duration, "seconds"),
-                ("--max-fill-time", max_fill_time, "seconds"),
-                ("--checkpoint-every", checkpoint_every, "seconds"),
-                ("--max-output", max_output, "bytes"),
-            ] {
-                if let Some(d) = value
-                    && !(d.is_finite() && d > 0.0)
-                {
-                    eprintln!("error: {flag}: must be a positive number of {unit}, got {d}");
-                    return ExitCode::from(2);
-                }
+            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+                return code;
+            }
+            if let Some(bytes) = max_output
+                && !(bytes.is_finite() && bytes > 0.0)
+            {
+                eprintln!("error: --max-output: must be a positive number of bytes, got {bytes}");
+                return ExitCode::from(2);
             }
             let scene = match load(&path, duration) {
                 Ok(s) => s,
@@ -199,6 +295,54 @@ fn main() -> ExitCode {
                 result => report(&checkpoint, &dir, quiet, result),
             }
         }
+        Command::Study {
+            action,
+            study,
+            out,
+            jobs,
+            quiet,
+            duration,
+            max_fill_time,
+            checkpoint_every,
+            retry_failed,
+            slurm,
+            dry_run,
+            array_throttle,
+            time,
+            mem,
+            partition,
+            account,
+            cpus_per_task,
+            signal_lead,
+        } => {
+            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+                return code;
+            }
+            let options = study::StudyOptions {
+                out,
+                jobs,
+                quiet,
+                duration,
+                max_fill_time,
+                checkpoint_every,
+                retry_failed,
+                program: None,
+            };
+            if slurm {
+                let slurm = study::SlurmOptions {
+                    dry_run,
+                    array_throttle,
+                    time,
+                    mem,
+                    partition,
+                    account,
+                    cpus_per_task,
+                    signal_lead_s: signal_lead,
+                };
+                return slurm_command(study.as_deref(), &options, &slurm);
+            }
+            study_command(action, study, &options)
+        }
         Command::Check { scene: path } => {
             let scene = match load(&path, None) {
                 Ok(s) => s,
@@ -222,6 +366,110 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+/// `ballast study FILE --slurm`: the folders and the batch script, submitted unless
+/// `--dry-run`.
+fn slurm_command(
+    file: Option<&Path>,
+    options: &study::StudyOptions,
+    slurm: &study::SlurmOptions,
+) -> ExitCode {
+    let Some(file) = file else {
+        eprintln!("error: --slurm: give the study file");
+        return ExitCode::from(2);
+    };
+    match study::submit(file, options, slurm) {
+        Ok(s) => {
+            println!(
+                "{}: {} array tasks ({} runs already finished){}",
+                s.script.display(),
+                s.tasks,
+                s.finished,
+                s.sbatch.map_or(" written (--dry-run)".to_owned(), |out| format!(
+                    "; sbatch: {out}"
+                ))
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => study_failure(e),
+    }
+}
+
+/// Prints a study's error; exit code 2 for bad input, 1 for a file that could not be written.
+fn study_failure(e: study::StudyError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(match e {
+        study::StudyError::Input(_) => 2,
+        study::StudyError::Output { .. } => 1,
+    })
+}
+
+/// `ballast study FILE` or `ballast study collect DIR`: exit 2 for bad input (nothing
+/// written), 1 when a run failed or a file could not be written.
+fn study_command(
+    action: Option<StudyAction>,
+    file: Option<PathBuf>,
+    options: &study::StudyOptions,
+) -> ExitCode {
+    let failed = study_failure;
+    if let Some(StudyAction::Status { dir }) = &action {
+        return match study::status(dir) {
+            Ok(counts) => {
+                let total: usize = counts.iter().map(|(_, n)| n).sum();
+                let parts: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {}", s.word())).collect();
+                println!("{}: {total} runs: {}", dir.display(), parts.join(", "));
+                ExitCode::SUCCESS
+            }
+            Err(e) => failed(e),
+        };
+    }
+    if let Some(StudyAction::Collect { dir }) = action {
+        return match study::collect(&dir) {
+            Ok(g) => {
+                println!(
+                    "{}: {} runs ({} completed, {} failed, {} unfinished); {} plots",
+                    dir.display(),
+                    g.runs,
+                    g.completed,
+                    g.failed,
+                    g.unfinished,
+                    g.plots.len()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => failed(e),
+        };
+    }
+    let file = file.expect("clap requires the study file");
+    match study::run_study(&file, options) {
+        Ok(r) => {
+            if !options.quiet {
+                println!(
+                    "{}: {} runs ({} skipped as finished, {} completed now, {} failed, {} interrupted; {} threads each) in {:.1} s; study.csv, study_summary.csv and plots/ in {}",
+                    file.display(),
+                    r.total,
+                    r.skipped,
+                    r.completed,
+                    r.failed,
+                    r.interrupted,
+                    r.threads,
+                    r.wall_time_s,
+                    r.dir.display()
+                );
+            }
+            if r.failed > 0 {
+                eprintln!(
+                    "error: {} of {} runs failed (their run.log and status.json say why); rerun with --retry-failed",
+                    r.failed, r.total
+                );
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => failed(e),
     }
 }
 
