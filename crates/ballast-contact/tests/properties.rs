@@ -139,10 +139,9 @@ proptest! {
             let expected: Vec<(u32, u32)> = brute
                 .iter()
                 .copied()
-                .filter(|&(i, j)| {
-                    let (a, b) = (circles[i as usize], circles[j as usize]);
-                    a.center.distance(b.center) <= a.radius + b.radius
-                })
+                // The discs' own test (squared distances): at an exact tie, which snapped boxes
+                // produce, `distance <= r1 + r2` and the squared form can round differently.
+                .filter(|&(i, j)| circles[i as usize].overlaps(&circles[j as usize]))
                 .collect();
             prop_assert_eq!(filtered, expected, "circle filter at step {}", k);
 
