@@ -26,7 +26,13 @@ pub const REPORT_FILE: &str = "report.html";
 pub const PENETRATION_WARNING_SHARE: f64 = 0.5;
 
 /// Keys of `summary.json` the page leaves out: they depend on the machine and the clock.
-pub const MACHINE_KEYS: [&str; 4] = ["wall_time_s", "fill_wall_time_s", "main_wall_time_s", "threads"];
+pub const MACHINE_KEYS: [&str; 5] = [
+    "wall_time_s",
+    "fill_wall_time_s",
+    "main_wall_time_s",
+    "output_wall_time_s",
+    "threads",
+];
 
 /// Writes `timeseries.png` and `report.html` into `dir` from the files there.
 pub fn write_pages(dir: &Path) -> Result<(), RunError> {

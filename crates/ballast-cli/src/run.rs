@@ -248,6 +248,9 @@ pub struct Summary {
     pub fill_wall_time_s: Option<f64>,
     /// Wall-clock time of the main phase's steps in this process, s.
     pub main_wall_time_s: f64,
+    /// Wall-clock time of writing the final outputs (frames, animation, tables, plots), s;
+    /// part of `wall_time_s`.
+    pub output_wall_time_s: f64,
     /// Porosity after filling.
     pub fill_porosity: f64,
     /// Whether the fill ended by the settle rule (`false`: cut by `settle_max_time` or
@@ -879,11 +882,17 @@ fn drive_to_the_end(
     let stepping = started.elapsed();
     state.fill_wall_time_s = fill_ended.map(|t| t.as_secs_f64());
     state.main_wall_time_s = (stepping - fill_ended.unwrap_or_default()).as_secs_f64();
-    // Writing the frames and encoding the animation can take longer than a short run: say so.
-    progress
-        .bar
-        .set_message("writing the final outputs (frames, animation, report)");
-    progress.bar.tick();
+    // Writing the frames and encoding the animation can take longer than a short run: say so,
+    // in one line that also reaches a log file (the bar is drawn only on a terminal).
+    if !options.quiet {
+        progress.bar.suspend(|| {
+            eprintln!(
+                "t = {:.6} s reached after {:.1} s of stepping; writing the final outputs (frames, animation, report)",
+                state.built.world.time().max(0.0),
+                stepping.as_secs_f64()
+            )
+        });
+    }
     let finished = finish(scene, state, ending, started, out);
     progress.bar.finish_and_clear();
     finished
@@ -1116,6 +1125,7 @@ fn finish(
         main_wall_time_s,
         ..
     } = state;
+    let outputs_started = Instant::now();
     let time = built.world.time();
     let status = match &ending {
         Ending::Fault(e) => format!("stopped: {}", describe_fault(e, &built.ids)),
@@ -1155,6 +1165,7 @@ fn finish(
         wall_time_s: started.elapsed().as_secs_f64(),
         fill_wall_time_s,
         main_wall_time_s,
+        output_wall_time_s: outputs_started.elapsed().as_secs_f64(),
         fill_porosity,
         fill_settled,
         fill_kinetic_energy,

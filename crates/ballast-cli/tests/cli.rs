@@ -491,6 +491,7 @@ fn assert_deterministic(dir: &Path, label: &str, text: &str) -> Value {
             "wall_time_s",
             "fill_wall_time_s",
             "main_wall_time_s",
+            "output_wall_time_s",
             "threads",
             "scene",
         ] {

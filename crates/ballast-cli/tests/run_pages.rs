@@ -18,10 +18,11 @@ fn ballast(args: &[&std::ffi::OsStr]) -> Output {
         .expect("run ballast")
 }
 
-/// The output folder of the one run all tests read (run once per test binary).
-fn run_dir() -> &'static Path {
-    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &DIR.get_or_init(|| {
+/// The one run all tests read (run once per test binary, not quiet): its output folder and
+/// what it printed on stderr.
+fn the_run() -> &'static (tempfile::TempDir, PathBuf, String) {
+    static RUN: OnceLock<(tempfile::TempDir, PathBuf, String)> = OnceLock::new();
+    RUN.get_or_init(|| {
         let tmp = tempfile::tempdir().expect("temp dir");
         let out = tmp.path().join("out");
         let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/small-vibrated.toml");
@@ -30,12 +31,16 @@ fn run_dir() -> &'static Path {
             scene.as_os_str(),
             "--out".as_ref(),
             out.as_os_str(),
-            "--quiet".as_ref(),
         ]);
-        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-        (tmp, out)
+        let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+        assert!(run.status.success(), "{stderr}");
+        (tmp, out, stderr)
     })
-    .1
+}
+
+/// The output folder of the one run all tests read.
+fn run_dir() -> &'static Path {
+    &the_run().1
 }
 
 /// A copy of the run's folder to change.
@@ -288,4 +293,43 @@ fn driven_walls_the_scenes_colour_and_the_box_in_vtk() {
     assert_eq!(ids.len(), wall.len());
     assert!(ids.iter().zip(&wall).all(|(id, w)| (*w == 1) == (*id == -1)));
     assert!(vtp.contains(&format!("NumberOfPolys=\"{}\"", shapes.len())));
+}
+
+/// `wall_time_s` covers writing the final outputs (issue 14, point 10): this run's frames, GIF,
+/// VTK and plots take far longer than reading and building its scene, so a wall time taken
+/// before them would fall short of the three phases' sum. A line on stderr (not only the bar,
+/// which is drawn only on a terminal) says the outputs are being written.
+#[test]
+fn the_wall_time_includes_writing_the_outputs_and_the_run_says_it_writes_them() {
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir().join("summary.json")).expect("summary"))
+            .expect("json");
+    let seconds = |key: &str| {
+        summary[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} in {summary}"))
+    };
+    let (wall, fill, main, outputs) = (
+        seconds("wall_time_s"),
+        seconds("fill_wall_time_s"),
+        seconds("main_wall_time_s"),
+        seconds("output_wall_time_s"),
+    );
+    assert!(outputs > 0.0, "output_wall_time_s = {outputs}");
+    assert!(
+        wall >= fill + main + outputs,
+        "wall {wall} s < fill {fill} s + main {main} s + outputs {outputs} s"
+    );
+    let stderr = &the_run().2;
+    let line = stderr
+        .lines()
+        .find(|l| l.contains("writing the final outputs"))
+        .unwrap_or_else(|| panic!("no line about the final outputs in {stderr:?}"));
+    // The time reached is the scene's duration (0.1 s), to within the last step.
+    let reached: f64 = line
+        .strip_prefix("t = ")
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no time in {line:?}"));
+    assert!((reached - 0.1).abs() < 1e-4, "{line}");
 }
