@@ -44,12 +44,36 @@
 //! direction `s` held. Where the status the law would choose is the frozen one, the frozen and
 //! the plain law give the same force, which is what the caller checks after convergence.
 //!
-//! Derivatives: for each generalised coordinate `u` of either body (position or velocity) the
-//! derivative of every intermediate above is propagated forward (`d delta`, `d v_rel`, `d n`,
-//! ...), which gives exact columns of `dF/dq` and `dF/dv` without finite differences. In the
-//! sliding mode the sign is held fixed; the Jacobian of a clipped normal force is zero. These
-//! are the derivatives of the branch the current iterate is in: at a mode switch the Jacobian is
-//! that of the branch chosen, which Newton tolerates (it only affects convergence speed).
+//! Stiffness (what the implicit method's Newton matrix uses, [`contact_force_and_stiffness`]):
+//! with the generalised directions `G_n = (n, r_V x n, -n, -(r_E x n))` and `G_t` likewise (the
+//! generalised force is `G_n F_n + G_t F_t`; `delta' = -G_n . q'`, `v_t = G_t . q'`, and to first
+//! order `d delta = -G_n . dq`), the laws above give
+//!
+//! ```text
+//! K = dF/dq + alpha dF/dv = -k_nn G_n G_n^T - G_t (k_tt G_t + k_tn G_n)^T
+//! k_nn = k_n + c_n delta' dr/d delta + alpha r c_n
+//! k_tt = alpha (k_t h + c_t)        sticking (0 sliding or frictionless)
+//! k_tn = s mu k_nn                  sliding in direction s (0 sticking)
+//! ```
+//!
+//! in one pass with the force, where six seeded derivative passes were needed before. To it is
+//! added the geometric stiffness of the force `F` on V with the law's forces held: `F` turns
+//! with the edge body, `dF = perp(F) d theta_E`, and acts on lever arms that move,
+//! `d r_V = perp(r_V) d theta_V` and `d r_E = dx_V + perp(r_V) d theta_V - dx_E`; its entries are
+//! `F`, `r_V . F` and `r_E . F` ([`ContactStiffness`]). The bottom stones of a bed carry a
+//! hundred to a thousand times their weight, and there these terms are a tenth of the rotational
+//! entries. What is left out is the angular velocities' part of `d v_rel / dq` and the turning
+//! of `n` and `t` against `v_rel` (`dn . v_rel`, `dt . v_rel`): of the order of `omega / alpha`
+//! and `|v_rel|` against the terms kept, zero for bodies at rest, where the stiffness is the
+//! exact Jacobian (the tests beside this module check both).
+//!
+//! Exact derivatives ([`contact_force_and_jacobian`], which checks the stiffness): for each
+//! generalised coordinate `u` of either body (position or velocity) the derivative of every
+//! intermediate above is propagated forward (`d delta`, `d v_rel`, `d n`, ...), which gives
+//! exact columns of `dF/dq` and `dF/dv` without finite differences. In the sliding mode the
+//! sign is held fixed; the Jacobian of a clipped normal force is zero. These are the
+//! derivatives of the branch the current iterate is in: at a mode switch the Jacobian is that
+//! of the branch chosen, which Newton tolerates (it only affects convergence speed).
 
 use crate::material::ContactLaw;
 use ballast_geom::{Vec2, cross, perp};
@@ -345,32 +369,152 @@ pub struct OwnBlocks {
     pub edge: [[f64; 3]; 3],
 }
 
-/// The force and each body's own block of `dF/dq + alpha dF/dv`. The directional derivative is
-/// linear in its seed, so a position seed and `alpha` times the velocity seed of the same
-/// coordinate are propagated together: six passes of three rows each, instead of twelve passes
-/// of six rows and a 6x6 pair stored per contact.
-pub fn contact_force_and_own_blocks(input: &ContactInput<'_>, alpha: f64) -> (ContactForce, OwnBlocks) {
-    let (law, h) = (input.law, input.h);
-    let mut blocks = OwnBlocks::default();
-    let (f, derivatives) = force_and_seeds(input);
-    let Some((k, position_seeds, velocity_seeds)) = derivatives else {
-        return (f, blocks);
-    };
-    let slide = sliding_direction(input, &f);
-    for col in 0..6 {
-        let mut seed = position_seeds[col];
-        seed.dv_rel += alpha * velocity_seeds[col];
-        let d = directional(law, &k, &f, h, slide, &seed);
-        let (block, rows) = if col < 3 {
-            (&mut blocks.vertex, &d[0..3])
-        } else {
-            (&mut blocks.edge, &d[3..6])
-        };
-        for (r, value) in rows.iter().enumerate() {
-            block[r][col % 3] = *value;
+/// One contact's part of the Newton matrix, `K = dF/dq + alpha dF/dv` over the six coordinates
+/// `(x_V, y_V, theta_V, x_E, y_E, theta_E)`, in the form the force law gives it (module docs,
+/// "Stiffness"):
+///
+/// ```text
+/// K = -k_nn G_n G_n^T - G_t (k_tt G_t + k_tn G_n)^T + K_geo(F, r_V . F, r_E . F)
+/// ```
+///
+/// `G_n` and `G_t` are the generalised directions of the normal and the tangent (the
+/// generalised force is `G_n F_n + G_t F_t`, and `delta' = -G_n . q'`, `v_t = G_t . q'`);
+/// `K_geo` is the geometric stiffness of the force `F` on V turning with the edge body and
+/// acting on moving lever arms. A few vectors and numbers instead of two 6x6 matrices: the
+/// per-body blocks are a few products, and a product `K x` costs two dot products and the
+/// geometric terms.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactStiffness {
+    /// `G_n = (n, r_V x n, -n, -(r_E x n))`.
+    pub normal: [f64; 6],
+    /// `G_t = (t, r_V x t, -t, -(r_E x t))`.
+    pub tangent: [f64; 6],
+    /// `k_nn = k_n + c_n delta' dr/d delta + alpha r c_n`, N/m: the normal force's stiffness
+    /// against penetration, with its dashpot at the implicit formula's `alpha`.
+    pub normal_stiffness: f64,
+    /// `k_tt = alpha (k_t h + c_t)` when sticking (0 otherwise), N/m.
+    pub tangential_stiffness: f64,
+    /// `k_tn = s mu k_nn` when sliding in direction `s` (0 otherwise), N/m.
+    pub slip_coupling: f64,
+    /// The force `F` on the vertex body, N.
+    pub force: [f64; 2],
+    /// `r_V . F`, N m.
+    pub vertex_arm_force: f64,
+    /// `r_E . F`, N m.
+    pub edge_arm_force: f64,
+}
+
+impl ContactStiffness {
+    /// `K x` for the six coordinates `x` of the contact's two bodies.
+    #[inline]
+    pub fn apply(&self, x: &[f64; 6]) -> [f64; 6] {
+        let along_normal: f64 = self.normal.iter().zip(x).map(|(g, x)| g * x).sum();
+        let along_tangent: f64 = self.tangent.iter().zip(x).map(|(g, x)| g * x).sum();
+        let normal = -self.normal_stiffness * along_normal;
+        let tangent = -(self.tangential_stiffness * along_tangent + self.slip_coupling * along_normal);
+        let mut y: [f64; 6] = std::array::from_fn(|i| normal * self.normal[i] + tangent * self.tangent[i]);
+        // The geometric terms (the `geometric` entries below), written out.
+        let [fx, fy] = self.force;
+        let (a_v, a_e) = (self.vertex_arm_force, self.edge_arm_force);
+        y[0] -= fy * x[5];
+        y[1] += fx * x[5];
+        y[2] += a_v * (x[5] - x[2]);
+        y[3] += fy * x[5];
+        y[4] -= fx * x[5];
+        y[5] += fy * (x[3] - x[0]) + fx * (x[1] - x[4]) + a_v * x[2] - a_e * x[5];
+        y
+    }
+
+    /// Entry `[row][col]` of the geometric stiffness: with the law's forces held, the force on
+    /// V turns with the edge body (`dF = perp(F) d theta_E`) and acts on lever arms that move
+    /// (`d r_V = perp(r_V) d theta_V`, `d r_E = dx_V + perp(r_V) d theta_V - dx_E`).
+    #[inline]
+    fn geometric(&self, row: usize, col: usize) -> f64 {
+        let [fx, fy] = self.force;
+        let (a_v, a_e) = (self.vertex_arm_force, self.edge_arm_force);
+        match (row, col) {
+            (0, 5) | (5, 0) => -fy,
+            (1, 5) | (5, 1) => fx,
+            (2, 2) => -a_v,
+            (2, 5) | (5, 2) => a_v,
+            (3, 5) | (5, 3) => fy,
+            (4, 5) | (5, 4) => -fx,
+            (5, 5) => -a_e,
+            _ => 0.0,
         }
     }
-    (f, blocks)
+
+    /// Entry `K[row][col]`.
+    #[inline]
+    fn entry(&self, row: usize, col: usize) -> f64 {
+        let (n, t) = (&self.normal, &self.tangent);
+        self.geometric(row, col)
+            - (self.normal_stiffness * n[row] * n[col]
+                + t[row] * (self.tangential_stiffness * t[col] + self.slip_coupling * n[col]))
+    }
+
+    /// The whole 6x6 `K`.
+    pub fn matrix(&self) -> [[f64; 6]; 6] {
+        std::array::from_fn(|r| std::array::from_fn(|c| self.entry(r, c)))
+    }
+
+    /// Each body's own 3x3 block of `K`.
+    pub fn own_blocks(&self) -> OwnBlocks {
+        OwnBlocks {
+            vertex: std::array::from_fn(|r| std::array::from_fn(|c| self.entry(r, c))),
+            edge: std::array::from_fn(|r| std::array::from_fn(|c| self.entry(3 + r, 3 + c))),
+        }
+    }
+}
+
+/// The force and the contact's stiffness in the Newton matrix at `alpha` (module docs,
+/// "Stiffness"): the derivatives of the normal and tangential force laws along the contact's
+/// generalised directions, in one pass with the force. A clipped contact (open, or a normal
+/// force clipped at zero) has none.
+pub fn contact_force_and_stiffness(input: &ContactInput<'_>, alpha: f64) -> (ContactForce, ContactStiffness) {
+    let law = input.law;
+    let k = kinematics(input);
+    let f = force_from_kinematics(law, &k, input.spring, input.h, input.frozen);
+    let clipped = match input.frozen {
+        Some(status) => !status.closed,
+        None => f.normal_force <= 0.0,
+    };
+    if clipped {
+        return (f, ContactStiffness::default());
+    }
+    let generalised = |w: Vec2| [w.x, w.y, cross(k.r_v, w), -w.x, -w.y, -cross(k.r_e, w)];
+    let ramp = damping_ramp(law, f.depth);
+    // d r / d delta inside the ramp, where the dashpot's force grows with the depth too.
+    let ramp_slope = if f.depth > 0.0 && ramp < 1.0 {
+        1.0 / law.damping_ramp_depth
+    } else {
+        0.0
+    };
+    let depth_rate = -k.n.dot(k.v_rel);
+    let normal_stiffness =
+        law.normal_stiffness + law.normal_damping * (depth_rate * ramp_slope + alpha * ramp);
+    let (tangential_stiffness, slip_coupling) = match f.mode {
+        _ if law.friction <= 0.0 => (0.0, 0.0),
+        FrictionMode::Sticking => (
+            alpha * (law.tangential_stiffness * input.h + law.tangential_damping),
+            0.0,
+        ),
+        FrictionMode::Sliding => (
+            0.0,
+            sliding_direction(input, &f) * law.friction * normal_stiffness,
+        ),
+    };
+    let stiffness = ContactStiffness {
+        normal: generalised(k.n),
+        tangent: generalised(k.t),
+        normal_stiffness,
+        tangential_stiffness,
+        slip_coupling,
+        force: [f.force.x, f.force.y],
+        vertex_arm_force: k.r_v.dot(f.force),
+        edge_arm_force: k.r_e.dot(f.force),
+    };
+    (f, stiffness)
 }
 
 /// Derivatives of the intermediate quantities along one coordinate.
@@ -788,49 +932,122 @@ mod tests {
         assert_eq!(f.force, Vec2::ZERO);
     }
 
+    /// `K = dF/dq + alpha dF/dv` of the exact derivatives.
+    fn exact_k(input: &ContactInput<'_>, alpha: f64) -> [[f64; 6]; 6] {
+        let (_, all) = contact_force_and_jacobian(input);
+        std::array::from_fn(|r| std::array::from_fn(|c| all.dq[r][c] + alpha * all.dv[r][c]))
+    }
+
+    /// Largest entry of `a - b` against the largest entry of `b`.
+    fn relative_difference(a: &[[f64; 6]; 6], b: &[[f64; 6]; 6]) -> f64 {
+        let largest = b.iter().flatten().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let difference = a
+            .iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()));
+        difference / largest
+    }
+
+    /// [`states_at_depth`], moving as in [`states`] or at rest.
+    fn states_inside(depth: f64, moving: bool) -> (BodyState, BodyState) {
+        let (mut vertex, mut edge) = states_at_depth(depth);
+        if !moving {
+            for s in [&mut vertex, &mut edge] {
+                s.velocity = Vec2::ZERO;
+                s.angular_velocity = 0.0;
+            }
+        }
+        (vertex, edge)
+    }
+
+    #[test]
+    fn at_rest_the_stiffness_is_the_exact_jacobian() {
+        // What the stiffness leaves out moves with the velocities: for bodies at rest it is the
+        // whole Jacobian, in each friction mode, at 1 mm inside (200 N on lever arms of about
+        // 25 mm, where the geometric terms count) and barely touching.
+        let alpha = 1.7e4;
+        for depth in [1e-3, 1e-8] {
+            for (friction, spring, mode) in [
+                (0.0, 0.0, FrictionMode::Sliding),
+                (0.8, 1e-12, FrictionMode::Sticking),
+                (0.3, 5e-3, FrictionMode::Sliding),
+            ] {
+                let (vertex, edge) = states_inside(depth, false);
+                let (law, g) = (law(friction), geometry());
+                let input = ContactInput::new(&law, &g, spring, 1e-4, &vertex, &edge);
+                let (f, stiffness) = contact_force_and_stiffness(&input, alpha);
+                assert_eq!(f, contact_force(&input));
+                assert!(
+                    f.normal_force > 0.0 && (friction == 0.0 || f.mode == mode),
+                    "{f:?}"
+                );
+                let difference = relative_difference(&stiffness.matrix(), &exact_k(&input, alpha));
+                assert!(
+                    difference < 1e-12,
+                    "depth {depth}, friction {friction}: {difference}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn moving_the_stiffness_leaves_out_only_small_velocity_terms() {
+        // Moving at 0.05 m/s and about 1 rad/s: the terms left out are present and of the
+        // order of omega / alpha = 6e-5 of the largest entry.
+        let (vertex, edge) = states_inside(1e-3, true);
+        let (law, g, alpha) = (law(0.8), geometry(), 1.7e4);
+        let input = ContactInput::new(&law, &g, 0.0, 1e-4, &vertex, &edge);
+        let (_, stiffness) = contact_force_and_stiffness(&input, alpha);
+        let difference = relative_difference(&stiffness.matrix(), &exact_k(&input, alpha));
+        assert!(difference > 1e-6 && difference < 1e-4, "{difference}");
+    }
+
     #[test]
     #[allow(clippy::needless_range_loop)]
-    fn own_blocks_are_the_diagonal_of_all() {
-        // At alpha = 0 the own blocks are exactly the diagonal blocks of dF/dq.
+    fn the_stiffness_product_and_blocks_agree_with_its_matrix() {
         let (vertex, edge) = states();
-        let (law, g) = (law(0.5), geometry());
-        let input = ContactInput::new(&law, &g, 0.0, 1e-4, &vertex, &edge);
-        let (_, all) = contact_force_and_jacobian(&input);
-        let (_, own) = contact_force_and_own_blocks(&input, 0.0);
-        for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
+        for friction in [0.0, 0.8, 0.3] {
+            let (law, g) = (law(friction), geometry());
+            let spring = if friction == 0.3 { 5e-3 } else { 0.0 };
+            let input = ContactInput::new(&law, &g, spring, 1e-4, &vertex, &edge);
+            let (_, stiffness) = contact_force_and_stiffness(&input, 1.7e4);
+            let k = stiffness.matrix();
+            let x = [0.3, -1.2, 0.7, 2.0, -0.4, 1.1];
+            let product = stiffness.apply(&x);
+            for r in 0..6 {
+                let expected: f64 = (0..6).map(|c| k[r][c] * x[c]).sum();
+                assert_relative_eq!(product[r], expected, max_relative = 1e-12, epsilon = 1e-9);
+            }
+            let own = stiffness.own_blocks();
             for r in 0..3 {
                 for c in 0..3 {
-                    assert_eq!(block[r][c], all.dq[offset + r][offset + c]);
+                    assert_eq!(own.vertex[r][c], k[r][c]);
+                    assert_eq!(own.edge[r][c], k[3 + r][3 + c]);
                 }
             }
         }
     }
 
     #[test]
-    #[allow(clippy::needless_range_loop)]
-    fn combined_own_blocks_are_dq_plus_alpha_dv_of_all() {
+    fn an_open_or_clipped_contact_has_no_stiffness() {
+        let (vertex, edge) = states_inside(-1e-4, true);
+        let (law, g) = (law(0.5), geometry());
+        let input = ContactInput::new(&law, &g, 0.0, 1e-4, &vertex, &edge);
+        assert_eq!(
+            contact_force_and_stiffness(&input, 1e4).1,
+            ContactStiffness::default()
+        );
+        let open = ContactStatus {
+            closed: false,
+            ..ContactStatus::default()
+        };
         let (vertex, edge) = states();
-        for (friction, spring) in [(0.0, 0.0), (0.8, 1e-4), (0.3, 5e-3)] {
-            let (law, g, h, alpha) = (law(friction), geometry(), 1e-4, 1.7e4);
-            let input = ContactInput::new(&law, &g, spring, h, &vertex, &edge);
-            let (f_all, all) = contact_force_and_jacobian(&input);
-            let (f, own) = contact_force_and_own_blocks(&input, alpha);
-            assert_eq!(f, f_all);
-            for (block, offset) in [(own.vertex, 0), (own.edge, 3)] {
-                for r in 0..3 {
-                    for c in 0..3 {
-                        let expected =
-                            all.dq[offset + r][offset + c] + alpha * all.dv[offset + r][offset + c];
-                        let scale = expected.abs().max(1.0);
-                        assert!(
-                            (block[r][c] - expected).abs() <= 1e-12 * scale,
-                            "friction {friction}: block {offset} [{r}][{c}] {} against {expected}",
-                            block[r][c]
-                        );
-                    }
-                }
-            }
-        }
+        let input = ContactInput::new(&law, &g, 0.0, 1e-4, &vertex, &edge).frozen(open);
+        assert_eq!(
+            contact_force_and_stiffness(&input, 1e4).1,
+            ContactStiffness::default()
+        );
     }
 
     #[test]

@@ -26,8 +26,8 @@ pub mod neighbour_list;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
 pub use force_law::{
-    BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, FrictionMode,
-    OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_own_blocks,
+    BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,
+    FrictionMode, OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_stiffness,
 };
 pub use material::{ContactLaw, ContactMaterial, DAMPING_RAMP_FRACTION, NormalDamping, PairLaw};
 pub use near_level::{

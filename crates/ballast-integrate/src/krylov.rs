@@ -1,6 +1,7 @@
 //! The coupled Newton solve without a factorisation: inexact Newton with BiCGSTAB (van der Vorst
 //! 1992; friction makes the Newton matrix unsymmetric) on the full Jacobian, matrix-free from the
-//! per-contact 6x6 blocks the force law already has, right-preconditioned by the paper's block
+//! per-contact stiffness the force law already gives (`ballast_contact::ContactStiffness`: a
+//! product is two dot products per contact), right-preconditioned by the paper's block
 //! diagonal (Macklin et al., "Non-smooth Newton methods for deformable multi-body dynamics",
 //! 2019, precondition the same way).
 //!
@@ -19,6 +20,7 @@
 
 use crate::newton::{BlockDiagonal, DofData};
 use crate::world::{Evaluation, World};
+use ballast_contact::ContactStiffness;
 
 /// Relative residual at which the inner solve stops: an inexact Newton forcing term (Eisenstat &
 /// Walker 1996); the outer iteration corrects what is left.
@@ -30,8 +32,10 @@ const MAX_INNER: usize = 200;
 /// One contact's part of the Newton matrix.
 #[derive(Debug, Clone, Copy)]
 struct ContactBlock {
-    /// `dF/dq + alpha dF/dv`, rows and columns `(x_V, y_V, theta_V, x_E, y_E, theta_E)`.
-    k: [[f64; 6]; 6],
+    /// `dF/dq + alpha dF/dv` over `(x_V, y_V, theta_V, x_E, y_E, theta_E)`.
+    k: ContactStiffness,
+    /// Which of the six coordinates take part (not held by a guide, and of a body with DOFs).
+    free: [bool; 6],
     /// DOF slot of the vertex body and the edge body (`u32::MAX`: no DOFs).
     slots: [u32; 2],
 }
@@ -61,19 +65,19 @@ impl KrylovSolver {
             *o = d * x;
         }
         for c in &self.contacts {
-            let mut local = [0.0; 6];
-            for (b, &slot) in c.slots.iter().enumerate() {
-                if slot != u32::MAX {
-                    local[3 * b..3 * b + 3].copy_from_slice(&x[3 * slot as usize..3 * slot as usize + 3]);
+            // A held coordinate's row and column are the identity's: it neither moves the
+            // others nor is moved.
+            let local: [f64; 6] = std::array::from_fn(|i| {
+                if c.free[i] {
+                    x[3 * c.slots[i / 3] as usize + i % 3]
+                } else {
+                    0.0
                 }
-            }
-            for (b, &slot) in c.slots.iter().enumerate() {
-                if slot == u32::MAX {
-                    continue;
-                }
-                for r in 0..3 {
-                    let y: f64 = c.k[3 * b + r].iter().zip(&local).map(|(k, x)| k * x).sum();
-                    out[3 * slot as usize + r] -= y;
+            });
+            let y = c.k.apply(&local);
+            for (i, y) in y.iter().enumerate() {
+                if c.free[i] {
+                    out[3 * c.slots[i / 3] as usize + i % 3] -= y;
                 }
             }
         }
@@ -86,9 +90,12 @@ impl KrylovSolver {
         }
     }
 
-    /// Forms the matrix from an evaluation with every contact's full Jacobian
-    /// (`Jacobians::All`) at `alpha`, and its block-diagonal preconditioner.
+    /// Forms the matrix from an evaluation with every contact's stiffness
+    /// (`Jacobians::Stiffness`) at `alpha`, and its block-diagonal preconditioner. Held DOFs get
+    /// identity rows and columns (no increment; the free DOFs solve the reduced system), in the
+    /// contact blocks, the diagonal and the preconditioner.
     pub fn form(&mut self, world: &World, evaluation: &Evaluation, dofs: &DofData, alpha: f64) {
+        let held = &dofs.held;
         self.contacts.clear();
         self.contacts
             .extend(
@@ -96,39 +103,23 @@ impl KrylovSolver {
                     .elements()
                     .as_slice()
                     .iter()
-                    .zip(&evaluation.jacobians)
-                    .map(|(e, jac)| {
-                        let mut k = [[0.0; 6]; 6];
-                        for (r, row) in k.iter_mut().enumerate() {
-                            for (c, value) in row.iter_mut().enumerate() {
-                                *value = jac.dq[r][c] + alpha * jac.dv[r][c];
-                            }
-                        }
+                    .zip(&evaluation.stiffness)
+                    .map(|(e, &stiffness)| {
+                        let slots = [
+                            dofs.slot[e.key.vertex_body as usize],
+                            dofs.slot[e.key.edge_body as usize],
+                        ];
+                        let free = std::array::from_fn(|i| {
+                            let slot = slots[i / 3];
+                            slot != u32::MAX && !held[3 * slot as usize + i % 3]
+                        });
                         ContactBlock {
-                            k,
-                            slots: [
-                                dofs.slot[e.key.vertex_body as usize],
-                                dofs.slot[e.key.edge_body as usize],
-                            ],
+                            k: stiffness,
+                            slots,
+                            free,
                         }
                     }),
             );
-        // Held DOFs: identity rows and columns (no increment; the free DOFs solve the reduced
-        // system), in the contact blocks, the diagonal and the preconditioner.
-        let held = &dofs.held;
-        for c in &mut self.contacts {
-            for (b, &slot) in c.slots.iter().enumerate() {
-                if slot == u32::MAX {
-                    continue;
-                }
-                for d in (0..3).filter(|&d| held[3 * slot as usize + d]) {
-                    for e in 0..6 {
-                        c.k[3 * b + d][e] = 0.0;
-                        c.k[e][3 * b + d] = 0.0;
-                    }
-                }
-            }
-        }
         dofs.newton_diagonal(alpha, &mut self.diagonal);
         for (d, &h) in self.diagonal.iter_mut().zip(held) {
             if h {
@@ -139,10 +130,8 @@ impl KrylovSolver {
             &self.diagonal,
             held,
             self.contacts.iter().flat_map(|c| {
-                (0..2).map(move |b| {
-                    let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));
-                    (c.slots[b], own)
-                })
+                let own = c.k.own_blocks();
+                [(c.slots[0], own.vertex), (c.slots[1], own.edge)]
             }),
         );
     }
@@ -231,10 +220,8 @@ mod tests {
             &s.diagonal.clone(),
             &[],
             contacts.iter().flat_map(|c| {
-                (0..2).map(move |b| {
-                    let own = [0, 1, 2].map(|r| [0, 1, 2].map(|col| c.k[3 * b + r][3 * b + col]));
-                    (c.slots[b], own)
-                })
+                let own = c.k.own_blocks();
+                [(c.slots[0], own.vertex), (c.slots[1], own.edge)]
             }),
         );
         s.contacts = contacts;
@@ -258,18 +245,23 @@ mod tests {
 
     #[test]
     fn a_coupled_unsymmetric_system_is_solved_to_the_forcing_tolerance() {
-        // Two bodies joined by one contact whose block is unsymmetric (friction-like coupling).
-        let mut k = [[0.0; 6]; 6];
-        for (r, row) in k.iter_mut().enumerate() {
-            for (c, value) in row.iter_mut().enumerate() {
-                *value = if r == c {
-                    -40.0
-                } else {
-                    3.0 * ((r * 7 + c * 3) % 5) as f64 - 6.0
-                };
-            }
-        }
-        let contacts = vec![ContactBlock { k, slots: [0, 1] }];
+        // Two bodies joined by one sliding contact: its coupling of the tangent to the normal
+        // makes the matrix unsymmetric.
+        let k = ContactStiffness {
+            normal: [0.6, -0.8, 0.02, -0.6, 0.8, -0.03],
+            tangent: [0.8, 0.6, -0.01, -0.8, -0.6, 0.025],
+            normal_stiffness: 60.0,
+            tangential_stiffness: 0.0,
+            slip_coupling: -25.0,
+            force: [3.0, -4.0],
+            vertex_arm_force: 0.05,
+            edge_arm_force: -0.04,
+        };
+        let contacts = vec![ContactBlock {
+            k,
+            slots: [0, 1],
+            free: [true; 6],
+        }];
         let mass = [1.0, 1.0, 0.2, 2.0, 2.0, 0.3];
         let mut s = solver(&mass, 10.0, contacts);
         let residual = [1.0, -2.0, 0.5, 0.25, 3.0, -1.0];

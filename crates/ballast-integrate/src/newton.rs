@@ -201,7 +201,7 @@ pub(crate) struct NewtonSolver {
 
 /// The block-diagonal Newton matrix of the paper's simplified Jacobian: per dynamic body
 /// `B_k = alpha^2 M_k - K_k`, with `K_k` the sum over its contacts of their own blocks of
-/// `dF/dq + alpha dF/dv` ([`Jacobians::OwnBlocks`]), and its solve, body by body.
+/// `dF/dq + alpha dF/dv` ([`Jacobians::Stiffness`]), and its solve, body by body.
 #[derive(Debug, Clone, Default)]
 pub struct BlockDiagonal {
     blocks: Vec<[[f64; 3]; 3]>,
@@ -210,7 +210,7 @@ pub struct BlockDiagonal {
 }
 
 impl BlockDiagonal {
-    /// Assembles the blocks from an evaluation with [`Jacobians::OwnBlocks`] at `alpha`.
+    /// Assembles the blocks from an evaluation with [`Jacobians::Stiffness`] at `alpha`.
     /// `diagonal` is the matrix's diagonal without contacts, `alpha^2 (m, m, I)` (plus any
     /// external spring's stiffness) per dynamic body, flattened; `held` marks the DOFs a guide
     /// holds (empty: none); `slot[b]` is body `b`'s index among the dynamic bodies (`u32::MAX`
@@ -230,8 +230,9 @@ impl BlockDiagonal {
             .elements()
             .as_slice()
             .iter()
-            .zip(&evaluation.own_blocks)
-            .flat_map(|(e, own)| {
+            .zip(&evaluation.stiffness)
+            .flat_map(|(e, stiffness)| {
+                let own = stiffness.own_blocks();
                 [
                     (slot[e.key.vertex_body as usize], own.vertex),
                     (slot[e.key.edge_body as usize], own.edge),
@@ -283,10 +284,7 @@ impl BlockDiagonal {
         self.blocks
             .par_iter()
             .with_min_len(256)
-            .map(|block| {
-                let columns = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]].map(|e| solve3(block, e));
-                [0, 1, 2].map(|r| [columns[0][r], columns[1][r], columns[2][r]])
-            })
+            .map(inverse3)
             .collect_into_vec(&mut self.inverses);
     }
 
@@ -452,8 +450,7 @@ impl NewtonSolver {
         let alpha = form.alpha;
         let derivatives = match self.mode {
             JacobianMode::None => Jacobians::ForcesOnly,
-            JacobianMode::Block => Jacobians::OwnBlocks { alpha },
-            JacobianMode::Full | JacobianMode::Krylov => Jacobians::All,
+            JacobianMode::Block | JacobianMode::Full | JacobianMode::Krylov => Jacobians::Stiffness { alpha },
         };
         let reuse = self.settings.reuse_jacobian && self.mode != JacobianMode::None;
         // The Newton matrix is formed at the first iteration and whenever `refresh` is set.
@@ -861,7 +858,8 @@ impl NewtonSolver {
                 }
             }
         }
-        for (&(sv, se), jac) in cache.coupling.iter().zip(&self.evaluation.jacobians) {
+        for (&(sv, se), stiffness) in cache.coupling.iter().zip(&self.evaluation.stiffness) {
+            let k = stiffness.matrix();
             for ((rs, ro), (cs, co)) in [
                 ((sv, 0), (sv, 0)),
                 ((sv, 0), (se, 3)),
@@ -877,7 +875,7 @@ impl NewtonSolver {
                         cache.values.push(if dofs.held[row] || dofs.held[column] {
                             0.0
                         } else {
-                            -(jac.dq[ro + r][co + c] + alpha * jac.dv[ro + r][co + c])
+                            -k[ro + r][co + c]
                         });
                     }
                 }
@@ -899,11 +897,7 @@ impl NewtonSolver {
 /// pivoting to be stable (Golub & Van Loan, section 3.4.10): a branch-free elimination. Other
 /// matrices take partial pivoting.
 pub fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let dominant = (0..3).all(|i| {
-        let off: f64 = (0..3).filter(|&j| j != i).map(|j| m[i][j].abs()).sum();
-        m[i][i].abs() > off
-    });
-    if !dominant {
+    if !diagonally_dominant(m) {
         return solve3_pivoted(m, b);
     }
     let l10 = m[1][0] / m[0][0];
@@ -920,6 +914,39 @@ pub fn solve3(m: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
     let x1 = (y1 - u12 * x2) / u11;
     let x0 = (b[0] - m[0][1] * x1 - m[0][2] * x2) / m[0][0];
     [x0, x1, x2]
+}
+
+/// The inverse of a 3x3 block by its cofactors, `adj(B) / det(B)` (about thirty products
+/// instead of three eliminations), unless the block is near singular: `|det B|` below
+/// [`NEAR_SINGULAR`] of the product of its diagonal (Hadamard's bound for a positive definite
+/// matrix), where three pivoted solves are used. Row dominance cannot choose here: the rows of
+/// a Park block mix forces and torques, so a block of a well-posed body is rarely dominant.
+pub fn inverse3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let cofactor = |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    // adj(B)[i][j] is the cofactor of B[j][i].
+    let adjugate = [
+        [cofactor(1, 2, 1, 2), -cofactor(0, 2, 1, 2), cofactor(0, 1, 1, 2)],
+        [-cofactor(1, 2, 0, 2), cofactor(0, 2, 0, 2), -cofactor(0, 1, 0, 2)],
+        [cofactor(1, 2, 0, 1), -cofactor(0, 2, 0, 1), cofactor(0, 1, 0, 1)],
+    ];
+    let determinant = m[0][0] * adjugate[0][0] + m[0][1] * adjugate[1][0] + m[0][2] * adjugate[2][0];
+    let diagonal = (m[0][0] * m[1][1] * m[2][2]).abs();
+    if !(determinant.abs() >= NEAR_SINGULAR * diagonal && determinant.is_finite()) || diagonal == 0.0 {
+        let columns = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]].map(|e| solve3_pivoted(m, e));
+        return [0, 1, 2].map(|r| [columns[0][r], columns[1][r], columns[2][r]]);
+    }
+    adjugate.map(|row| row.map(|a| a / determinant))
+}
+
+/// `|det B|` against the product of `B`'s diagonal below which [`inverse3`] pivots.
+const NEAR_SINGULAR: f64 = 1e-8;
+
+/// Strict diagonal dominance by rows.
+fn diagonally_dominant(m: &[[f64; 3]; 3]) -> bool {
+    (0..3).all(|i| {
+        let off: f64 = (0..3).filter(|&j| j != i).map(|j| m[i][j].abs()).sum();
+        m[i][i].abs() > off
+    })
 }
 
 /// Gaussian elimination with partial pivoting.
@@ -974,6 +1001,23 @@ mod tests {
         let y = solve3(&m, b);
         for k in 0..3 {
             assert!((x[k] - y[k]).abs() < 1e-14, "{y:?}");
+        }
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn inverse3_inverts_dominant_and_other_blocks() {
+        let dominant = [[4.0, 1.0, -2.0], [0.5, 3.0, 1.0], [2.0, -1.0, 5.0]];
+        let other = [[0.0, 2.0, 1.0], [1.0, 1.0, 0.0], [3.0, 0.0, 1.0]];
+        for m in [dominant, other] {
+            let inverse = inverse3(&m);
+            for r in 0..3 {
+                for c in 0..3 {
+                    let product: f64 = (0..3).map(|k| m[r][k] * inverse[k][c]).sum();
+                    let identity = if r == c { 1.0 } else { 0.0 };
+                    assert!((product - identity).abs() < 1e-14, "{m:?}: {inverse:?}");
+                }
+            }
         }
     }
 

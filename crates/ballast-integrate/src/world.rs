@@ -23,9 +23,9 @@ use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
-    ContactJacobian, ContactLaw, ContactMaterial, ContactStatus, DAMPING_RAMP_FRACTION, ElementChanges,
-    ElementKey, ListInputs, NearPass, NeighbourList, NeighbourStats, OwnBlocks, PairLaw, Placement,
-    contact_force, contact_force_and_jacobian, contact_force_and_own_blocks,
+    ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, DAMPING_RAMP_FRACTION, ElementChanges,
+    ElementKey, ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Placement, contact_force,
+    contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -222,14 +222,13 @@ impl Detection {
 pub enum Jacobians {
     /// Forces only.
     ForcesOnly,
-    /// Each body's own 3x3 blocks of `dF/dq + alpha dF/dv` (the block-diagonal Jacobian of the
-    /// Park method, whose Newton matrix is `alpha^2 M - K`), in [`Evaluation::own_blocks`].
-    OwnBlocks {
+    /// Every contact's part of `K = dF/dq + alpha dF/dv` (the Park method's Newton matrix is
+    /// `alpha^2 M - K`), in [`Evaluation::stiffness`]: the block-diagonal, full and Krylov
+    /// Newton matrices are all formed from it.
+    Stiffness {
         /// `alpha` of the implicit formula (`v = alpha q + b_v`), 1/s.
         alpha: f64,
     },
-    /// The full 6x6 `dF/dq` and `dF/dv` of every contact, in [`Evaluation::jacobians`].
-    All,
 }
 
 /// Forces of one evaluation, reused between evaluations.
@@ -237,33 +236,13 @@ pub enum Jacobians {
 pub struct Evaluation {
     /// Per element, in element order.
     pub contact_forces: Vec<ContactForce>,
-    /// Per element, with [`Jacobians::All`].
-    pub jacobians: Vec<ContactJacobian>,
-    /// Per element, with [`Jacobians::OwnBlocks`].
-    pub own_blocks: Vec<OwnBlocks>,
+    /// Per element, with [`Jacobians::Stiffness`].
+    pub stiffness: Vec<ContactStiffness>,
     /// Generalised force `(F_x, F_y, torque)` on every body: contacts, plus gravity and applied
     /// loads on dynamic bodies.
     pub body_forces: Vec<[f64; 3]>,
     /// Unit rotation of every body at the evaluated states (scratch).
     rotations: Vec<Vec2>,
-}
-
-/// Evaluates every element's force and one derivative record (`derivatives`, one per element)
-/// in parallel, in element order.
-fn evaluate_with<D: Send + Copy + Default>(
-    elements: &[ContactElement],
-    forces: &mut [ContactForce],
-    derivatives: &mut Vec<D>,
-    evaluate: impl Fn(usize, &ContactElement) -> (ContactForce, D) + Sync,
-) {
-    derivatives.resize(elements.len(), D::default());
-    forces
-        .par_iter_mut()
-        .zip(derivatives.par_iter_mut())
-        .zip(elements.par_iter())
-        .enumerate()
-        .with_min_len(128)
-        .for_each(|(i, ((f, d), e))| (*f, *d) = evaluate(i, e));
 }
 
 /// The external force on a body (`World::external_force`).
@@ -907,8 +886,7 @@ impl World {
                 rotations[b as usize]
             }
         };
-        out.jacobians.clear();
-        out.own_blocks.clear();
+        out.stiffness.clear();
         match jacobians {
             Jacobians::ForcesOnly => {
                 out.contact_forces
@@ -920,18 +898,20 @@ impl World {
                         *f = contact_force(&held(element_input(e, states, h, &rotation_of), frozen, i))
                     });
             }
-            Jacobians::OwnBlocks { alpha } => {
-                evaluate_with(elements, &mut out.contact_forces, &mut out.own_blocks, |i, e| {
-                    contact_force_and_own_blocks(
-                        &held(element_input(e, states, h, &rotation_of), frozen, i),
-                        alpha,
-                    )
-                });
-            }
-            Jacobians::All => {
-                evaluate_with(elements, &mut out.contact_forces, &mut out.jacobians, |i, e| {
-                    contact_force_and_jacobian(&held(element_input(e, states, h, &rotation_of), frozen, i))
-                });
+            Jacobians::Stiffness { alpha } => {
+                out.stiffness.resize(elements.len(), ContactStiffness::default());
+                out.contact_forces
+                    .par_iter_mut()
+                    .zip(out.stiffness.par_iter_mut())
+                    .zip(elements.par_iter())
+                    .enumerate()
+                    .with_min_len(128)
+                    .for_each(|(i, ((f, k), e))| {
+                        (*f, *k) = contact_force_and_stiffness(
+                            &held(element_input(e, states, h, &rotation_of), frozen, i),
+                            alpha,
+                        )
+                    });
             }
         }
         let gravity = self.gravity;

@@ -406,20 +406,31 @@ fn the_stages_find_then_accept_and_evaluate_the_same_forces_in_every_mode() {
     assert_eq!(report.changes.created + report.changes.destroyed, 0, "{report:?}");
     assert_eq!(world.elements().as_slice(), elements.as_slice());
 
-    // The three evaluation modes give bitwise the same forces.
+    // Both evaluation modes give bitwise the same forces; the stiffness one gives one
+    // stiffness per element, nonzero where the contact pushes.
     let mut forces_only = Evaluation::default();
-    let mut own = Evaluation::default();
-    let mut all = Evaluation::default();
+    let mut with_stiffness = Evaluation::default();
     let states = world.states().to_vec();
     let t = world.time();
     world.evaluate(&states, t, 1e-4, Jacobians::ForcesOnly, &mut forces_only);
-    world.evaluate(&states, t, 1e-4, Jacobians::OwnBlocks { alpha: 1e4 }, &mut own);
-    world.evaluate(&states, t, 1e-4, Jacobians::All, &mut all);
-    assert_eq!(forces_only.body_forces, own.body_forces);
-    assert_eq!(forces_only.body_forces, all.body_forces);
+    world.evaluate(
+        &states,
+        t,
+        1e-4,
+        Jacobians::Stiffness { alpha: 1e4 },
+        &mut with_stiffness,
+    );
+    assert_eq!(forces_only.body_forces, with_stiffness.body_forces);
+    assert_eq!(forces_only.contact_forces, with_stiffness.contact_forces);
     assert_eq!(forces_only.contact_forces.len(), world.elements().len());
-    assert_eq!(all.jacobians.len(), world.elements().len());
-    assert_eq!(own.own_blocks.len(), world.elements().len());
+    assert_eq!(with_stiffness.stiffness.len(), world.elements().len());
+    for (f, k) in with_stiffness
+        .contact_forces
+        .iter()
+        .zip(&with_stiffness.stiffness)
+    {
+        assert_eq!(f.normal_force > 0.0, k.normal_stiffness > 0.0, "{f:?} {k:?}");
+    }
     // Newton's third law across each element, and gravity on the dynamic bodies only: the
     // forces on all bodies sum to the total weight.
     let total: Vec2 = forces_only
