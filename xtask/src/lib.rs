@@ -11,6 +11,7 @@ pub mod perf;
 pub mod report;
 pub mod report_check;
 pub mod scenes;
+pub mod slurm_check;
 pub mod soak;
 pub mod stability;
 pub mod validate;

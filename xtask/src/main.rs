@@ -3,8 +3,8 @@
 
 use clap::{Parser, Subcommand};
 use xtask::{
-    bench, bench_contact, fuzz, golden, mutants, oracle, perf::lammps, report_check, soak, stability,
-    validate, work_precision,
+    bench, bench_contact, fuzz, golden, mutants, oracle, perf::lammps, report_check, slurm_check, soak,
+    stability, validate, work_precision,
 };
 
 #[derive(Parser)]
@@ -40,6 +40,8 @@ enum Task {
     ReportCheck(report_check::Args),
     /// Mutation testing of the core crates with cargo-mutants; counts in docs/testing.md (not in CI).
     Mutants(mutants::Args),
+    /// `ballast study --slurm` on a one-node Slurm cluster started here (tests/slurm/run.sh; not in CI).
+    SlurmCheck(slurm_check::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -56,5 +58,6 @@ fn main() -> anyhow::Result<()> {
         Task::Golden(args) => golden::run(args),
         Task::ReportCheck(args) => report_check::run(args),
         Task::Mutants(args) => mutants::run(args),
+        Task::SlurmCheck(args) => slurm_check::run(args),
     }
 }
