@@ -110,6 +110,14 @@ enum Command {
         /// resumes its unfinished runs (overrides the study file's `checkpoint_every`).
         #[arg(long, allow_negative_numbers = true)]
         checkpoint_every: Option<f64>,
+        /// Most bytes of output each run may be expected to write (as `ballast run
+        /// --max-output`; default: each run's `output.max_bytes`, 2e9).
+        #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
+        max_output: Option<f64>,
+        /// Most bytes of output all the runs together may be expected to write (default: the
+        /// study file's `max_study_output`, else 2e10).
+        #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
+        max_study_output: Option<f64>,
         /// Rerun the runs that failed in an earlier invocation.
         #[arg(long)]
         retry_failed: bool,
@@ -304,6 +312,8 @@ fn main() -> ExitCode {
             duration,
             max_fill_time,
             checkpoint_every,
+            max_output,
+            max_study_output,
             retry_failed,
             slurm,
             dry_run,
@@ -318,6 +328,17 @@ fn main() -> ExitCode {
             if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
                 return code;
             }
+            for (flag, value) in [
+                ("--max-output", max_output),
+                ("--max-study-output", max_study_output),
+            ] {
+                if let Some(bytes) = value
+                    && !(bytes.is_finite() && bytes > 0.0)
+                {
+                    eprintln!("error: {flag}: must be a positive number of bytes, got {bytes}");
+                    return ExitCode::from(2);
+                }
+            }
             let options = study::StudyOptions {
                 out,
                 jobs,
@@ -325,6 +346,8 @@ fn main() -> ExitCode {
                 duration,
                 max_fill_time,
                 checkpoint_every,
+                max_output,
+                max_study_output,
                 retry_failed,
                 program: None,
             };

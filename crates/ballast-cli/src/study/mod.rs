@@ -3,13 +3,17 @@
 //! A study file names a base scene, the scene keys to vary and the seeds ([`spec`]). Every run's
 //! resolved scene is validated before anything runs; then each run gets its own folder under
 //! `DIR/runs/` holding its `scene.toml`, a `status.json` and the outputs of `ballast run`, run
-//! as a child process of this program by a pool of `--jobs` ([`runner`]). A rerun skips
+//! as a child process of this program by a pool of `--jobs` ([`runner`]). A study whose runs
+//! would write more than their limits is refused before anything runs ([`limits`]), and one
+//! output directory holds one running study at a time ([`lock`]). A rerun skips
 //! finished runs, resumes checkpointed ones and reruns failed ones only when asked. The results
 //! are gathered into `study.csv`, `study_summary.csv` and plots ([`gather`]), also by
 //! `ballast study collect DIR`. On a cluster, `--slurm` writes the run folders and a job-array
 //! batch script instead ([`slurm`]).
 
 pub mod gather;
+pub mod limits;
+pub mod lock;
 pub mod runner;
 pub mod slurm;
 pub mod spec;

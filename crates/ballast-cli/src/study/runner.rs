@@ -6,6 +6,7 @@
 //! and makes resuming and signals those of `ballast run`: a run killed with the study leaves
 //! its checkpoint (with `--checkpoint-every`), which the next `ballast study` resumes.
 
+use super::lock::{self, StudyLock};
 use super::spec::{PlannedRun, StudySpec};
 use super::{
     LOG_FILE, MANIFEST_FILE, Manifest, ManifestAxis, ManifestRun, RUNS_FOLDER, RunState, RunStatus,
@@ -32,6 +33,11 @@ pub struct StudyOptions {
     pub max_fill_time: Option<f64>,
     /// `--checkpoint-every` for every run, s (overrides the study file's `checkpoint_every`).
     pub checkpoint_every: Option<f64>,
+    /// `--max-output` for every run, B (default: each run's `output.max_bytes`).
+    pub max_output: Option<f64>,
+    /// Most bytes all the runs together may be expected to write, B (overrides the study
+    /// file's `max_study_output`).
+    pub max_study_output: Option<f64>,
     /// Rerun the runs that failed before.
     pub retry_failed: bool,
     /// The program to run for each run (default: this executable).
@@ -104,10 +110,8 @@ pub fn run_study(file: &Path, options: &StudyOptions) -> Result<StudyReport, Stu
     let runs = spec.plan(threads, options.duration)?;
     let dir = output_dir(&spec, options);
     let manifest = manifest_of(&spec, &runs, options);
-    check_directory(&dir, &manifest, &runs, threads)?;
-    // Valid: from here on files are written.
+    let _lock = claim(&spec, &dir, &manifest, &runs, threads, options)?;
     let runs_dir = dir.join(RUNS_FOLDER);
-    std::fs::create_dir_all(&runs_dir).map_err(|e| io_error(&runs_dir, e))?;
     manifest.write(&dir)?;
     let mut report = StudyReport {
         dir: dir.clone(),
@@ -183,6 +187,35 @@ pub fn run_study(file: &Path, options: &StudyOptions) -> Result<StudyReport, Stu
     Ok(report)
 }
 
+/// The last checks before anything is written, then the output directory made and held: the
+/// study's output volume ([`super::limits`]), the lock of a directory that exists (another
+/// study running in it is refused), the directory's earlier runs ([`check_directory`]). Returns
+/// the lock, to be held while the study writes.
+pub(crate) fn claim(
+    spec: &StudySpec,
+    dir: &Path,
+    manifest: &Manifest,
+    runs: &[PlannedRun],
+    threads: usize,
+    options: &StudyOptions,
+) -> Result<StudyLock, StudyError> {
+    super::limits::check_output(spec, runs, options)?;
+    let held = if dir.is_dir() {
+        Some(lock::hold(dir)?)
+    } else {
+        None
+    };
+    check_directory(dir, manifest, runs, threads)?;
+    // Valid: from here on files are written.
+    let runs_dir = dir.join(RUNS_FOLDER);
+    std::fs::create_dir_all(&runs_dir).map_err(|e| io_error(&runs_dir, e))?;
+    match held {
+        Some(l) => Ok(l),
+        // Made just now: another study starting at the same moment may have made it too.
+        None => lock::hold(dir),
+    }
+}
+
 /// The manifest of a planned study.
 pub(crate) fn manifest_of(spec: &StudySpec, runs: &[PlannedRun], options: &StudyOptions) -> Manifest {
     Manifest {
@@ -219,7 +252,7 @@ pub(crate) fn manifest_of(spec: &StudySpec, runs: &[PlannedRun], options: &Study
 /// Refuses (before anything is written) an output directory that holds another study's runs:
 /// runs made with other `--duration` or `--max-fill-time`, or a run folder whose scene
 /// differs from the one planned for it (beyond its thread count).
-pub(crate) fn check_directory(
+fn check_directory(
     dir: &Path,
     manifest: &Manifest,
     runs: &[PlannedRun],
@@ -343,6 +376,7 @@ fn start(
             ("--duration", options.duration),
             ("--max-fill-time", options.max_fill_time),
             ("--checkpoint-every", checkpoint_every),
+            ("--max-output", options.max_output),
         ] {
             if let Some(v) = value {
                 command.arg(flag).arg(v.to_string());

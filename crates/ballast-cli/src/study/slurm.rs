@@ -6,7 +6,7 @@
 //! and requeues the task, which then resumes (`--requeue` also lets Slurm requeue a preempted
 //! task). `ballast study collect DIR` gathers when the tasks are done.
 
-use super::runner::{StudyOptions, check_directory, manifest_of, output_dir};
+use super::runner::{StudyOptions, claim, manifest_of, output_dir};
 use super::spec::StudySpec;
 use super::{
     LOG_FILE, RUNS_FOLDER, RunState, RunStatus, SCENE_FILE, STATUS_FILE, StudyError, io_error, summary_status,
@@ -122,10 +122,8 @@ pub fn submit(file: &Path, options: &StudyOptions, slurm: &SlurmOptions) -> Resu
     lines.push(format!("#SBATCH --signal=B:TERM@{lead}"));
     lines.push("#SBATCH --requeue".to_owned());
     lines.push("#SBATCH --open-mode=append".to_owned());
-    check_directory(&dir, &manifest, &runs, threads)?;
-    // Valid: from here on files are written.
+    let _lock = claim(&spec, &dir, &manifest, &runs, threads, options)?;
     let runs_dir = dir.join(RUNS_FOLDER);
-    std::fs::create_dir_all(&runs_dir).map_err(|e| io_error(&runs_dir, e))?;
     let runs_abs = absolute(&runs_dir)?;
     lines.push(format!(
         "#SBATCH --output={}",
@@ -165,6 +163,7 @@ pub fn submit(file: &Path, options: &StudyOptions, slurm: &SlurmOptions) -> Resu
             "--checkpoint-every",
             options.checkpoint_every.or(spec.checkpoint_every),
         ),
+        ("--max-output", options.max_output),
     ] {
         if let Some(v) = value {
             run_flags.push_str(&format!(" {flag} {v}"));

@@ -77,6 +77,9 @@ pub struct StudySpec {
     pub timeseries: Vec<String>,
     /// `--checkpoint-every` for every run, s.
     pub checkpoint_every: Option<f64>,
+    /// Most bytes of output all the runs together may be expected to write (`max_study_output`;
+    /// `None`: [`super::limits::DEFAULT_MAX_STUDY_OUTPUT`]).
+    pub max_study_output: Option<f64>,
 }
 
 /// One run of a study: a point (one value per axis) and a seed.
@@ -92,6 +95,8 @@ pub struct PlannedRun {
     pub folder: String,
     /// The resolved scene's text, as written to the run's `scene.toml`.
     pub scene_text: String,
+    /// The resolved scene, as the run will parse it.
+    pub scene: scene::Scene,
 }
 
 /// The numeric scalars of `summary.json` (`docs/outputs.md`), the names `outputs` accepts.
@@ -129,6 +134,7 @@ const STUDY_KEYS: &[&str] = &[
     "outputs",
     "timeseries",
     "checkpoint_every",
+    "max_study_output",
     "axis",
 ];
 
@@ -143,6 +149,7 @@ struct RawStudy {
     outputs: Option<Vec<Spanned<String>>>,
     timeseries: Option<Vec<Spanned<String>>>,
     checkpoint_every: Option<Spanned<f64>>,
+    max_study_output: Option<Spanned<f64>>,
     axis: Spanned<Vec<RawAxis>>,
 }
 
@@ -259,6 +266,16 @@ impl StudySpec {
                 "must be a positive number of seconds",
             ));
         }
+        if let Some(m) = &raw.max_study_output
+            && !(m.get_ref().is_finite() && *m.get_ref() > 0.0)
+        {
+            return Err(located(
+                path,
+                at(m.span()),
+                Some("max_study_output"),
+                "must be a positive number of bytes",
+            ));
+        }
         if raw.axis.get_ref().is_empty() {
             return Err(located(
                 path,
@@ -372,6 +389,7 @@ impl StudySpec {
             outputs,
             timeseries,
             checkpoint_every: raw.checkpoint_every.map(Spanned::into_inner),
+            max_study_output: raw.max_study_output.map(Spanned::into_inner),
         })
     }
 
@@ -439,15 +457,15 @@ impl StudySpec {
                     .map_err(|m| StudyError::Input(format!("{}: {m}", self.base.display())))?;
                 let scene_text = doc.to_string();
                 let name = format!("{} (as resolved)", self.base.display());
-                if let Err(e) = scene::parse_scene_with_duration(&scene_text, &name, duration) {
-                    return Err(self.point_error(&value_index, seed, e));
-                }
+                let scene = scene::parse_scene_with_duration(&scene_text, &name, duration)
+                    .map_err(|e| self.point_error(&value_index, seed, e))?;
                 runs.push(PlannedRun {
                     point,
                     folder: self.folder_name(&value_index, seed),
                     value_index: value_index.clone(),
                     seed,
                     scene_text,
+                    scene,
                 });
             }
         }
