@@ -167,8 +167,10 @@ fn the_default_total_limit_is_20_gb() {
         "base = \"base.toml\"\nseeds = 10\n[[axis]]\nkey = \"output.every\"\nvalues = [1e-6]\n",
     );
     let out = temp.path().join("out");
+    // With --slurm --dry-run (the same validation), so that a broken check writes a script, not
+    // 21 GB.
     assert_refused(
-        &study(&file, &out, &[]),
+        &study(&file, &out, &["--slurm", "--dry-run"]),
         &out,
         &[
             "the 10 runs would write about ",
@@ -196,6 +198,15 @@ fn a_bad_limit_is_one_line_exit_2() {
             )],
         );
     }
+}
+
+/// kill -9 of the process group that `child` leads (a study and its runs).
+fn kill_group(child: &std::process::Child) {
+    let status = Command::new("kill")
+        .args(["-KILL", "--", &format!("-{}", child.id())])
+        .status()
+        .unwrap();
+    assert!(status.success(), "kill -KILL -{}", child.id());
 }
 
 /// The lock file of a study's output directory.
@@ -256,20 +267,40 @@ fn a_running_study_holds_its_directory_until_it_is_killed() {
     }
     assert!(manifest.exists(), "the first study did not start");
     assert!(first.try_wait().unwrap().is_none(), "the first study ended early");
-    let second = study(&file, &out, &["--duration", "100"]);
+    // The second must be refused at once; if it is not, it would run the same 100 s runs:
+    // stopped (with its runs) after a minute.
+    let mut second = study_command(&file, &out, &["--duration", "100"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let mut exited = None;
+    for _ in 0..600 {
+        exited = second.try_wait().unwrap();
+        if exited.is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    if exited.is_none() {
+        kill_group(&second);
+        kill_group(&first);
+    }
+    let second = second.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&second.stderr);
-    assert_eq!(second.status.code(), Some(2), "{stderr}");
+    assert_eq!(
+        second.status.code(),
+        Some(2),
+        "the second study was not refused: {stderr}"
+    );
     assert!(
         stderr.contains("another `ballast study` is running in this directory"),
         "{stderr}"
     );
     assert_eq!(stderr.lines().count(), 1, "{stderr}");
     // kill -9 of the study and its runs: the OS releases the lock.
-    let status = Command::new("kill")
-        .args(["-KILL", "--", &format!("-{}", first.id())])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    kill_group(&first);
     first.wait().unwrap();
     // The next study gets past the lock to the directory's own check (its runs were made with
     // another --duration).
