@@ -7,7 +7,7 @@
 # munged, slurmctld and slurmd (their own socket, ports, state and spool under a temp dir, so
 # that nothing of an installed Slurm is used or changed), submits a 4-run study with
 # `ballast study STUDY --slurm`, waits for its array tasks (bounded), gathers it with
-# `ballast study collect`, runs the same study here with `--jobs 2`, and compares the two
+# `ballast study collect`, runs the same study here with `--jobs $(nproc)`, and compares the two
 # study.csv files. Stops the daemons it started, by their pids, and removes its temp dir on
 # exit, also on failure. Prints the total time and PASS or FAIL; exits non-zero on failure.
 set -euo pipefail
@@ -70,6 +70,7 @@ fail() {
 [ -x "$ballast" ] || fail "$ballast: no ballast binary (build it: cargo build --release -p ballast-cli, or give its path)"
 ballast="$(cd "$(dirname "$ballast")" && pwd)/$(basename "$ballast")"
 [ "$(id -u)" -eq 0 ] || fail "run as root (it installs packages and starts slurmd as root)"
+command -v python3 >/dev/null || fail "python3 is needed (it compares the two study.csv files)"
 
 # ---- Packages, where missing.
 missing=()
@@ -106,7 +107,7 @@ install -m 600 /etc/munge/munge.key "$work/munge/munge.key"
 socket="$work/munge/munge.socket"
 
 munged -F --socket="$socket" --key-file="$work/munge/munge.key" --pid-file="$work/munge/munged.pid" \
-    --seed-file="$work/munge/munged.seed" --log-file="$work/log/munged.log" >"$work/log/munged.log" 2>&1 &
+    --seed-file="$work/munge/munged.seed" >"$work/log/munged.log" 2>&1 &
 pids+=($!)
 for _ in $(seq 50); do
     [ -S "$socket" ] && break
@@ -135,8 +136,6 @@ StateSaveLocation=$work/state
 SlurmdSpoolDir=$work/spool
 SlurmctldPidFile=$work/slurmctld.pid
 SlurmdPidFile=$work/slurmd.pid
-SlurmctldLogFile=$work/log/slurmctld.log
-SlurmdLogFile=$work/log/slurmd.log
 ProctrackType=proctrack/linuxproc
 TaskPlugin=task/none
 SelectType=select/cons_tres
@@ -155,6 +154,7 @@ PartitionName=$partition Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 export SLURM_CONF="$work/slurm.conf"
 
+# In the foreground (-D) and without a LogFile, each daemon logs to its stderr: our log files.
 slurmctld -D -i -f "$SLURM_CONF" >>"$work/log/slurmctld.log" 2>&1 &
 pids+=($!)
 slurmd -D -f "$SLURM_CONF" >>"$work/log/slurmd.log" 2>&1 &
@@ -212,8 +212,11 @@ task_logs=("$slurm_dir"/runs/slurm-"$job"_*.log)
 [ ${#task_logs[@]} -eq 4 ] && [ -f "${task_logs[0]}" ] || fail "expected 4 task logs of job $job, found: ${task_logs[*]}"
 "$ballast" study collect "$slurm_dir" >/dev/null
 
-say "the same study here: ballast study --jobs 2"
-"$ballast" study "$work/study/study.toml" --out "$local_dir" --duration "$duration" --jobs 2 --quiet
+# As many jobs as cores (2 here): one thread per run, as the Slurm tasks (--cpus-per-task 1),
+# so that `threads` is compared too.
+jobs="$(nproc)"
+say "the same study here: ballast study --jobs $jobs"
+"$ballast" study "$work/study/study.toml" --out "$local_dir" --duration "$duration" --jobs "$jobs" --quiet
 
 # ---- The comparison. Columns that legitimately differ between the two, by name:
 #   run_wall_time_s, wall_time_s, fill_wall_time_s, main_wall_time_s: wall times (the clock,
