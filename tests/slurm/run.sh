@@ -219,12 +219,13 @@ say "the same study here: ballast study --jobs $jobs"
 "$ballast" study "$work/study/study.toml" --out "$local_dir" --duration "$duration" --jobs "$jobs" --quiet
 
 # ---- The comparison. Columns that legitimately differ between the two, by name:
-#   run_wall_time_s, wall_time_s, fill_wall_time_s, main_wall_time_s: wall times (the clock,
+#   run_wall_time_s, wall_time_s, fill_wall_time_s, main_wall_time_s, output_wall_time_s: wall
+#     times (the clock,
 #     not the simulation);
 #   scene: the path of the run's scene, which names the study's output directory.
 # Every other column (parameters, seed, status, message, and every number of summary.json,
 # including threads) must be the same text in both.
-excluded="run_wall_time_s wall_time_s fill_wall_time_s main_wall_time_s scene"
+excluded="run_wall_time_s wall_time_s fill_wall_time_s main_wall_time_s output_wall_time_s scene"
 python3 - "$slurm_dir/study.csv" "$local_dir/study.csv" "$excluded" <<'EOF'
 import csv, sys
 

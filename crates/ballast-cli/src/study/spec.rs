@@ -109,6 +109,7 @@ pub const SUMMARY_NUMBERS: &[&str] = &[
     "wall_time_s",
     "fill_wall_time_s",
     "main_wall_time_s",
+    "output_wall_time_s",
     "fill_porosity",
     "fill_kinetic_energy",
     "final_porosity",
