@@ -1,0 +1,127 @@
+//! The neighbour list and the near-level pass over it, tested in their own crate (until mutation
+//! testing, docs/testing.md, only ballast-integrate's tests ran them): the pass finds exactly the
+//! contacts of the near level over all pairs, the list holds only the pairs whose boxes grown by
+//! the margin and half the skin overlap, it is reused while no body has moved 0.45 skin, a
+//! translation alone beyond that rebuilds it, and its counts say so.
+
+use ballast_contact::near_level::{CellParams, Placement, VertexOwner, detect_pair_placed};
+use ballast_contact::{ElementKey, ListInputs, NearPass, NeighbourList};
+use ballast_geom::{Polygon, Pose, Vec2};
+
+const MARGIN: f64 = 0.002;
+const SKIN: f64 = 0.01;
+const CELL: CellParams = CellParams {
+    depth: 0.02,
+    margin: MARGIN,
+};
+
+fn square(half: f64) -> Polygon {
+    Polygon::try_new(vec![
+        Vec2::new(-half, -half),
+        Vec2::new(half, -half),
+        Vec2::new(half, half),
+        Vec2::new(-half, half),
+    ])
+    .unwrap()
+}
+
+/// A row of eight 100 mm squares, each overlapping the next by 5 mm and offset up and down by
+/// 10 mm (so that no corner lies on an edge line), and two squares far away from the row and
+/// from each other.
+fn scene() -> (Vec<Polygon>, Vec<Placement>) {
+    let mut poses: Vec<Pose> = (0..8)
+        .map(|i| Pose::new(Vec2::new(0.095 * i as f64, 0.01 * (i % 2) as f64), 0.0))
+        .collect();
+    poses.push(Pose::new(Vec2::new(5.0, 0.0), 0.3));
+    poses.push(Pose::new(Vec2::new(6.0, 0.0), 0.0));
+    let shapes = poses.iter().map(|_| square(0.05)).collect();
+    (shapes, poses.iter().map(Placement::from).collect())
+}
+
+fn refresh(list: &mut NeighbourList, shapes: &[Polygon], placements: &[Placement]) -> bool {
+    list.refresh(ListInputs {
+        placements,
+        shape: |i: usize| &shapes[i],
+        margin: MARGIN,
+        circle_filter: true,
+        keep_pair: |_: u32, _: u32| true,
+        cell: |_: u32, _: u32| CELL,
+    })
+}
+
+/// The near level over every pair, as element keys.
+fn brute_force(shapes: &[Polygon], placements: &[Placement]) -> Vec<ElementKey> {
+    let mut keys = Vec::new();
+    for a in 0..shapes.len() {
+        for b in a + 1..shapes.len() {
+            let mut raw = Vec::new();
+            detect_pair_placed(
+                &shapes[a],
+                &placements[a],
+                &shapes[b],
+                &placements[b],
+                CELL,
+                &mut raw,
+            );
+            keys.extend(raw.iter().map(|c| {
+                let (vertex_body, edge_body) = match c.owner {
+                    VertexOwner::First => (a, b),
+                    VertexOwner::Second => (b, a),
+                };
+                ElementKey {
+                    vertex_body: vertex_body as u32,
+                    vertex: c.vertex,
+                    edge_body: edge_body as u32,
+                    edge: c.edge,
+                }
+            }));
+        }
+    }
+    keys.sort();
+    keys
+}
+
+#[test]
+fn the_pass_over_the_list_finds_the_contacts_of_all_pairs() {
+    let (shapes, placements) = scene();
+    let mut list = NeighbourList::new(SKIN);
+    assert!(refresh(&mut list, &shapes, &placements));
+    let mut keys = Vec::new();
+    let outcome = NearPass::new().run(&list, &placements, |i| &shapes[i], |_, _| CELL, &mut keys);
+    let expected = brute_force(&shapes, &placements);
+    // Each overlap puts two corners of one square into the other's cells.
+    assert_eq!(expected.len(), 14, "{expected:?}");
+    assert_eq!(keys, expected);
+    assert_eq!(outcome.pairs_tested, 7);
+    assert_eq!(outcome.deep_vertices, 0);
+}
+
+#[test]
+fn the_list_holds_only_the_pairs_within_reach_and_counts_its_builds() {
+    let (shapes, placements) = scene();
+    let mut list = NeighbourList::new(SKIN);
+    assert!(refresh(&mut list, &shapes, &placements));
+    // Only neighbours in the row: the squares two apart are 90 mm apart, far beyond the margin
+    // and the skin, and so are the two far squares.
+    assert_eq!(
+        list.pairs(),
+        (0..7u32).map(|i| (i, i + 1)).collect::<Vec<_>>().as_slice()
+    );
+    let stats = list.stats();
+    assert_eq!((stats.builds, stats.refreshes), (1, 1));
+    assert_eq!(stats.heap_pairs, 7);
+    assert_eq!(stats.pairs, 7);
+    assert!(stats.candidates > 0);
+
+    // The same placements, then a move of 0.4 skin: the list still holds.
+    assert!(!refresh(&mut list, &shapes, &placements));
+    let mut moved = placements.clone();
+    moved[3].position.x += 0.4 * SKIN;
+    assert!(!refresh(&mut list, &shapes, &moved));
+    assert_eq!((list.stats().builds, list.stats().refreshes), (1, 3));
+
+    // A translation (no rotation) of 0.6 skin: rebuilt.
+    moved[3].position.x += 0.2 * SKIN;
+    assert!(refresh(&mut list, &shapes, &moved));
+    assert_eq!((list.stats().builds, list.stats().refreshes), (2, 4));
+}
