@@ -637,6 +637,6 @@ mod tests {
             exact_name_re("a/b.rs:3:4: replace > with >= in f"),
             "^a/b\\.rs:3:4: replace > with >= in f$"
         );
-        assert_eq!(exact_name_re("x -> &[f64]"), "^x \\-> &\\[f64\\]$");
+        assert_eq!(exact_name_re("x -> &[f64]"), "^x \\-> \\&\\[f64\\]$");
     }
 }
