@@ -9,6 +9,9 @@
 //! - with Park (block Jacobian) and with the explicit method, from a checkpoint in the fill and
 //!   from one in the main phase.
 
+mod common;
+
+use common::summary_without_wall_time;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -60,15 +63,6 @@ fn run(scene: &Path, out: &Path, extra: &[&str]) {
 
 fn resume(dir: &Path) {
     ballast(&["resume", dir.to_str().unwrap(), "--quiet"]);
-}
-
-fn summary_without_wall_time(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains("wall_time_s"))
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 /// The outputs of `dir` that must equal the uninterrupted run's, byte for byte.

@@ -1,5 +1,5 @@
-//! Helpers shared by the tests that stop runs and resume them (`resume.rs`, `signals.rs`,
-//! `disk_errors.rs`).
+//! Helpers shared by the tests that stop runs and resume them (`resume.rs`,
+//! `resume_checkpoints.rs`, `signals.rs`, `disk_errors.rs`).
 #![allow(dead_code)] // each test binary uses its own part
 
 use std::ffi::OsStr;
