@@ -10,26 +10,10 @@
 
 mod common;
 
-use common::{assert_same_outputs, binary, checkpoint_scene as scene, succeeds};
+use common::{assert_same_outputs, binary, run_args, succeeds};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-fn run_args(out: &Path, checkpoints: bool) -> Vec<String> {
-    let mut args: Vec<String> = [
-        "run",
-        scene().to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]
-    .map(String::from)
-    .to_vec();
-    if checkpoints {
-        args.extend(["--checkpoint-every".into(), "0.05".into()]);
-    }
-    args
-}
 
 /// A tmpfs of `size` mounted on `at`, unmounted when dropped.
 struct Tmpfs(PathBuf);
@@ -75,7 +59,7 @@ impl Drop for Tmpfs {
 /// checkpoint exists. Fails if the run ends first.
 fn start_until_first_checkpoint(out: &Path) -> Child {
     let mut child = Command::new(binary())
-        .args(run_args(out, true))
+        .args(run_args(out, Some("0.05")))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -133,7 +117,7 @@ fn assert_resumes_bitwise(from: &Path, to: &Path, reference: &Path) {
 
 fn reference(temp: &Path) -> PathBuf {
     let reference = temp.join("reference");
-    succeeds(&run_args(&reference, false));
+    succeeds(&run_args(&reference, None));
     reference
 }
 

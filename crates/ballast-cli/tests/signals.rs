@@ -12,27 +12,11 @@
 use ballast_cli::run::TEST_PAUSE_AFTER_STOP_CHECKPOINT;
 mod common;
 
-use common::{assert_same_outputs, binary, checkpoint_scene as scene, succeeds};
+use common::{assert_same_outputs, binary, run_args, succeeds};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-fn run_args(out: &Path, checkpoint_every: Option<&str>) -> Vec<String> {
-    let mut args: Vec<String> = [
-        "run",
-        scene().to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]
-    .map(String::from)
-    .to_vec();
-    if let Some(every) = checkpoint_every {
-        args.extend(["--checkpoint-every".to_string(), every.to_string()]);
-    }
-    args
-}
 
 /// The last sample of `dir/timeseries.csv`: phase and time (the fill's on its own clock,
 /// from -0.4 s).

@@ -16,6 +16,24 @@ pub fn checkpoint_scene() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes/checkpoint.toml")
 }
 
+/// `ballast run` of [`checkpoint_scene`] into `out`, quiet, with a checkpoint every
+/// `checkpoint_every` seconds of simulated time when given.
+pub fn run_args(out: &Path, checkpoint_every: Option<&str>) -> Vec<String> {
+    let mut args: Vec<String> = [
+        "run",
+        checkpoint_scene().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]
+    .map(String::from)
+    .to_vec();
+    if let Some(every) = checkpoint_every {
+        args.extend(["--checkpoint-every".to_string(), every.to_string()]);
+    }
+    args
+}
+
 /// Runs `ballast ARGS` and fails with its stderr unless it succeeds.
 pub fn succeeds<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S]) {
     let output = Command::new(binary()).args(args).output().unwrap();
