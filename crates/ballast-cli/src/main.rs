@@ -604,6 +604,19 @@ fn print_check(path: &Path, scene: &Scene) {
     if let Some(why) = scene::auto_step_explanation(scene) {
         println!("    {why}");
     }
+    let halvings = scene.simulation.max_halvings;
+    let shortest = scene.simulation.dt / f64::from(1u32 << halvings);
+    match scene.simulation.step_control {
+        scene::StepControl::Adaptive => println!(
+            "  step control: adaptive, substeps from {:.3e} s (dt / 2^{halvings}) to dt; a retried step stays \
+             subdivided until calm",
+            shortest
+        ),
+        scene::StepControl::Retry => println!(
+            "  step control: retry, a failed step is retried as halves down to {:.3e} s (dt / 2^{halvings})",
+            shortest
+        ),
+    }
     if let Some(f) = &scene.fill {
         // The fill's frequency with its own inertia (`[fill] density_scaling`).
         let omega = scene::stiffest_contact_with_scaling(scene, f.density_scaling).map_or(0.0, |c| c.omega);

@@ -74,6 +74,53 @@ pub struct Integrator {
     /// less than the detection margin per step, which keeps an impact's restitution (on by
     /// default).
     pub retry_late_arrivals: bool,
+    /// Keep a step that had to be retried subdivided until it has gone calmly, instead of
+    /// returning to the whole step at once ([`StepControl`]; off by default).
+    pub adaptive: bool,
+    control: StepControl,
+}
+
+/// Adaptive step control: the caller's step `h` is taken as `2^level` substeps of
+/// `h / 2^level`. A failed substep raises the level (the substep is retried as halves, as the
+/// plain retry does, but the level stays), and after `patience` substeps in a row without a
+/// failure the level falls by one at the next point where a substep twice as long ends on the
+/// same grid, so the caller's step always ends where it asked. A failure soon after a
+/// coarsening (within `patience` substeps of it) doubles the patience, up to
+/// [`StepControl::MAX_PATIENCE`]; a coarsening that holds halves it again, down to
+/// [`StepControl::MIN_PATIENCE`]. Park carries its history over each halving and doubling
+/// (`crate::park`), so a change of level costs no start-up. It is the automatic incrementation
+/// of implicit structural codes (Abaqus halves an increment that did not converge and enlarges
+/// it again after increments that converged easily), on a power-of-two grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct StepControl {
+    /// Substeps are `h / 2^level`.
+    pub level: u32,
+    /// Substeps accepted at this level since it was reached or since the last failure.
+    pub calm: u32,
+    /// Calm substeps needed before coarsening.
+    pub patience: u32,
+    /// Whether the current level was reached by coarsening (a failure there doubles the
+    /// patience).
+    pub coarsened: bool,
+}
+
+impl StepControl {
+    /// Fewest calm substeps before a coarsening (Park needs five steps of history at a step to
+    /// double it).
+    pub const MIN_PATIENCE: u32 = 8;
+    /// Most calm substeps asked for before a coarsening.
+    pub const MAX_PATIENCE: u32 = 1024;
+}
+
+impl Default for StepControl {
+    fn default() -> Self {
+        Self {
+            level: 0,
+            calm: 0,
+            patience: Self::MIN_PATIENCE,
+            coarsened: false,
+        }
+    }
 }
 
 impl std::fmt::Debug for DofData {
@@ -99,6 +146,8 @@ impl Integrator {
             profile: StepProfile::default(),
             max_halvings: 0,
             retry_late_arrivals: true,
+            adaptive: false,
+            control: StepControl::default(),
         }
     }
 
@@ -107,19 +156,28 @@ impl Integrator {
         self.method
     }
 
-    /// The integrator's own state (Park's history) for a checkpoint.
+    /// The integrator's own state (Park's history, the step control) for a checkpoint.
     pub fn history(&self) -> crate::park::ParkHistory {
-        self.park.history()
+        let mut history = self.park.history();
+        history.control = self.control;
+        history
     }
 
     /// Restores a checkpointed history (the world is restored separately).
     pub fn restore_history(&mut self, history: crate::park::ParkHistory) {
+        self.control = history.control;
         self.park.restore(history);
     }
 
-    /// Forgets Park's history (the next step starts up again).
+    /// The adaptive step control's state (its level 0 without [`Integrator::adaptive`]).
+    pub fn step_control(&self) -> StepControl {
+        self.control
+    }
+
+    /// Forgets Park's history (the next step starts up again) and the step control's level.
     pub fn restart(&mut self) {
         self.park.restart();
+        self.control = StepControl::default();
     }
 
     /// The step profile: time per stage and work counts since the last reset.
@@ -158,7 +216,11 @@ impl Integrator {
     /// last accepted state.
     pub fn step(&mut self, world: &mut World, h: f64) -> Result<StepReport, StepError> {
         let mut report = StepReport::default();
-        self.step_recursive(world, h, self.max_halvings, &mut report)?;
+        if self.adaptive {
+            self.step_adaptive(world, h, &mut report)?;
+        } else {
+            self.step_recursive(world, h, self.max_halvings, &mut report)?;
+        }
         self.profile.steps += 1;
         self.profile.substeps += report.substeps;
         self.profile.retries += report.retries;
@@ -186,6 +248,52 @@ impl Integrator {
             }
             Err(e) => Err(e),
         }
+    }
+
+    /// `h` in substeps of the adaptive step control ([`StepControl`]), at most `max_halvings`
+    /// levels deep. On failure at the deepest level the world is left at the last accepted
+    /// substep.
+    fn step_adaptive(&mut self, world: &mut World, h: f64, report: &mut StepReport) -> Result<(), StepError> {
+        let deepest = self.max_halvings;
+        let control = &mut self.control;
+        control.level = control.level.min(deepest);
+        // Progress through `h` in units of the deepest substep.
+        let whole = 1u64 << deepest;
+        let mut done = 0u64;
+        while done < whole {
+            let level = self.control.level;
+            let substep = h / (1u64 << level) as f64;
+            match self.try_step(world, substep, level < deepest, report) {
+                Ok(()) => {
+                    done += 1 << (deepest - level);
+                    let control = &mut self.control;
+                    control.calm += 1;
+                    if control.coarsened && control.calm >= control.patience {
+                        // The coarsening held.
+                        control.patience = (control.patience / 2).max(StepControl::MIN_PATIENCE);
+                        control.coarsened = false;
+                    }
+                    let coarser = 1u64 << (deepest - level + 1);
+                    if level > 0 && control.calm >= control.patience && done.is_multiple_of(coarser) {
+                        control.level -= 1;
+                        control.calm = 0;
+                        control.coarsened = true;
+                    }
+                }
+                Err(_) if level < deepest => {
+                    report.retries += 1;
+                    let control = &mut self.control;
+                    if control.coarsened {
+                        control.patience = (2 * control.patience).min(StepControl::MAX_PATIENCE);
+                    }
+                    control.level += 1;
+                    control.calm = 0;
+                    control.coarsened = false;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
     }
 
     /// One attempt, as the stages of the paper's loop: the world changes only if the step is

@@ -23,7 +23,7 @@ pub mod world;
 
 pub use body::{Body, BodyKind, Guidance};
 pub use error::StepError;
-pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepReport};
+pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepControl, StepReport};
 pub use motion::{LoadCycle, PrescribedMotion, Vibration};
 pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;

@@ -54,10 +54,23 @@ fn block_on_floor() -> World {
     world
 }
 
-/// Park's method (with its trapezoidal start-up of `startup` steps, repeated at every change of
-/// step size when `restart_on_change`) on the block's vertical oscillator, solved exactly: each
-/// step's implicit equation `alpha (alpha q + b_v) + b_a = f(q)` is linear in q.
-fn scalar_park(world: &World, steps: &[f64], startup: usize, restart_on_change: bool) -> Vec<f64> {
+/// What the scalar transcription does when the step size changes.
+#[derive(Clone, Copy)]
+enum OnChange {
+    /// Starts up again from the current state.
+    Restart,
+    /// Carries the history over a halving (interpolated: the Hermite midpoint of positions,
+    /// the quadratic through three velocities) or a doubling (every other point of five), and
+    /// restarts on any other change (docs/dynamics.md, section 6).
+    Carry,
+    /// Goes on with the old points and the new weights (not a method: a control).
+    Ignore,
+}
+
+/// Park's method (with its trapezoidal start-up of `startup` steps, and `on_change` at every
+/// change of step size) on the block's vertical oscillator, solved exactly: each step's
+/// implicit equation `alpha (alpha q + b_v) + b_a = f(q)` is linear in q.
+fn scalar_park(world: &World, steps: &[f64], startup: usize, on_change: OnChange) -> Vec<f64> {
     let mass = world.bodies()[1].mass;
     let omega2 = 2.0 * K / mass;
     let centre = 0.05; // y of the centroid when the corners touch the floor
@@ -68,11 +81,27 @@ fn scalar_park(world: &World, steps: &[f64], startup: usize, restart_on_change: 
     let (mut history, mut last_h) = (0, f64::NAN);
     let mut out = Vec::new();
     for &h in steps {
-        if restart_on_change && h != last_h {
-            history = 0;
-            // The history restarts from the current state only.
-            q = vec![*q.last().unwrap()];
-            v = vec![*v.last().unwrap()];
+        if h != last_h && !last_h.is_nan() {
+            let n = q.len() - 1;
+            match on_change {
+                OnChange::Carry if h == 0.5 * last_h && history >= 3 => {
+                    let q_mid = 0.5 * (q[n] + q[n - 1]) + 0.125 * last_h * (v[n - 1] - v[n]);
+                    let v_mid = 0.375 * v[n] + 0.75 * v[n - 1] - 0.125 * v[n - 2];
+                    (q, v) = (vec![q[n - 1], q_mid, q[n]], vec![v[n - 1], v_mid, v[n]]);
+                    history = 3;
+                }
+                OnChange::Carry if h == 2.0 * last_h && history >= 5 => {
+                    (q, v) = (vec![q[n - 4], q[n - 2], q[n]], vec![v[n - 4], v[n - 2], v[n]]);
+                    history = 3;
+                }
+                OnChange::Carry | OnChange::Restart => {
+                    history = 0;
+                    // The history restarts from the current state only.
+                    q = vec![q[n]];
+                    v = vec![v[n]];
+                }
+                OnChange::Ignore => {}
+            }
         }
         last_h = h;
         let n = q.len() - 1;
@@ -124,7 +153,7 @@ fn park_starts_up_with_two_trapezoidal_steps() {
     // A coarse step (h omega = 0.5) so that the start-up's choice shows in the trajectory.
     let steps = vec![0.5 / omega; 30];
     let positions = park_positions(&steps);
-    let expected = scalar_park(&world, &steps, 2, true);
+    let expected = scalar_park(&world, &steps, 2, OnChange::Restart);
     let gap = relative_gap(&positions, &expected);
     assert!(
         gap < 1e-6,
@@ -133,23 +162,34 @@ fn park_starts_up_with_two_trapezoidal_steps() {
     // The comparison can tell start-ups apart: three trapezoidal steps (Park's formula needs
     // three points of history, so two is the least) give another trajectory by far more than
     // the tolerance.
-    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 3, true));
+    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 3, OnChange::Restart));
     assert!(gap > 1e-3, "3 start-up steps are indistinguishable ({gap:e})");
 }
 
 #[test]
-fn park_restarts_at_every_change_of_step() {
+fn park_carries_its_history_over_a_halving_and_a_doubling_and_restarts_at_other_changes() {
     let world = block_on_floor();
     let h = 0.4 / (2.0 * K / world.bodies()[1].mass).sqrt();
     let mut steps = vec![h; 8];
     steps.extend([0.5 * h; 7]);
     steps.extend([h; 6]);
+    // Another change restarts; then four steps are too few to double (five points needed),
+    // and the four after that enough to halve (three needed).
+    let third = 0.3 * h;
+    steps.extend([third; 4]);
+    steps.extend([2.0 * third; 4]);
+    steps.extend([third; 3]);
     let positions = park_positions(&steps);
-    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 2, true));
+    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 2, OnChange::Carry));
     assert!(gap < 1e-6, "{gap:e}");
-    // Carrying the history across the change (with the old weights) is a different method.
-    let gap = relative_gap(&positions, &scalar_park(&world, &steps, 2, false));
-    assert!(gap > 1e-3, "a restart and none are indistinguishable ({gap:e})");
+    // The comparison tells the three ways apart.
+    for (other, name) in [(OnChange::Restart, "a restart"), (OnChange::Ignore, "no change")] {
+        let gap = relative_gap(&positions, &scalar_park(&world, &steps, 2, other));
+        assert!(
+            gap > 1e-3,
+            "carrying the history and {name} are indistinguishable ({gap:e})"
+        );
+    }
 }
 
 /// A pile of 12 blocks falling into a box: contacts appear and vanish, friction springs load.

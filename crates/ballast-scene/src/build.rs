@@ -139,7 +139,8 @@ pub fn fill_integrator_of(scene: &Scene) -> Integrator {
 
 fn integrator_with(method: Method, scene: &Scene) -> Integrator {
     let mut integrator = Integrator::new(method, newton_of(scene));
-    integrator.max_halvings = RETRY_HALVINGS;
+    integrator.max_halvings = scene.simulation.max_halvings;
+    integrator.adaptive = scene.simulation.step_control == scene::StepControl::Adaptive;
     integrator
 }
 

@@ -28,8 +28,8 @@ use toml::de::DeTable;
 pub use error::{ErrorKind, Position, SceneError};
 pub use model::{
     Body, ColorBy, Container, Drive, Fill, FillMethod, FillTarget, Grading, Integrator, Jacobian, Material,
-    Motion, Output, Scene, Simulation, Sleeper, SleeperDrive, SleeperGuidance, StoneShape, Vibration,
-    VibrationMode, Wall,
+    Motion, Output, Scene, Simulation, Sleeper, SleeperDrive, SleeperGuidance, StepControl, StoneShape,
+    Vibration, VibrationMode, Wall,
 };
 pub use stability::{
     AUTO_EXPLICIT_FRACTION, AUTO_PARK_STEP_TIMES_OMEGA, AUTO_STEPS_PER_VIBRATION_PERIOD,
@@ -39,7 +39,7 @@ pub use stability::{
     stiffest_contact, stiffest_contact_among, stiffest_contact_with_scaling,
 };
 pub use validate::{
-    BED_AREA_FRACTION, DEFAULT_DEPTH, DEFAULT_DEPTH_FRACTION, DEFAULT_SETTLE_MAX_TIME,
+    BED_AREA_FRACTION, DEFAULT_DEPTH, DEFAULT_DEPTH_FRACTION, DEFAULT_SETTLE_MAX_TIME, MAX_HALVINGS,
     MEAN_STONE_AREA_FACTOR, PARK_UNRESOLVED_STEP_TIMES_OMEGA, POROSITY_WINDOW_STONES, SETTLE_SPEED,
 };
 

@@ -68,6 +68,18 @@ pub enum Integrator {
     Explicit,
 }
 
+/// What happens after a step had to be retried as halves (`[simulation] step_control`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StepControl {
+    /// The next step is the whole `dt` again (default).
+    #[default]
+    Retry,
+    /// The step stays subdivided until it has gone calmly, then coarsens again, never beyond
+    /// `dt` (`ballast_integrate::StepControl`).
+    Adaptive,
+}
+
 /// Which Jacobian of the contact forces Newton uses with [`Integrator::Park`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -113,6 +125,10 @@ pub struct Simulation {
     /// of every dynamic body is `s` times its mass in Newton's law, its weight and loads are not
     /// (`ballast_integrate::World::set_density_scaling`).
     pub density_scaling: f64,
+    /// What follows a retried step (default [`StepControl::Retry`]).
+    pub step_control: StepControl,
+    /// How many times a step may be halved (default 3: down to `dt / 8`; at most 20).
+    pub max_halvings: u32,
 }
 
 /// What the particles are coloured by in frames.

@@ -11,7 +11,7 @@ use std::marker::PhantomData;
 use serde::Deserialize;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 
-use super::model::{ColorBy, FillMethod, Integrator, Jacobian, VibrationMode};
+use super::model::{ColorBy, FillMethod, Integrator, Jacobian, StepControl, VibrationMode};
 
 /// The whole file.
 #[derive(Debug, Deserialize)]
@@ -45,6 +45,8 @@ pub(crate) struct RawSimulation {
     pub newton_increment_tolerance: Option<f64>,
     pub max_newton_iterations: Option<usize>,
     pub density_scaling: Option<f64>,
+    pub step_control: Option<StepControl>,
+    pub max_halvings: Option<u32>,
 }
 
 /// `[output]`.

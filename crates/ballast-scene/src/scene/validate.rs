@@ -495,6 +495,14 @@ fn simulation(
         ));
     }
     let density_scaling = density_scaling_at(&path.key("density_scaling"), raw.density_scaling)?;
+    let max_halvings = raw.max_halvings.unwrap_or(3);
+    if max_halvings > MAX_HALVINGS {
+        return Err(problem(
+            &path.key("max_halvings"),
+            ErrorKind::InvalidValue,
+            format!("{max_halvings} is more than {MAX_HALVINGS} (a step of dt / 2^{MAX_HALVINGS})"),
+        ));
+    }
     let simulation = Simulation {
         duration,
         dt: given_dt.unwrap_or(f64::NAN),
@@ -514,6 +522,8 @@ fn simulation(
         )?,
         max_newton_iterations,
         density_scaling,
+        step_control: raw.step_control.unwrap_or_default(),
+        max_halvings,
     };
     Ok((simulation, given_dt))
 }
@@ -1628,6 +1638,9 @@ fn boundary_samples(outer: &Solid<'_>, with_vertices: bool) -> Vec<Vec2> {
 
 /// Edge subdivisions of the overlap check.
 const EDGE_SAMPLES: usize = 8;
+
+/// Most halvings of a step `[simulation] max_halvings` allows (a substep of `dt / 2^20`).
+pub const MAX_HALVINGS: u32 = 20;
 
 /// How far the deepest sampled boundary point of `outer` lies inside `polygon` (distance to
 /// its boundary), m; 0 when none is inside.
