@@ -292,7 +292,7 @@ fn pools() -> anyhow::Result<Vec<(usize, rayon::ThreadPool)>> {
 /// halves up to 3 times nested (`ballast run` does the same); retries are counted.
 fn integrator(method: Method) -> Integrator {
     let mut integrator = Integrator::new(method, NewtonSettings::default());
-    integrator.max_halvings = 3;
+    integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     integrator
 }
 

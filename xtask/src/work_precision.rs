@@ -131,7 +131,7 @@ fn run_scene(scene: &dyn Scene, method: Method, h: f64, perturb: f64) -> Result<
     }
     // As `ballast run` does: a faulty step is redone as two halves, up to 3 levels (counted).
     let mut integrator = Integrator::new(method, NewtonSettings::default());
-    integrator.max_halvings = 3;
+    integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     let times = scene.sample_times();
     let steps = (scene.duration() / h).round().max(1.0) as usize;
     let mut samples: Vec<Vec<f64>> = Vec::with_capacity(times.len());

@@ -1037,6 +1037,68 @@ fn printed_number(text: &str, label: &str) -> f64 {
         .unwrap_or_else(|e| panic!("`{token}` after `{label}`: {e}"))
 }
 
+/// The same landing with `step_control = "adaptive"`: the plain retry fails the whole step and
+/// retries it at every step the square rests on the floor, the adaptive control stays at the
+/// step that converges and tries the whole one again only after a growing patience. The run
+/// completes with far fewer retries, samples at the same times, the square at rest; and
+/// `ballast check` says which control the scene uses.
+#[test]
+fn the_adaptive_step_control_stops_the_retry_storm_of_a_resting_contact() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let plain_out = tmp.path().join("plain");
+    let output = run_scene(&scene_path("retry-cured.toml"), &plain_out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let text = replaced(
+        &scene_text("retry-cured.toml"),
+        "jacobian = \"none\"\n",
+        "jacobian = \"none\"\nstep_control = \"adaptive\"\n",
+    );
+    let scene = write_scene(tmp.path(), "adaptive.toml", &text);
+    let adaptive_out = tmp.path().join("adaptive");
+    let output = run_scene(&scene, &adaptive_out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let (plain, adaptive) = (read_summary(&plain_out), read_summary(&adaptive_out));
+    assert_eq!(adaptive["status"], "completed", "{adaptive}");
+    let retries = |s: &Value| s["retries"].as_u64().expect("retries");
+    assert!(
+        // Measured: 67 and 7.
+        retries(&plain) > 50 && 5 * retries(&adaptive) < retries(&plain),
+        "retries: plain {}, adaptive {}",
+        retries(&plain),
+        retries(&adaptive)
+    );
+    assert_eq!(adaptive["steps"], 200, "{adaptive}");
+    let times = |dir: &Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("timeseries.csv"))
+            .expect("timeseries.csv")
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap_or_default().to_owned())
+            .collect()
+    };
+    assert_eq!(times(&adaptive_out), times(&plain_out), "the samples moved");
+    let [_, y, _, vy] = final_bodies(&adaptive_out)[&1];
+    assert!(
+        (y - 0.01).abs() < 1e-4 && vy.abs() < 1e-3,
+        "the square should rest on the floor: y = {y}, vy = {vy}"
+    );
+    let output = ballast(tmp.path(), &["check".as_ref(), scene.as_os_str()]);
+    assert!(
+        stdout_of(&output).contains("step control: adaptive, substeps from 1.250e-4 s (dt / 2^3)"),
+        "{}",
+        stdout_of(&output)
+    );
+    let output = ballast(
+        tmp.path(),
+        &["check".as_ref(), scene_path("retry-cured.toml").as_os_str()],
+    );
+    assert!(
+        stdout_of(&output).contains("step control: retry"),
+        "{}",
+        stdout_of(&output)
+    );
+}
+
 /// `ballast check` on a good scene prints the explicit stability limit and the chosen step,
 /// the same numbers as the library computes, and writes nothing.
 #[test]

@@ -101,7 +101,7 @@ fn a_block_at_rest_on_a_floor_presses_with_its_real_weight() {
             .unwrap();
         let weight = world.bodies()[1].mass * 9.81;
         let mut integrator = Integrator::new(method, NewtonSettings::default());
-        integrator.max_halvings = 3;
+        integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
         // With s = 100 the contact's period is 10 times longer: 1e-4 s is 0.12 of it.
         let h = 1e-4;
         for _ in 0..3000 {

@@ -152,7 +152,7 @@ fn compare_every_step(method: Method, h: f64, steps: usize) {
     let mut world = pile();
     let mut integrator = Integrator::new(method, NewtonSettings::default());
     // As `ballast run`: a step Newton cannot converge is retried as halves.
-    integrator.max_halvings = 3;
+    integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     let (mut most, mut margin_contacts, mut reused) = (0, 0, 0);
     for step in 0..steps {
         let report = integrator

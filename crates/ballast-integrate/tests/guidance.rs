@@ -82,7 +82,7 @@ fn run(guidance: Guidance, method: Method, h: f64, duration: f64) -> (World, Eva
         ..NewtonSettings::default()
     };
     let mut integrator = Integrator::new(method, settings);
-    integrator.max_halvings = 3;
+    integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     let steps = (duration / h).round() as usize;
     for _ in 0..steps {
         integrator

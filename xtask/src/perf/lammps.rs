@@ -606,7 +606,7 @@ fn compare(
 
     let mut world = bed.world.clone();
     let mut integrator = Integrator::new(Method::Explicit, NewtonSettings::default());
-    integrator.max_halvings = 3;
+    integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     // Untimed steps in each first: the settling of `--settle`, and at least a few for the
     // allocations and LAMMPS's first neighbour list.
     let warm_up = ((args.settle / h).ceil() as usize).max(4);
