@@ -121,7 +121,7 @@ impl Body {
         let excitation = self
             .exciter
             .as_ref()
-            .map_or(Vec2::ZERO, |v| self.mass * v.kinematics(t).2);
+            .map_or(Vec2::ZERO, |v| self.mass * v.kinematics(t).acceleration);
         self.load_at(t) + excitation
     }
 

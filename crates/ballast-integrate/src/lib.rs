@@ -24,7 +24,7 @@ pub mod world;
 pub use body::{Body, BodyKind, Guidance};
 pub use error::StepError;
 pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepControl, StepReport};
-pub use motion::{LoadCycle, PrescribedMotion, Vibration};
+pub use motion::{Kinematics, LoadCycle, PrescribedMotion, Vibration};
 pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
 pub use park::ParkHistory;
 pub use profile::{Stage, StepProfile};

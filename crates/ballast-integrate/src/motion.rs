@@ -57,11 +57,11 @@ impl Vibration {
         }
     }
 
-    /// Displacement, velocity and acceleration at `t` (m, m/s, m/s^2).
-    pub fn kinematics(&self, t: f64) -> (Vec2, Vec2, Vec2) {
+    /// Displacement, velocity and acceleration at `t` from the rest position.
+    pub fn kinematics(&self, t: f64) -> Kinematics {
         let (s, ds, dds) = self.envelope(t);
         if s == 0.0 && ds == 0.0 && dds == 0.0 {
-            return (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO);
+            return Kinematics::default();
         }
         let w = std::f64::consts::TAU * self.frequency;
         let tau = t - self.start;
@@ -76,7 +76,11 @@ impl Vibration {
         };
         let (ux, vx, ax) = component(self.amplitude.x, self.lag);
         let (uy, vy, ay) = component(self.amplitude.y, 0.0);
-        (Vec2::new(ux, uy), Vec2::new(vx, vy), Vec2::new(ax, ay))
+        Kinematics {
+            displacement: Vec2::new(ux, uy),
+            velocity: Vec2::new(vx, vy),
+            acceleration: Vec2::new(ax, ay),
+        }
     }
 
     /// Peak acceleration of the steady vibration, m/s^2 (`A w^2`, the larger axis).
@@ -84,6 +88,17 @@ impl Vibration {
         let w = std::f64::consts::TAU * self.frequency;
         self.amplitude.max_element() * w * w
     }
+}
+
+/// Where a vibrated body is at one time, relative to its rest position.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kinematics {
+    /// Displacement, m.
+    pub displacement: Vec2,
+    /// Velocity, m/s.
+    pub velocity: Vec2,
+    /// Acceleration, m/s^2.
+    pub acceleration: Vec2,
 }
 
 /// A load that cycles between a preload and a peak (a train's axles passing over a sleeper):
@@ -140,9 +155,11 @@ impl PrescribedMotion {
 
     /// Pose, velocity and angular velocity at time `t`.
     pub fn at(&self, t: f64) -> (Pose, Vec2, f64) {
-        let (s, v, _) = self
-            .vibration
-            .map_or((Vec2::ZERO, Vec2::ZERO, Vec2::ZERO), |vib| vib.kinematics(t));
+        let Kinematics {
+            displacement: s,
+            velocity: v,
+            ..
+        } = self.vibration.map(|vib| vib.kinematics(t)).unwrap_or_default();
         (
             Pose::new(
                 self.base.position + self.velocity * t + s,
@@ -191,9 +208,14 @@ mod tests {
         };
         for t in [0.12, 0.2, 0.5, 0.97] {
             let eps = 1e-7;
-            let (sp, vp, _) = vib.kinematics(t + eps);
-            let (sm, vm, _) = vib.kinematics(t - eps);
-            let (_, v, a) = vib.kinematics(t);
+            let (plus, minus, now) = (
+                vib.kinematics(t + eps),
+                vib.kinematics(t - eps),
+                vib.kinematics(t),
+            );
+            let (sp, vp) = (plus.displacement, plus.velocity);
+            let (sm, vm) = (minus.displacement, minus.velocity);
+            let (v, a) = (now.velocity, now.acceleration);
             let fd = (sp - sm) / (2.0 * eps);
             let fa = (vp - vm) / (2.0 * eps);
             assert_relative_eq!(fd.x, v.x, epsilon = 1e-5);
@@ -201,8 +223,8 @@ mod tests {
             assert_relative_eq!(fa.x, a.x, epsilon = 1e-2, max_relative = 1e-6);
             assert_relative_eq!(fa.y, a.y, epsilon = 1e-2, max_relative = 1e-6);
         }
-        assert_eq!(vib.kinematics(0.05).0, Vec2::ZERO);
-        assert_eq!(vib.kinematics(1.5).0, Vec2::ZERO);
+        assert_eq!(vib.kinematics(0.05).displacement, Vec2::ZERO);
+        assert_eq!(vib.kinematics(1.5).displacement, Vec2::ZERO);
         assert_relative_eq!(
             vib.peak_acceleration(),
             0.007 * (std::f64::consts::TAU * 45.0).powi(2)

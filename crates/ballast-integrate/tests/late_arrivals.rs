@@ -5,12 +5,10 @@
 //! the block rebounds no livelier than its contact law; with it off the late arrivals are
 //! counted and the rebound is livelier.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
-use ballast_geom::Vec2;
 use ballast_integrate::*;
 
 mod common;
-use common::{body, rectangle};
+use common::thrown_steel_block;
 
 const K: f64 = 1e9;
 const RESTITUTION: f64 = 0.3;
@@ -21,31 +19,7 @@ const SPEED: f64 = 5.0;
 /// 0.7 mm above it, outside the 0.5 mm margin, and the next 0.3 mm inside), moving down at [`SPEED`], no
 /// gravity; and its contact frequency on its two corners.
 fn thrown_block() -> (World, f64) {
-    let material = Material {
-        name: "steel".into(),
-        density: 7850.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: K,
-            normal_damping: NormalDamping::Restitution(RESTITUTION),
-            friction: 0.0,
-            tangential_stiffness: 0.5 * K,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: DEPTH,
-    };
-    let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
-    let mut world = World::new(vec![material], Vec2::ZERO, detection).unwrap();
-    world
-        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
-        .unwrap();
-    world
-        .add_body(body(
-            rectangle(-0.05, 0.0017, 0.05, 0.0517),
-            BodyKind::Dynamic,
-            Vec2::new(0.0, -SPEED),
-        ))
-        .unwrap();
+    let world = thrown_steel_block(K, RESTITUTION, DEPTH, SPEED);
     let mass = 7850.0 * 0.1 * 0.05;
     (world, (2.0 * K / mass).sqrt())
 }

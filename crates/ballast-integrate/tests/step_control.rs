@@ -4,46 +4,19 @@
 //! the whole step carries its corners through the detection margin: the impact forces retries,
 //! the flight away from the floor lets the step coarsen again.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
-use ballast_geom::Vec2;
 use ballast_integrate::*;
 
 mod common;
-use common::{body, rectangle};
+use common::thrown_steel_block;
 
 const K: f64 = 1e9;
 const RESTITUTION: f64 = 0.3;
 const DEPTH: f64 = 0.002;
 const SPEED: f64 = 5.0;
 
-/// A 0.1 x 0.05 m steel block 1.7 mm above a fixed floor, moving down at [`SPEED`], no gravity.
+/// The block of `late_arrivals.rs`.
 fn thrown_block() -> World {
-    let material = Material {
-        name: "steel".into(),
-        density: 7850.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: K,
-            normal_damping: NormalDamping::Restitution(RESTITUTION),
-            friction: 0.0,
-            tangential_stiffness: 0.5 * K,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: DEPTH,
-    };
-    let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
-    let mut world = World::new(vec![material], Vec2::ZERO, detection).unwrap();
-    world
-        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
-        .unwrap();
-    world
-        .add_body(body(
-            rectangle(-0.05, 0.0017, 0.05, 0.0517),
-            BodyKind::Dynamic,
-            Vec2::new(0.0, -SPEED),
-        ))
-        .unwrap();
-    world
+    thrown_steel_block(K, RESTITUTION, DEPTH, SPEED)
 }
 
 /// Each step moves the block by twice the depth of sensitivity, eight times the margin: only

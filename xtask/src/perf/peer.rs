@@ -113,7 +113,7 @@ impl Peer {
     pub fn step(&mut self) {
         let dt = self.world.integration_parameters.dt;
         if let Some(vibration) = self.vibration {
-            let (u, _, _) = vibration.kinematics(self.time + dt);
+            let u = vibration.kinematics(self.time + dt).displacement;
             if let Some(body) = self.world.bodies.get_mut(self.container) {
                 body.set_next_kinematic_translation(self.container_rest + v(u));
             }

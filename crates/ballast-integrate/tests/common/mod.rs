@@ -28,3 +28,42 @@ pub fn body(shape: Polygon, kind: BodyKind, velocity: Vec2) -> BodyDef {
         exciter: None,
     }
 }
+
+/// A 0.1 x 0.05 m steel block (k_n = `stiffness`, the dashpot for `restitution`, no friction,
+/// depth of sensitivity `depth`), flat, 1.7 mm above a fixed floor and moving down at `speed`,
+/// no gravity; detected as Park detects (with its margin).
+pub fn thrown_steel_block(
+    stiffness: f64,
+    restitution: f64,
+    depth: f64,
+    speed: f64,
+) -> ballast_integrate::World {
+    use ballast_contact::{ContactMaterial, NormalDamping};
+    use ballast_integrate::{DetectionSettings, JacobianMode, Material, Method, World};
+    let material = Material {
+        name: "steel".into(),
+        density: 7850.0,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: stiffness,
+            normal_damping: NormalDamping::Restitution(restitution),
+            friction: 0.0,
+            tangential_stiffness: 0.5 * stiffness,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: depth,
+    };
+    let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
+    let mut world = World::new(vec![material], Vec2::ZERO, detection).unwrap();
+    world
+        .add_body(body(rectangle(-1.0, -0.2, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .unwrap();
+    world
+        .add_body(body(
+            rectangle(-0.05, 0.0017, 0.05, 0.0517),
+            BodyKind::Dynamic,
+            Vec2::new(0.0, -speed),
+        ))
+        .unwrap();
+    world
+}

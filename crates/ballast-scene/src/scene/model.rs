@@ -315,24 +315,24 @@ impl Vibration {
         }
     }
 
-    /// Displacement, velocity and acceleration at `t` (m, m/s, m/s^2) from the rest position.
-    pub fn kinematics(&self, t: f64) -> (Vec2, Vec2, Vec2) {
+    /// Displacement, velocity and acceleration at `t` from the rest position.
+    pub fn kinematics(&self, t: f64) -> ballast_integrate::Kinematics {
         self.to_simulator().kinematics(t)
     }
 
     /// Displacement from the rest position at `t`, m.
     pub fn displacement(&self, t: f64) -> Vec2 {
-        self.kinematics(t).0
+        self.kinematics(t).displacement
     }
 
     /// Velocity at `t`, m/s.
     pub fn velocity(&self, t: f64) -> Vec2 {
-        self.kinematics(t).1
+        self.kinematics(t).velocity
     }
 
     /// Acceleration at `t`, m/s^2.
     pub fn acceleration(&self, t: f64) -> Vec2 {
-        self.kinematics(t).2
+        self.kinematics(t).acceleration
     }
 }
 
