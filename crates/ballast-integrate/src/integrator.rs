@@ -110,6 +110,8 @@ impl StepControl {
     pub const MIN_PATIENCE: u32 = 8;
     /// Most calm substeps asked for before a coarsening.
     pub const MAX_PATIENCE: u32 = 1024;
+    /// Most levels the control uses, whatever `max_halvings` says (a substep of `h / 2^40`).
+    pub const MAX_LEVELS: u32 = 40;
 }
 
 impl Default for StepControl {
@@ -251,10 +253,10 @@ impl Integrator {
     }
 
     /// `h` in substeps of the adaptive step control ([`StepControl`]), at most `max_halvings`
-    /// levels deep. On failure at the deepest level the world is left at the last accepted
+    /// (and [`StepControl::MAX_LEVELS`]) levels deep. On failure at the deepest level the world is left at the last accepted
     /// substep.
     fn step_adaptive(&mut self, world: &mut World, h: f64, report: &mut StepReport) -> Result<(), StepError> {
-        let deepest = self.max_halvings;
+        let deepest = self.max_halvings.min(StepControl::MAX_LEVELS);
         let control = &mut self.control;
         control.level = control.level.min(deepest);
         // Progress through `h` in units of the deepest substep.
