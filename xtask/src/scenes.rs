@@ -84,27 +84,14 @@ pub fn rectangle_at(center: Vec2, width: f64, height: f64) -> anyhow::Result<Pol
 
 /// A fixed body.
 pub fn fixed(shape: Polygon) -> BodyDef {
-    BodyDef {
-        shape,
-        material: 0,
-        kind: BodyKind::Fixed,
-        velocity: Vec2::ZERO,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
+    BodyDef::new(shape, 0, BodyKind::Fixed)
 }
 
 /// A dynamic body starting with `velocity`.
 pub fn dynamic(shape: Polygon, velocity: Vec2) -> BodyDef {
     BodyDef {
-        shape,
-        material: 0,
-        kind: BodyKind::Dynamic,
         velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
+        ..BodyDef::new(shape, 0, BodyKind::Dynamic)
     }
 }
 

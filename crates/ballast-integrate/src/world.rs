@@ -67,6 +67,22 @@ pub struct BodyDef {
     pub exciter: Option<Vibration>,
 }
 
+impl BodyDef {
+    /// A body of `material` with `shape` and `kind`, at rest: no velocity, spin, applied force
+    /// or exciter (set those with struct update syntax, `BodyDef { velocity, ..BodyDef::new(..) }`).
+    pub fn new(shape: Polygon, material: usize, kind: BodyKind) -> Self {
+        Self {
+            shape,
+            material,
+            kind,
+            velocity: Vec2::ZERO,
+            angular_velocity: 0.0,
+            applied_force: Vec2::ZERO,
+            exciter: None,
+        }
+    }
+}
+
 /// Errors of building a world.
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]

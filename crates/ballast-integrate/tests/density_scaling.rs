@@ -23,21 +23,14 @@ fn material() -> Material {
 }
 
 fn block(x0: f64, y0: f64, w: f64, h: f64, kind: BodyKind) -> BodyDef {
-    BodyDef {
-        shape: Polygon::try_new(vec![
-            Vec2::new(x0, y0),
-            Vec2::new(x0 + w, y0),
-            Vec2::new(x0 + w, y0 + h),
-            Vec2::new(x0, y0 + h),
-        ])
-        .unwrap(),
-        material: 0,
-        kind,
-        velocity: Vec2::ZERO,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
+    let shape = Polygon::try_new(vec![
+        Vec2::new(x0, y0),
+        Vec2::new(x0 + w, y0),
+        Vec2::new(x0 + w, y0 + h),
+        Vec2::new(x0, y0 + h),
+    ])
+    .unwrap();
+    BodyDef::new(shape, 0, kind)
 }
 
 fn world(scaling: f64) -> World {

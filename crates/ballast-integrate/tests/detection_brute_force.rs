@@ -29,13 +29,9 @@ fn material() -> Material {
 
 fn def(shape: Polygon, kind: BodyKind, velocity: Vec2, angular_velocity: f64) -> BodyDef {
     BodyDef {
-        shape,
-        material: 0,
-        kind,
         velocity,
         angular_velocity,
-        applied_force: Vec2::ZERO,
-        exciter: None,
+        ..BodyDef::new(shape, 0, kind)
     }
 }
 

@@ -24,15 +24,8 @@ fn material() -> Material {
 }
 
 fn body(vertices: &[[f64; 2]], kind: BodyKind) -> BodyDef {
-    BodyDef {
-        shape: Polygon::try_new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect()).unwrap(),
-        material: 0,
-        kind,
-        velocity: Vec2::ZERO,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
+    let shape = Polygon::try_new(vertices.iter().map(|v| Vec2::new(v[0], v[1])).collect()).unwrap();
+    BodyDef::new(shape, 0, kind)
 }
 
 /// Slope of the support's top face (down to the right).

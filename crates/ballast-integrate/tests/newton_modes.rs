@@ -23,15 +23,7 @@ fn material() -> Material {
 }
 
 fn body(shape: Polygon, kind: BodyKind) -> BodyDef {
-    BodyDef {
-        shape,
-        material: 0,
-        kind,
-        velocity: Vec2::ZERO,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
+    BodyDef::new(shape, 0, kind)
 }
 
 fn rectangle(x0: f64, y0: f64, w: f64, h: f64) -> Polygon {

@@ -208,15 +208,7 @@ pub fn materials_of(scene: &Scene) -> Vec<Material> {
 }
 
 fn def(shape: Polygon, material: usize, kind: BodyKind) -> BodyDef {
-    BodyDef {
-        shape,
-        material,
-        kind,
-        velocity: Vec2::ZERO,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
-    }
+    BodyDef::new(shape, material, kind)
 }
 
 /// Builds the world up to (not including) the settling of the fill: walls, explicit bodies and

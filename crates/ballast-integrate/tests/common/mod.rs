@@ -19,13 +19,8 @@ pub fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
 /// A body of material 0 with `shape`, `kind` and `velocity`: no spin, load or exciter.
 pub fn body(shape: Polygon, kind: BodyKind, velocity: Vec2) -> BodyDef {
     BodyDef {
-        shape,
-        material: 0,
-        kind,
         velocity,
-        angular_velocity: 0.0,
-        applied_force: Vec2::ZERO,
-        exciter: None,
+        ..BodyDef::new(shape, 0, kind)
     }
 }
 
