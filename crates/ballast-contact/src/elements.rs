@@ -32,6 +32,16 @@ pub struct ElementKey {
 }
 
 impl ElementKey {
+    /// Vertex `vertex` of `vertex_body` in the cell of edge `edge` of `edge_body`.
+    pub fn new(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32) -> Self {
+        Self {
+            vertex_body,
+            vertex,
+            edge_body,
+            edge,
+        }
+    }
+
     /// `(lower body, higher body, vertex owned by the higher body, vertex)`: the part shared by
     /// the elements of one vertex against one body.
     fn prefix(&self) -> (u32, u32, bool, u32) {
@@ -261,12 +271,7 @@ mod tests {
     use ballast_geom::Vec2;
 
     fn key(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32) -> ElementKey {
-        ElementKey {
-            vertex_body,
-            vertex,
-            edge_body,
-            edge,
-        }
+        ElementKey::new(vertex_body, vertex, edge_body, edge)
     }
 
     #[test]

@@ -67,6 +67,18 @@ pub struct VertexEdgeContact {
     pub position: Vec2,
 }
 
+impl VertexEdgeContact {
+    /// The element key of this contact found between bodies `first` and `second` (in the order
+    /// the pair was tested).
+    pub fn key(&self, first: u32, second: u32) -> crate::ElementKey {
+        let (vertex_body, edge_body) = match self.owner {
+            VertexOwner::First => (first, second),
+            VertexOwner::Second => (second, first),
+        };
+        crate::ElementKey::new(vertex_body, self.vertex, edge_body, self.edge)
+    }
+}
+
 /// Where a point stands with respect to the cells of one polygon.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum CellHit {

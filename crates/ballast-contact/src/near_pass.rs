@@ -99,18 +99,9 @@ impl NearPass {
                         };
                         chunk.deep_pair.get_or_insert(pair);
                     }
-                    chunk.keys.extend(chunk.raw.iter().map(|c| {
-                        let (vertex_body, edge_body) = match c.owner {
-                            VertexOwner::First => (a, b),
-                            VertexOwner::Second => (b, a),
-                        };
-                        ElementKey {
-                            vertex_body: vertex_body as u32,
-                            vertex: c.vertex,
-                            edge_body: edge_body as u32,
-                            edge: c.edge,
-                        }
-                    }));
+                    chunk
+                        .keys
+                        .extend(chunk.raw.iter().map(|c| c.key(a as u32, b as u32)));
                 }
             });
         let mut outcome = NearPassOutcome {

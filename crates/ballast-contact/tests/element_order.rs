@@ -7,12 +7,7 @@ use ballast_contact::ElementKey;
 use std::cmp::Ordering;
 
 fn key(vertex_body: u32, vertex: u32, edge_body: u32, edge: u32) -> ElementKey {
-    ElementKey {
-        vertex_body,
-        vertex,
-        edge_body,
-        edge,
-    }
+    ElementKey::new(vertex_body, vertex, edge_body, edge)
 }
 
 #[test]

@@ -4,7 +4,7 @@
 //! the margin and half the skin overlap, it is reused while no body has moved 0.45 skin, a
 //! translation alone beyond that rebuilds it, and its counts say so.
 
-use ballast_contact::near_level::{CellParams, Placement, VertexOwner, detect_pair_placed};
+use ballast_contact::near_level::{CellParams, Placement, detect_pair_placed};
 use ballast_contact::{ElementKey, ListInputs, NearPass, NeighbourList};
 use ballast_geom::{Polygon, Pose, Vec2};
 
@@ -63,18 +63,7 @@ fn brute_force(shapes: &[Polygon], placements: &[Placement]) -> Vec<ElementKey> 
                 CELL,
                 &mut raw,
             );
-            keys.extend(raw.iter().map(|c| {
-                let (vertex_body, edge_body) = match c.owner {
-                    VertexOwner::First => (a, b),
-                    VertexOwner::Second => (b, a),
-                };
-                ElementKey {
-                    vertex_body: vertex_body as u32,
-                    vertex: c.vertex,
-                    edge_body: edge_body as u32,
-                    edge: c.edge,
-                }
-            }));
+            keys.extend(raw.iter().map(|c| c.key(a as u32, b as u32)));
         }
     }
     keys.sort();

@@ -14,8 +14,8 @@
 //! history is carried over to the new step instead ([`Park::change_step`]): halving
 //! interpolates the two missing points (a cubic Hermite for positions, a quadratic through
 //! three velocities), doubling takes every other point of five kept. The trapezoidal rule does
-//! not damp a stiff mode, so a restart at a large `h omega` rings where carrying the history
-//! over does not.
+//! not damp a stiff mode, so carrying the history over spares a change of step the two
+//! undamped start-up steps (a property of the rule; no measurement here isolates its effect).
 
 use crate::error::StepError;
 use crate::newton::{

@@ -4,7 +4,7 @@
 //! skin of the neighbour list, the cell margin and the circle filter on (none of which may
 //! change the set), with the explicit method and with Park.
 
-use ballast_contact::{CellParams, ContactMaterial, ElementKey, NormalDamping, VertexOwner, detect_pair};
+use ballast_contact::{CellParams, ContactMaterial, ElementKey, NormalDamping, detect_pair};
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
@@ -120,16 +120,7 @@ fn brute_force_keys(world: &World) -> (Vec<ElementKey>, usize) {
             );
             for c in &found {
                 in_margin += (c.depth <= 0.0) as usize;
-                let (vertex_body, edge_body) = match c.owner {
-                    VertexOwner::First => (a, b),
-                    VertexOwner::Second => (b, a),
-                };
-                keys.push(ElementKey {
-                    vertex_body: vertex_body as u32,
-                    vertex: c.vertex,
-                    edge_body: edge_body as u32,
-                    edge: c.edge,
-                });
+                keys.push(c.key(a as u32, b as u32));
             }
         }
     }

@@ -108,9 +108,10 @@ fn the_plain_retry_returns_to_the_whole_step_mid_impact_and_the_adaptive_one_doe
         adaptive.substeps,
         plain.substeps
     );
-    // ... while the block is still in contact, with a start-up at h omega = 5.7 whose
-    // trapezoidal steps do not damp the contact: the block comes back with all its speed
-    // (measured e = 1.01), where the law says 0.3 and the adaptive control gives it.
+    // ... while the block is still in contact, at h omega = 5.7: the block comes back with all
+    // its speed (measured e = 1.01), where the law says 0.3 and the adaptive control gives it.
+    // It is the kept small step that matters: the adaptive control with a restart of Park at
+    // each change of level instead of the carried history passes this too (tried).
     assert!(
         (adaptive.restitution - RESTITUTION).abs() < 0.02,
         "e = {} adaptive",
