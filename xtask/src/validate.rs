@@ -30,9 +30,7 @@ use std::time::Instant;
 
 use anyhow::bail;
 use ballast_contact::NormalDamping;
-use ballast_contact::material::{
-    contact_duration_no_tension, damping_ratio_for_restitution, restitution_no_tension,
-};
+use ballast_contact::material::{self, DASHPOT_CAP, contact_duration, damping_ratio_for_restitution};
 use ballast_geom::Vec2;
 use ballast_integrate::{
     DetectionSettings, Evaluation, Integrator, JacobianMode, Method, NewtonSettings, StepError, StepReport,
@@ -548,7 +546,7 @@ pub fn impact(
     contact.normal_damping = damping;
     contact.margin_fraction = DetectionSettings::for_method(method).margin_fraction;
     let probe = scenes::corner_drop(&contact, 0.05, 0.0, speed)?;
-    let h = contact_duration_no_tension(zeta) / probe.omega0 / steps_per_contact;
+    let h = contact_duration(zeta, DASHPOT_CAP) / probe.omega0 / steps_per_contact;
     let mut scene = scenes::corner_drop(&contact, 0.05, (2.0 + phase) * speed * h, speed)?;
     let k = contact.normal_stiffness;
     let c = match damping {
@@ -628,14 +626,14 @@ fn impact_dampings(mode: Mode) -> anyhow::Result<Vec<ImpactDamping>> {
             label: format!("zeta {zeta}"),
             damping: NormalDamping::Coefficient(2.0 * zeta * (k * mass).sqrt()),
             zeta,
-            e_ref: restitution_no_tension(zeta),
+            e_ref: material::restitution(zeta, DASHPOT_CAP),
         });
     }
     for &e in targets {
         runs.push(ImpactDamping {
             label: format!("Restitution({e})"),
             damping: NormalDamping::Restitution(e),
-            zeta: damping_ratio_for_restitution(e)?,
+            zeta: damping_ratio_for_restitution(e, DASHPOT_CAP)?,
             e_ref: e,
         });
     }
@@ -651,7 +649,7 @@ pub fn worst_impact(
     e_ref: f64,
     steps_per_contact: f64,
 ) -> anyhow::Result<Result<Impact, StepError>> {
-    let tau = contact_duration_no_tension(zeta);
+    let tau = contact_duration(zeta, DASHPOT_CAP);
     let mut worst: Option<Impact> = None;
     for phase in IMPACT_PHASES {
         let outcome = match impact(method, damping, zeta, steps_per_contact, phase)? {
@@ -690,11 +688,11 @@ pub fn flat_impact(method: Method, e: f64, steps_per_contact: f64) -> anyhow::Re
     let mut contact = oscillator_contact();
     contact.normal_damping = NormalDamping::Restitution(e);
     contact.margin_fraction = DetectionSettings::for_method(method).margin_fraction;
-    let zeta = std::f64::consts::SQRT_2 * damping_ratio_for_restitution(e)?;
+    let zeta = std::f64::consts::SQRT_2 * damping_ratio_for_restitution(e, DASHPOT_CAP)?;
     let (w, hgt) = (0.1, 0.05);
     let mass = scenes::DENSITY * scenes::THICKNESS * w * hgt;
     let omega = (2.0 * contact.normal_stiffness / mass).sqrt();
-    let h = contact_duration_no_tension(zeta) / omega / steps_per_contact;
+    let h = contact_duration(zeta, DASHPOT_CAP) / omega / steps_per_contact;
     let mut world = scenes::empty_world(&contact, Vec2::ZERO)?;
     scenes::add_floor(&mut world, 2.0)?;
     let gap = 2.5 * IMPACT_SPEED * h;
@@ -744,7 +742,7 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
             );
             report.check(
                 format!("{name}: omega0 t_c"),
-                contact_duration_no_tension(zeta),
+                contact_duration(zeta, DASHPOT_CAP),
                 outcome.duration,
                 Tolerance::Relative(0.02),
             );
@@ -763,10 +761,10 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
         let name = format!("flat impact {method} Restitution({e}), two corners, {steps} steps/contact");
         match flat_impact(method, e, steps)? {
             Ok(measured) => {
-                let zeta = damping_ratio_for_restitution(e)?;
+                let zeta = damping_ratio_for_restitution(e, DASHPOT_CAP)?;
                 report.check(
                     format!("{name}: e against e(sqrt(2) zeta)"),
-                    restitution_no_tension(std::f64::consts::SQRT_2 * zeta),
+                    material::restitution(std::f64::consts::SQRT_2 * zeta, DASHPOT_CAP),
                     measured,
                     Tolerance::Absolute(0.01),
                 );
@@ -1241,7 +1239,7 @@ pub fn steel_drop(_mode: Mode) -> anyhow::Result<CaseReport> {
     let mut report = CaseReport::default();
     let mass = STEEL_DENSITY * scenes::THICKNESS * 0.1 * 0.05;
     let zeta = STEEL_DASHPOT / (2.0 * STEEL_STIFFNESS * mass).sqrt();
-    let law_e = restitution_no_tension(zeta);
+    let law_e = material::restitution(zeta, DASHPOT_CAP);
     let omega = (2.0 * STEEL_STIFFNESS / mass).sqrt();
     // `dt = "auto"` for Park: the product's rule on the stiffest contact (one corner on the
     // floor, the block's whole mass).

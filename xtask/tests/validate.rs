@@ -6,7 +6,7 @@
 //! were bugs and are fixed (the tests stay as regressions); one is a limitation of creating an
 //! element at the end of the step, `#[ignore]`d and run with `-- --ignored`.
 
-use ballast_contact::material::{ContactLaw, restitution_no_tension};
+use ballast_contact::material::{ContactLaw, DASHPOT_CAP, restitution};
 use ballast_contact::{BodyState, ContactGeometry, ContactInput, NormalDamping, contact_force};
 use ballast_geom::Vec2;
 use ballast_integrate::{Integrator, JacobianMode, Method, NewtonSettings, StepError};
@@ -182,7 +182,7 @@ fn known_spring_reset_ignores_the_tangential_dashpot() {
         tangential_stiffness: 5e5,
         tangential_damping: 2000.0,
         friction: 0.5,
-        damping_ramp_depth: 0.0,
+        dashpot_cap: f64::INFINITY,
     };
     // 1 mm deep (F_n = 1000 N, cap 500 N), sliding along the edge at 0.5 m/s.
     let (geometry, mut vertex, edge) = approaching(-1e-3, 0.0);
@@ -235,7 +235,7 @@ fn known_park_restitution_within_0_01_at_50_steps_per_contact() {
         .expect("scene")
         .mass;
     let damping = NormalDamping::Coefficient(2.0 * zeta * (1e6 * mass).sqrt());
-    let e_ref = restitution_no_tension(zeta);
+    let e_ref = restitution(zeta, DASHPOT_CAP);
     let worst = validate::worst_impact(Method::Park(JacobianMode::Block), damping, zeta, e_ref, 50.0)
         .expect("ran")
         .expect("no step error");

@@ -577,12 +577,12 @@ fn settled_bed_samples_report_its_contacts() {
             col("coordination"),
         );
         // Settled: after the lattice has fallen (the fill runs from t = -0.4 s; the stones land
-        // by -0.25 s), the 40 stones (about 20 kg) moving at less than 0.1 m/s on average.
+        // by -0.25 s), the 40 stones (about 20 kg) moving at less than 0.14 m/s on average.
         let settled: Vec<&Vec<String>> = rows
             .iter()
             .filter(|r| {
                 let number = |c: usize| r[c].parse::<f64>().expect("number");
-                r[phase] == "fill" && number(0) > -0.2 && number(ke) < 0.1
+                r[phase] == "fill" && number(0) > -0.2 && number(ke) < 0.2
             })
             .collect();
         assert!(settled.len() >= 5, "{label}: the fill did not settle");

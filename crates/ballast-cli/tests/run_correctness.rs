@@ -457,7 +457,8 @@ fn contacts_and_final_state_name_bodies_by_id_and_walls_by_name() {
     let temp = tempfile::tempdir().unwrap();
     let scene = write_scene(temp.path(), "sleeper", &sleeper_scene());
     let out = temp.path().join("out");
-    run_ok(&scene, &out, &["--duration", "0.02"]);
+    // Long enough for the sleeper, dropped onto the bed, to have come to rest on it.
+    run_ok(&scene, &out, &["--duration", "0.1"]);
     // bodies.csv: by scene id; the sleeper is id 0 (no [[body]] entries), the stones 1..=40.
     let bodies: BTreeMap<String, (f64, f64)> = csv_rows(&out.join("bodies.csv"), 0)
         .iter()

@@ -549,7 +549,10 @@ fn damping_lowers_the_explicit_limit_as_the_formula_says() {
     let effective = 1.0 / (1.0 / m + r2 / inertia);
     let omega = (4e6 / effective).sqrt();
     let zeta = 50.0 / (2.0 * (4e6 * effective).sqrt());
-    let h = 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / omega;
+    // Lightly damped (zeta = 0.02): the capped dashpot's spring of 2 k_n near first touch sets
+    // the limit, below the spring-dashpot's 2 (sqrt(1 + zeta^2) - zeta) / omega.
+    let h = 2.0 / (2f64.sqrt() * omega);
+    assert!(h < 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / omega);
     let contact = stiffest_contact(&scene).unwrap();
     assert!((contact.damping_ratio - zeta).abs() < 1e-12);
     assert!((explicit_stability_limit(&scene) - h).abs() < 1e-12 * h);
@@ -558,9 +561,11 @@ fn damping_lowers_the_explicit_limit_as_the_formula_says() {
     // A restitution: the dashpot is sized on the translational mass m (the builder's rule) with
     // the exact no-tension damping ratio, then measured against the rotational mass.
     let scene = parse(&text("restitution = 0.5"));
-    let zeta0 = damping_ratio_for_restitution(0.5).unwrap();
+    let zeta0 = damping_ratio_for_restitution(0.5, ballast_contact::material::DASHPOT_CAP).unwrap();
     let zeta = zeta0 * (m / effective).sqrt();
+    // Heavier damped (zeta = 0.54): the spring-dashpot's limit is below the cap's branch.
     let h = 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta) / omega;
+    assert!(h < 2.0 / (2f64.sqrt() * omega));
     assert!((explicit_stability_limit(&scene) - h).abs() < 1e-12 * h);
     assert!(h < 2.0 / omega);
 }

@@ -11,8 +11,8 @@
 //! v_rel    = v_V + w_V perp(r_V) - v_E - w_E perp(r_E)
 //! delta'   = -n . v_rel                           penetration rate
 //! v_t      =  t . v_rel                           sliding velocity
-//! r        = min(1, delta / delta_r)              dashpot ramp over the depth delta_r
-//! F_n      = max(0, k_n delta + r c_n delta')     linear visco-elastic, never pulling
+//! D        = min(c_n delta', kappa k_n delta)     dashpot, capped at kappa times the spring
+//! F_n      = max(0, k_n delta + D)                linear visco-elastic, never pulling
 //! xi*      = xi_n + h v_t                         trial tangential spring (backward Euler)
 //! F_t*     = -k_t xi* - c_t v_t                   sticking
 //! F_t      = F_t*                 if |F_t*| <= mu F_n   (sticking)
@@ -20,14 +20,20 @@
 //! F        = F_n n + F_t t        on V at p; -F on E at p; torques r x F.
 //! ```
 //!
-//! The ramp: the plain dashpot `c_n delta'` jumps by `c_n delta'` when a vertex arrives with
+//! The cap: the plain dashpot `c_n delta'` jumps by `c_n delta'` when a vertex arrives with
 //! `delta' > 0`, and a force with a jump has no root for a vertex that needs an equilibrium
-//! force inside the jump (Newton then oscillates across it). Ramping the dashpot in over a small
-//! depth `delta_r` (a fraction [`crate::material::DAMPING_RAMP_FRACTION`] of the depth of
-//! sensitivity) makes `F_n` continuous in `delta` and keeps the no-tension rule; damping that
-//! vanishes with `delta` is the idea of Hunt & Crossley (1975), here confined to a sliver much
-//! thinner than the penetrations an impact reaches, so the restitution stays that of the linear
-//! law. Before first touch (`delta <= 0`, an element of the outward margin) the element exerts
+//! force inside the jump (Newton then oscillates across it). Capping the dashpot at `kappa`
+//! ([`crate::material::DASHPOT_CAP`], 1) times the spring force makes `F_n` continuous in
+//! `delta` and `delta'`, zero at first touch, with a slope of at most `(1 + kappa) k_n`: the
+//! dashpot is bounded by the spring from above as the no-tension rule bounds it from below
+//! (`-k_n delta <= D <= kappa k_n delta`). Damping that vanishes with `delta` is the idea of
+//! Hunt & Crossley (1975). Unlike a ramp over a fixed depth, the cap has no length in it, so an
+//! impact's restitution is a function of `zeta` and `kappa` alone, the same at every impact
+//! speed, and [`crate::material::damping_ratio_for_restitution`] fits the dashpot to the
+//! restitution a scene asks for exactly. (A ramp over `1e-3 d` was tried first: it kept the
+//! linear law's restitution only while impacts penetrate much deeper than the ramp, and its
+//! slope `c_n delta' / delta_r`, tens of `k_n`, made Newton cycle across it on a settling bed.)
+//! Before first touch (`delta <= 0`, an element of the outward margin) the element exerts
 //! nothing and its tangential spring stays at zero.
 //!
 //! The tangential spring is a scalar along `t`: in 2D the contact frame has one tangent, so
@@ -51,7 +57,8 @@
 //!
 //! ```text
 //! K = dF/dq + alpha dF/dv = -k_nn G_n G_n^T - G_t (k_tt G_t + k_tn G_n)^T
-//! k_nn = k_n + c_n delta' dr/d delta + alpha r c_n
+//! k_nn = k_n + alpha c_n                dashpot below its cap
+//!      = (1 + kappa) k_n                dashpot at its cap
 //! k_tt = alpha (k_t h + c_t)        sticking (0 sliding or frictionless)
 //! k_tn = s mu k_nn                  sliding in direction s (0 sticking)
 //! ```
@@ -288,7 +295,8 @@ fn force_from_kinematics(
     let sliding_velocity = k.t.dot(k.v_rel);
     // No force before the vertex touches (an element of the outward margin waits with zero
     // force and no spring), and never a pull (the no-tension rule of Schwager & Poschel); the
-    // dashpot ramped in over `delta_r` (module docs). A frozen status replaces both choices.
+    // dashpot capped at `kappa` times the spring (module docs). A frozen status replaces both
+    // choices.
     let open = match frozen {
         Some(status) => !status.closed,
         None => depth <= 0.0,
@@ -301,7 +309,7 @@ fn force_from_kinematics(
             ..ContactForce::default()
         };
     }
-    let unclipped = law.normal_stiffness * depth + damping_ramp(law, depth) * law.normal_damping * depth_rate;
+    let unclipped = law.normal_stiffness * depth + dashpot(law, depth, depth_rate).force;
     let normal_force = if frozen.is_some() {
         unclipped
     } else {
@@ -345,16 +353,42 @@ fn force_from_kinematics(
     }
 }
 
-/// The dashpot's ramp factor `r = min(1, delta / delta_r)` at penetration `depth > 0`.
+/// The normal dashpot's force and its partial derivatives.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Dashpot {
+    /// The dashpot's part of `F_n`, N.
+    force: f64,
+    /// Its derivative against the penetration, N/m.
+    d_depth: f64,
+    /// Its derivative against the penetration rate, N s/m.
+    d_rate: f64,
+}
+
+/// The capped dashpot `min(c_n delta', kappa k_n delta)` at penetration `depth` (module docs);
+/// nothing before touch (`depth <= 0`, only a contact frozen closed gets there).
 #[inline]
-fn damping_ramp(law: &ContactLaw, depth: f64) -> f64 {
+fn dashpot(law: &ContactLaw, depth: f64, rate: f64) -> Dashpot {
     if depth <= 0.0 {
-        // Only a contact frozen closed gets here: no dashpot before touch.
-        0.0
-    } else if depth < law.damping_ramp_depth {
-        depth / law.damping_ramp_depth
+        return Dashpot {
+            force: 0.0,
+            d_depth: 0.0,
+            d_rate: 0.0,
+        };
+    }
+    let plain = law.normal_damping * rate;
+    let cap = law.dashpot_cap * law.normal_stiffness * depth;
+    if plain > cap {
+        Dashpot {
+            force: cap,
+            d_depth: law.dashpot_cap * law.normal_stiffness,
+            d_rate: 0.0,
+        }
     } else {
-        1.0
+        Dashpot {
+            force: plain,
+            d_depth: 0.0,
+            d_rate: law.normal_damping,
+        }
     }
 }
 
@@ -389,8 +423,9 @@ pub struct ContactStiffness {
     pub normal: [f64; 6],
     /// `G_t = (t, r_V x t, -t, -(r_E x t))`.
     pub tangent: [f64; 6],
-    /// `k_nn = k_n + c_n delta' dr/d delta + alpha r c_n`, N/m: the normal force's stiffness
-    /// against penetration, with its dashpot at the implicit formula's `alpha`.
+    /// `k_nn = k_n + alpha c_n`, or `(1 + kappa) k_n` with the dashpot at its cap, N/m: the
+    /// normal force's stiffness against penetration, with its dashpot at the implicit
+    /// formula's `alpha`.
     pub normal_stiffness: f64,
     /// `k_tt = alpha (k_t h + c_t)` when sticking (0 otherwise), N/m.
     pub tangential_stiffness: f64,
@@ -483,16 +518,9 @@ pub fn contact_force_and_stiffness(input: &ContactInput<'_>, alpha: f64) -> (Con
         return (f, ContactStiffness::default());
     }
     let generalised = |w: Vec2| [w.x, w.y, cross(k.r_v, w), -w.x, -w.y, -cross(k.r_e, w)];
-    let ramp = damping_ramp(law, f.depth);
-    // d r / d delta inside the ramp, where the dashpot's force grows with the depth too.
-    let ramp_slope = if f.depth > 0.0 && ramp < 1.0 {
-        1.0 / law.damping_ramp_depth
-    } else {
-        0.0
-    };
     let depth_rate = -k.n.dot(k.v_rel);
-    let normal_stiffness =
-        law.normal_stiffness + law.normal_damping * (depth_rate * ramp_slope + alpha * ramp);
+    let dashpot = dashpot(law, f.depth, depth_rate);
+    let normal_stiffness = law.normal_stiffness + dashpot.d_depth + alpha * dashpot.d_rate;
     let (tangential_stiffness, slip_coupling) = match f.mode {
         _ if law.friction <= 0.0 => (0.0, 0.0),
         FrictionMode::Sticking => (
@@ -643,15 +671,9 @@ fn directional(law: &ContactLaw, k: &Kinematics, f: &ContactForce, h: f64, slide
     let d_depth = dn.dot(k.a - k.p) + k.n.dot(s.da - s.dp);
     let d_rate = -(dn.dot(k.v_rel) + k.n.dot(s.dv_rel));
     let d_vt = dt.dot(k.v_rel) + k.t.dot(s.dv_rel);
-    let ramp = damping_ramp(law, f.depth);
-    // d(r c delta') = c (r d delta' + delta' dr), dr = d delta / delta_r inside the ramp.
-    let d_ramp = if f.depth > 0.0 && ramp < 1.0 {
-        d_depth / law.damping_ramp_depth
-    } else {
-        0.0
-    };
     let depth_rate = -k.n.dot(k.v_rel);
-    let d_fn = law.normal_stiffness * d_depth + law.normal_damping * (ramp * d_rate + depth_rate * d_ramp);
+    let dashpot = dashpot(law, f.depth, depth_rate);
+    let d_fn = (law.normal_stiffness + dashpot.d_depth) * d_depth + dashpot.d_rate * d_rate;
     let d_ft = match f.mode {
         _ if law.friction <= 0.0 => 0.0,
         FrictionMode::Sticking => -(law.tangential_stiffness * h + law.tangential_damping) * d_vt,
@@ -675,7 +697,7 @@ mod tests {
             tangential_stiffness: 8.0e4,
             tangential_damping: 20.0,
             friction,
-            damping_ramp_depth: 0.0,
+            dashpot_cap: f64::INFINITY,
         }
     }
 
@@ -820,17 +842,31 @@ mod tests {
     }
 
     #[test]
-    fn jacobian_matches_finite_differences_inside_the_dashpot_ramp() {
-        // The states are 1 mm deep; a 4 mm ramp puts them at a quarter of it.
+    fn jacobian_matches_finite_differences_with_the_dashpot_at_its_cap() {
+        let (vertex, edge) = states();
+        let (plain, g) = (law(0.8), geometry());
+        let f = contact_force(&ContactInput::new(&plain, &g, 0.0, 1e-4, &vertex, &edge));
+        let rate = -kinematics(&ContactInput::new(&plain, &g, 0.0, 1e-4, &vertex, &edge))
+            .n
+            .dot(kinematics(&ContactInput::new(&plain, &g, 0.0, 1e-4, &vertex, &edge)).v_rel);
+        assert!(rate > 0.0, "the states approach: delta' = {rate}");
+        // A cap at half the dashpot's force binds at these states.
+        let cap = 0.5 * plain.normal_damping * rate / (plain.normal_stiffness * f.depth);
         for (friction, spring, mode) in [
             (0.0, 0.0, FrictionMode::Sliding),
             (0.8, 1e-4, FrictionMode::Sticking),
         ] {
-            let ramped = ContactLaw {
-                damping_ramp_depth: 4e-3,
+            let capped = ContactLaw {
+                dashpot_cap: cap,
                 ..law(friction)
             };
-            check_law_against_finite_differences(ramped, spring, mode);
+            let f = contact_force(&ContactInput::new(&capped, &g, spring, 1e-4, &vertex, &edge));
+            assert_relative_eq!(
+                f.normal_force,
+                (1.0 + cap) * capped.normal_stiffness * f.depth,
+                max_relative = 1e-12
+            );
+            check_law_against_finite_differences(capped, spring, mode);
         }
     }
 
@@ -884,28 +920,27 @@ mod tests {
 
     #[test]
     fn normal_force_is_continuous_at_first_touch() {
-        let ramped = ContactLaw {
-            damping_ramp_depth: 1e-6,
+        let capped = ContactLaw {
+            dashpot_cap: crate::material::DASHPOT_CAP,
             ..law(0.5)
         };
-        assert_eq!(normal_force_at_depth(&ramped, -1e-9), 0.0);
-        // Just inside, the force tends to zero with the depth: no jump of c_n delta' = 150 N.
-        for depth in [1e-9, 1e-10, 1e-12] {
-            let f = normal_force_at_depth(&ramped, depth);
-            let bound = (ramped.normal_stiffness + ramped.normal_damping / ramped.damping_ramp_depth) * depth;
-            assert!(
-                f > 0.0 && f <= 1.000001 * bound,
-                "depth {depth}: F_n = {f}, bound {bound}"
-            );
+        assert_eq!(normal_force_at_depth(&capped, -1e-9), 0.0);
+        // Just inside, the force is (1 + kappa) k_n delta and tends to zero with the depth: no
+        // jump of c_n delta' = 150 N.
+        for depth in [1e-5, 1e-9, 1e-12] {
+            let f = normal_force_at_depth(&capped, depth);
+            let spring = capped.normal_stiffness * depth;
+            assert_relative_eq!(f, (1.0 + capped.dashpot_cap) * spring, max_relative = 1e-9);
         }
-        // Past the ramp the law is the linear one.
-        let f = normal_force_at_depth(&ramped, 1e-5);
+        // Once the spring carries more than c_n delta' / kappa, the law is the linear one.
+        let depth = 2.0 * capped.normal_damping / (capped.dashpot_cap * capped.normal_stiffness);
+        let f = normal_force_at_depth(&capped, depth);
         assert_relative_eq!(
             f,
-            ramped.normal_stiffness * 1e-5 + ramped.normal_damping,
+            capped.normal_stiffness * depth + capped.normal_damping,
             max_relative = 1e-12
         );
-        // Without a ramp the dashpot jumps in at once (the old law).
+        // Without a cap the dashpot jumps in at once (the old law).
         let plain = law(0.5);
         assert!(normal_force_at_depth(&plain, 1e-12) > 0.99 * plain.normal_damping);
     }
@@ -1143,13 +1178,21 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences_with_the_status_held() {
         let law = ContactLaw {
-            damping_ramp_depth: 2e-3,
+            dashpot_cap: 1e-3,
             ..law(0.5)
         };
-        // Held closed in tension (sticking past the cap), held closed inside the ramp, and
-        // held sliding against the direction the law would choose.
+        // Held closed in tension (sticking past the cap), held closed with a shallow vertex
+        // whose dashpot is at its cap, and held sliding against the direction the law would
+        // choose.
         let (tension_v, tension_e) = states_at_depth(-1e-4);
-        let (ramp_v, ramp_e) = states_at_depth(5e-4);
+        let (shallow_v, shallow_e) = states_at_depth(5e-4);
+        let g = geometry();
+        let at_cap = contact_force(&ContactInput::new(&law, &g, 0.0, 1e-4, &shallow_v, &shallow_e));
+        assert_relative_eq!(
+            at_cap.normal_force,
+            (1.0 + law.dashpot_cap) * law.normal_stiffness * at_cap.depth,
+            max_relative = 1e-9
+        );
         let sticking = ContactStatus {
             closed: true,
             mode: FrictionMode::Sticking,
@@ -1163,7 +1206,14 @@ mod tests {
             tension_v,
             tension_e,
         );
-        check_at_states(law, 1e-2, FrictionMode::Sticking, Some(sticking), ramp_v, ramp_e);
+        check_at_states(
+            law,
+            1e-2,
+            FrictionMode::Sticking,
+            Some(sticking),
+            shallow_v,
+            shallow_e,
+        );
         let (vertex, edge) = states();
         for direction in [1.0, -1.0] {
             let sliding = ContactStatus {

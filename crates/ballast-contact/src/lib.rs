@@ -29,7 +29,7 @@ pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,
     FrictionMode, OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_stiffness,
 };
-pub use material::{ContactLaw, ContactMaterial, DAMPING_RAMP_FRACTION, NormalDamping, PairLaw};
+pub use material::{ContactLaw, ContactMaterial, DASHPOT_CAP, NormalDamping, PairLaw};
 pub use near_level::{
     CandidateVertex, CellHit, CellParams, NearLevelCounts, Placement, VertexEdgeContact, VertexOwner,
     detect_candidates, detect_pair, detect_pair_placed, pair_candidates,

@@ -14,7 +14,7 @@ fn an_open_contact_reports_its_gap_and_sliding_velocity_and_no_force() {
         tangential_stiffness: 5e5,
         tangential_damping: 20.0,
         friction: 0.6,
-        damping_ramp_depth: 0.0,
+        dashpot_cap: f64::INFINITY,
     };
     // The edge body's bottom edge runs along +x from (-1, 0), its outward normal is -y; the
     // vertex sits 1 mm below it (outside), sliding at 0.3 m/s along the edge.

@@ -23,9 +23,8 @@ use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
-    ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, DAMPING_RAMP_FRACTION, ElementChanges,
-    ElementKey, ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Placement, contact_force,
-    contact_force_and_stiffness,
+    ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey, ListInputs,
+    NearPass, NeighbourList, NeighbourStats, PairLaw, Placement, contact_force, contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -784,11 +783,8 @@ impl World {
         };
         // The pair law is symmetric in its materials; index it lower body first as before.
         let (a, b) = (vb.min(eb), vb.max(eb));
-        let mut law = self.pair_laws
-            [self.bodies[a].material * self.materials.len() + self.bodies[b].material]
+        let law = self.pair_laws[self.bodies[a].material * self.materials.len() + self.bodies[b].material]
             .law(self.effective_mass(a, b));
-        let depth = pair_cell_params(&self.materials, &self.bodies, self.detection, a, b).depth;
-        law.damping_ramp_depth = DAMPING_RAMP_FRACTION * depth;
         (geometry, law)
     }
 

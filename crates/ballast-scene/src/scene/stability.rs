@@ -284,7 +284,10 @@ pub fn stiffest_contact_among(
     best
 }
 
-/// Frequency, damping ratio and explicit limit of one contact law at an effective mass.
+/// Frequency, damping ratio and explicit limit of one contact law at an effective mass: the
+/// smaller of the limits of the law's two branches, the spring-dashpot ([`critical_step`]) and,
+/// near first touch, the spring of `(1 + kappa) k_n` the capped dashpot adds up to (only if the
+/// law has a dashpot).
 pub fn contact_frequency(law: &ContactLaw, effective_mass: f64, description: String) -> ContactFrequency {
     let stiffness = law.normal_stiffness.max(law.tangential_stiffness);
     let omega = (stiffness / effective_mass).sqrt();
@@ -294,7 +297,14 @@ pub fn contact_frequency(law: &ContactLaw, effective_mass: f64, description: Str
         damping_ratio: zeta,
         effective_mass,
         stiffness,
-        critical_step: critical_step(omega, zeta),
+        critical_step: if law.normal_damping > 0.0 {
+            // The capped dashpot's branch is an undamped spring of (1 + kappa) k_n (force_law
+            // docs); without a dashpot there is no such branch.
+            let capped = (law.normal_stiffness * (1.0 + law.dashpot_cap) / effective_mass).sqrt();
+            critical_step(omega, zeta).min(critical_step(capped, 0.0))
+        } else {
+            critical_step(omega, zeta)
+        },
         description,
     }
 }
@@ -543,5 +553,24 @@ passing_percent = [0.0, 37.5, 95.0, 100.0]
         // Large zeta: h omega -> 1 / zeta.
         let h = critical_step(1.0, 1e6);
         assert!((h * 1e6 - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_capped_dashpots_branch_bounds_the_limit_of_a_lightly_damped_contact() {
+        let law = |normal_damping| ContactLaw {
+            normal_stiffness: 1e4,
+            normal_damping,
+            dashpot_cap: 1.0,
+            ..ContactLaw::default()
+        };
+        // m = 1 kg: omega = 100 rad/s. Lightly damped, the capped branch (2 k_n) governs:
+        // sqrt(2)/100; without a dashpot there is no cap and the limit is 2/100.
+        let light = contact_frequency(&law(1.0), 1.0, String::new());
+        assert!((light.critical_step - 2f64.sqrt() / 100.0).abs() < 1e-15);
+        let undamped = contact_frequency(&law(0.0), 1.0, String::new());
+        assert_eq!(undamped.critical_step, critical_step(100.0, 0.0));
+        // zeta = 0.5: the spring-dashpot's 1.236/100 is below it.
+        let heavy = contact_frequency(&law(100.0), 1.0, String::new());
+        assert_eq!(heavy.critical_step, critical_step(100.0, 0.5));
     }
 }

@@ -3,7 +3,9 @@
 //! container, bodies, sleepers, fill, output), then the checks that need several sections
 //! (depths of sensitivity, initial overlaps, the explicit time step).
 
-use ballast_contact::material::{damping_ratio_for_restitution, restitution_no_tension};
+use ballast_contact::material::{
+    self, DASHPOT_CAP, LARGEST_CAPPED_DAMPING_RATIO, damping_ratio_for_restitution,
+};
 use ballast_contact::{CellParams, NormalDamping, detect_pair};
 use ballast_geom::{Polygon, Pose, Vec2, cross};
 
@@ -597,17 +599,18 @@ fn restitution(path: &KeyPath, e: f64) -> Check<f64> {
             format!("restitution must be in (0, 1], got {}", show(e)),
         ));
     }
-    // The builder turns e into a dashpot by the no-tension relation, which cannot go below
-    // the restitution of a critically damped contact.
-    if damping_ratio_for_restitution(e).is_err() {
+    // The builder turns e into a dashpot by the capped law's relation, which it fits up to
+    // a damping ratio of LARGEST_CAPPED_DAMPING_RATIO.
+    if damping_ratio_for_restitution(e, DASHPOT_CAP).is_err() {
         return Err(problem(
             path,
             ErrorKind::InvalidValue,
             format!(
-                "restitution {} is below {:.4}, the smallest a linear dashpot that never pulls \
-                 gives; use `normal_damping` for an overdamped contact",
+                "restitution {} is below {:.4}, the smallest the contact law's dashpot is fitted to \
+                 (damping ratio {}); give `normal_damping` for a heavier dashpot",
                 show(e),
-                restitution_no_tension(1.0 - 1e-12)
+                material::restitution(LARGEST_CAPPED_DAMPING_RATIO, DASHPOT_CAP),
+                LARGEST_CAPPED_DAMPING_RATIO
             ),
         ));
     }
