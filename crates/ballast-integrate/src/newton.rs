@@ -594,9 +594,9 @@ impl NewtonSolver {
             // Line search across a kink: an increment that opened or closed a contact and made
             // the residual grow is halved (the iterate moves back half way) instead of being
             // followed by a new solve. Across the contact's kink (no force on one side, the
-            // dashpot's steep ramp on the other) full Newton steps can cycle between the two
-            // sides forever; backtracking walks into the ramp, where the root is. (With the
-            // statuses held there is no kink to cross.)
+            // capped dashpot's `(1 + kappa) k_n` on the other) full Newton steps can cycle
+            // between the two sides forever; backtracking walks toward the kink, where the root
+            // is. (With the statuses held there is no kink to cross.)
             if let Some((base_residual, base_closed)) = base
                 && !checked_and_changed
                 && residual_norm > base_residual
