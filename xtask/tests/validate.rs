@@ -149,7 +149,7 @@ fn approaching(gap: f64, speed: f64) -> (ContactGeometry, BodyState, BodyState) 
 /// a vertex approaching faster than `k_n |delta| / c_n` is pushed back before it touches. In the
 /// corner drop this lowered `e` by 0.03 at zeta = 0.5. Gating alone made the force
 /// discontinuous at `delta = 0` (a jump of `c_n delta'`), which stalled Newton; the dashpot is
-/// now also ramped in over `1e-3 d` (`ballast_contact::DAMPING_RAMP_FRACTION`), so the force is
+/// now also capped at the spring force (`ballast_contact::DASHPOT_CAP`), so the force is
 /// continuous there.
 #[test]
 fn known_dashpot_pushes_a_vertex_that_has_not_touched() {
