@@ -222,14 +222,15 @@ fn known_deep_penetration_names_the_vertex_body() {
     }
 }
 
-/// KNOWN LIMITATION (not a coding error): with the paper's cells (no margin) a contact element
-/// exists only from the end of the step in which its vertex entered, so the force of the first
-/// fraction of a step is lost. Park's restitution error is first order in `h` because of it:
-/// up to +0.023 at 50 steps per contact (zeta = 0.5), against 0.0074 for the explicit method, so
-/// the brief's "within 0.01 from 50 steps per contact" holds for Park only from about 120 steps.
+/// Regression (fixed: Park detects with an outward cell margin, and the dashpot is capped at the
+/// spring force). With the paper's cells (no margin) a contact element existed only from the end
+/// of the step in which its vertex entered, so the force of the first fraction of a step was
+/// lost: Park's restitution error was first order in `h`, up to +0.023 at 50 steps per contact
+/// (zeta = 0.5), and the brief's "within 0.01 from 50 steps per contact" held only from about
+/// 120 steps. With the margin and the dashpot ramp it was 0.0072; with the cap it is 0.0004
+/// (`cargo xtask validate`), judged here at 0.002.
 #[test]
-#[ignore = "known limitation: Park's restitution needs about 120 steps per contact (see doc comment)"]
-fn known_park_restitution_within_0_01_at_50_steps_per_contact() {
+fn park_restitution_within_0_002_at_50_steps_per_contact() {
     let zeta = 0.5;
     let mass = scenes::corner_drop(&ContactParams::elastic(1e6, 0.01), 0.05, 0.0, 0.0)
         .expect("scene")
@@ -240,7 +241,7 @@ fn known_park_restitution_within_0_01_at_50_steps_per_contact() {
         .expect("ran")
         .expect("no step error");
     assert!(
-        (worst.restitution - e_ref).abs() <= 0.01,
+        (worst.restitution - e_ref).abs() <= 0.002,
         "e = {} against {e_ref}",
         worst.restitution
     );
