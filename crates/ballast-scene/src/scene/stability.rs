@@ -563,14 +563,16 @@ passing_percent = [0.0, 37.5, 95.0, 100.0]
             dashpot_cap: 1.0,
             ..ContactLaw::default()
         };
-        // m = 1 kg: omega = 100 rad/s. Lightly damped, the capped branch (2 k_n) governs:
-        // sqrt(2)/100; without a dashpot there is no cap and the limit is 2/100.
-        let light = contact_frequency(&law(1.0), 1.0, String::new());
-        assert!((light.critical_step - 2f64.sqrt() / 100.0).abs() < 1e-15);
-        let undamped = contact_frequency(&law(0.0), 1.0, String::new());
-        assert_eq!(undamped.critical_step, critical_step(100.0, 0.0));
-        // zeta = 0.5: the spring-dashpot's 1.236/100 is below it.
-        let heavy = contact_frequency(&law(100.0), 1.0, String::new());
-        assert_eq!(heavy.critical_step, critical_step(100.0, 0.5));
+        // m = 4 kg (not 1, where dividing by the mass and multiplying by it agree): omega = 50
+        // rad/s. Lightly damped, the capped branch (2 k_n) governs: sqrt(2)/50; without a dashpot
+        // there is no cap and the limit is 2/50.
+        let light = contact_frequency(&law(1.0), 4.0, String::new());
+        assert_eq!(light.omega, 50.0);
+        assert!((light.critical_step - 2f64.sqrt() / 50.0).abs() < 1e-15);
+        let undamped = contact_frequency(&law(0.0), 4.0, String::new());
+        assert_eq!(undamped.critical_step, critical_step(50.0, 0.0));
+        // zeta = 0.5 (c_n = 200 N s/m): the spring-dashpot's 1.236/50 is below it.
+        let heavy = contact_frequency(&law(200.0), 4.0, String::new());
+        assert_eq!(heavy.critical_step, critical_step(50.0, 0.5));
     }
 }
