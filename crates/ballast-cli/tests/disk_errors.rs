@@ -191,8 +191,23 @@ fn an_output_folder_replaced_by_a_file_stops_the_run_in_one_line() {
     let out = temp.path().join("run");
     let child = start_until_first_checkpoint(&out);
     let moved = temp.path().join("moved");
+    // The run is paused across the swap, so that it never sees the moment between the rename
+    // and the file (where a write fails with "No such file or directory" and no checkpoint is
+    // found: a race this test lost once on a loaded machine).
+    signal(&child, "STOP");
     std::fs::rename(&out, &moved).unwrap();
     std::fs::write(&out, b"not a folder").unwrap();
+    signal(&child, "CONT");
     assert_stopped_on_a_write(child, &out, "Not a directory", "no checkpoint could be read");
     assert_resumes_bitwise(&moved, &temp.path().join("resumed"), &reference);
+}
+
+/// Sends `SIG<name>` to the child (the shell's builtin `kill`, which every machine has).
+fn signal(child: &Child, name: &str) {
+    let status = Command::new("sh")
+        .arg("-c")
+        .arg(format!("kill -{name} {}", child.id()))
+        .status()
+        .expect("sh runs");
+    assert!(status.success(), "kill -{name} {}", child.id());
 }
