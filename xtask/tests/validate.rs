@@ -46,7 +46,7 @@ fn explicit_stability_limit_is_two() {
 }
 
 #[test]
-fn restitution_and_contact_duration_match_the_no_tension_closed_form() {
+fn restitution_and_contact_duration_match_the_laws_own_relation() {
     assert_passes(validate::restitution(Mode::Quick));
 }
 

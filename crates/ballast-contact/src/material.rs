@@ -28,8 +28,9 @@
 //! `t_c = (pi - atan2(2 beta omega_d, omega_d^2 - beta^2)) / omega_d`, with
 //! `e = -d'(t_c) / v0`, `d'(t) = v0 exp(-beta t) (cos(omega_d t) - beta/omega_d sin(omega_d t))`,
 //! `beta = zeta omega0`, `omega_d = omega0 sqrt(1 - zeta^2)`; the tests check the integration
-//! against it. With the cap every restitution in (0, 1] is reached (`e -> 0` as
-//! `zeta -> inf`), where the uncapped law cannot go below its critically damped value.
+//! against it. With the cap `e -> 0` as `zeta -> inf`; the fit reaches down to
+//! [`smallest_fitted_restitution`] (0.0035), where the uncapped law cannot go below its
+//! critically damped value (0.1353).
 
 use thiserror::Error;
 
@@ -94,9 +95,10 @@ impl Default for ContactLaw {
 /// The dashpot cap `kappa` of every contact ([`ContactLaw::dashpot_cap`]).
 pub const DASHPOT_CAP: f64 = 1.0;
 
-/// A restitution that no damping ratio below 1 reaches.
+/// A restitution outside what [`damping_ratio_for_restitution`] fits: not in
+/// ([`smallest_fitted_restitution`], 1].
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
-#[error("restitution {0} is outside the range (0, 1] a linear dashpot can give")]
+#[error("restitution {0} is outside the range the contact law's dashpot is fitted to")]
 pub struct RestitutionOutOfRange(pub f64);
 
 /// The law of a pair of materials before the pair's effective mass is known: restitution-based
@@ -198,7 +200,7 @@ pub fn restitution_with_tension(zeta: f64) -> f64 {
 const MOST_IMPACT_STEPS: usize = 1_000_000;
 
 /// The largest damping ratio [`damping_ratio_for_restitution`] considers with a cap (its
-/// restitution is about 0.004 at `kappa = 1`; beyond it `x + 2 zeta x'` loses its digits).
+/// restitution is 0.0035 at `kappa = 1`; beyond it `x + 2 zeta x'` loses its digits).
 pub const LARGEST_CAPPED_DAMPING_RATIO: f64 = 100.0;
 
 /// The end of the scaled impact of the module docs for damping ratio `zeta >= 0` and dashpot cap
@@ -253,6 +255,28 @@ fn impact(zeta: f64, cap: f64) -> (f64, f64) {
     (t, -v)
 }
 
+/// The upper end of `u` for the bisection of [`damping_ratio_for_restitution`], which runs over
+/// `u` with `zeta = u / (1 - u)`: up to [`LARGEST_CAPPED_DAMPING_RATIO`] with a cap, below 1
+/// without (where the linear law's relation ends).
+fn largest_fitted_u(cap: f64) -> f64 {
+    if cap.is_finite() {
+        LARGEST_CAPPED_DAMPING_RATIO / (1.0 + LARGEST_CAPPED_DAMPING_RATIO)
+    } else {
+        0.5 - 1e-13
+    }
+}
+
+/// `zeta = u / (1 - u)`.
+fn damping_ratio_of(u: f64) -> f64 {
+    u / (1.0 - u)
+}
+
+/// The smallest restitution [`damping_ratio_for_restitution`] fits under the cap `cap` (that of
+/// its largest damping ratio; a restitution must lie above it).
+pub fn smallest_fitted_restitution(cap: f64) -> f64 {
+    restitution(damping_ratio_of(largest_fitted_u(cap)), cap)
+}
+
 /// The coefficient of restitution of the normal law (module docs) with damping ratio
 /// `zeta >= 0` and dashpot cap `cap` (`f64::INFINITY`: none, [`restitution_no_tension`]).
 pub fn restitution(zeta: f64, cap: f64) -> f64 {
@@ -270,31 +294,23 @@ pub fn contact_duration(zeta: f64, cap: f64) -> f64 {
 /// that of a critically damped contact is out of range; with one, everything down to that of
 /// [`LARGEST_CAPPED_DAMPING_RATIO`].
 pub fn damping_ratio_for_restitution(e: f64, cap: f64) -> Result<f64, RestitutionOutOfRange> {
-    // Bisect over u in [0, 1) with zeta = u / (1 - u) up to LARGEST_CAPPED_DAMPING_RATIO (only
-    // zeta < 1 without a cap, where the linear law's relation ends).
-    let zeta_of = |u: f64| u / (1.0 - u);
-    let u_max = if cap.is_finite() {
-        LARGEST_CAPPED_DAMPING_RATIO / (1.0 + LARGEST_CAPPED_DAMPING_RATIO)
-    } else {
-        0.5 - 1e-13
-    };
-    let lowest = restitution(zeta_of(u_max), cap);
+    let lowest = smallest_fitted_restitution(cap);
     if !(e > lowest && e <= 1.0) {
         return Err(RestitutionOutOfRange(e));
     }
     if e == 1.0 {
         return Ok(0.0);
     }
-    let (mut lo, mut hi) = (0.0, u_max);
+    let (mut lo, mut hi) = (0.0, largest_fitted_u(cap));
     for _ in 0..52 {
         let mid = 0.5 * (lo + hi);
-        if restitution(zeta_of(mid), cap) > e {
+        if restitution(damping_ratio_of(mid), cap) > e {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    Ok(zeta_of(0.5 * (lo + hi)))
+    Ok(damping_ratio_of(0.5 * (lo + hi)))
 }
 
 #[cfg(test)]
@@ -343,6 +359,10 @@ mod tests {
             assert!(damping_ratio_for_restitution(1.2, cap).is_err());
             assert!(damping_ratio_for_restitution(f64::NAN, cap).is_err());
             assert_eq!(damping_ratio_for_restitution(1.0, cap).unwrap(), 0.0);
+            // The floor itself is out of range, just above it is fitted.
+            let floor = smallest_fitted_restitution(cap);
+            assert!(damping_ratio_for_restitution(floor, cap).is_err());
+            assert!(damping_ratio_for_restitution(floor * (1.0 + 1e-9), cap).is_ok());
         }
         // Below the critically damped linear law's 0.1353 only the capped law reaches.
         assert!(damping_ratio_for_restitution(0.05, f64::INFINITY).is_err());
@@ -361,6 +381,8 @@ mod tests {
         };
         let law = PairLaw::between(&stone, &stone).unwrap().law(2.0);
         assert_relative_eq!(law.normal_stiffness, 1e6);
+        // Every contact's dashpot is capped, as its restitution was fitted.
+        assert_eq!(law.dashpot_cap, DASHPOT_CAP);
         assert_relative_eq!(
             restitution(law.damping_ratio(2.0), DASHPOT_CAP),
             0.5,
@@ -414,7 +436,7 @@ mod tests {
             previous = e;
         }
         assert!(previous < 0.05, "e = {previous} at zeta = 80");
-        let floor = restitution(LARGEST_CAPPED_DAMPING_RATIO, DASHPOT_CAP);
+        let floor = smallest_fitted_restitution(DASHPOT_CAP);
         assert!(floor > 0.0 && floor < 0.01, "{floor}");
     }
 }

@@ -4,7 +4,7 @@
 //! (depths of sensitivity, initial overlaps, the explicit time step).
 
 use ballast_contact::material::{
-    self, DASHPOT_CAP, LARGEST_CAPPED_DAMPING_RATIO, damping_ratio_for_restitution,
+    DASHPOT_CAP, LARGEST_CAPPED_DAMPING_RATIO, damping_ratio_for_restitution, smallest_fitted_restitution,
 };
 use ballast_contact::{CellParams, NormalDamping, detect_pair};
 use ballast_geom::{Polygon, Pose, Vec2, cross};
@@ -609,7 +609,7 @@ fn restitution(path: &KeyPath, e: f64) -> Check<f64> {
                 "restitution {} is below {:.4}, the smallest the contact law's dashpot is fitted to \
                  (damping ratio {}); give `normal_damping` for a heavier dashpot",
                 show(e),
-                material::restitution(LARGEST_CAPPED_DAMPING_RATIO, DASHPOT_CAP),
+                smallest_fitted_restitution(DASHPOT_CAP),
                 LARGEST_CAPPED_DAMPING_RATIO
             ),
         ));
