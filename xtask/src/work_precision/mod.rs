@@ -1,5 +1,7 @@
 //! `cargo xtask chart`: work-precision diagrams, error against CPU time, one curve per method
-//! (explicit, Park-none, Park-block, Park-full) over a range of steps, on three scenes:
+//! (explicit, Park-none, Park-block, Park-full, Park-Krylov) over a range of steps, on three
+//! scenes here and on the two stiff scenes of [`stiff`] ((d) settling bed and (e) sleeper, with
+//! explicit density scaling and adaptive Park-Krylov as curves of their own):
 //!
 //! * **(a) oscillator**: a 5 x 10 cm block released at 1.5 static penetrations on its two
 //!   frictionless, undamped floor contacts (the scene of the integrate crate's smoke test). The
@@ -21,6 +23,8 @@
 //!   between two runs at the same step whose initial states differ by one nanometre: no method
 //!   can be more accurate than that against any reference.
 //!
+//! Every run is set up as `ballast run` sets up its main phase: the method's detection margin
+//! (Park detects with an outward margin), the variant's inertia, a failed step retried as halves.
 //! References: Park-block at `h omega = 0.005` for (b), explicit at 0.05 of its stability limit
 //! for (c). Times are on-CPU seconds of the thread that runs the scene (each run on its own
 //! 1-thread pool; two runs at a time on the 2 cores). Figures go to
@@ -40,6 +44,19 @@ use crate::perf::bed::{self, BedOptions};
 use crate::perf::sys::CpuClock;
 use crate::report::{replace_section, table};
 use crate::scenes::{self, ContactParams, G};
+
+mod stiff;
+
+/// Which scenes `cargo xtask chart` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SceneSet {
+    /// All five.
+    All,
+    /// (a)-(c): oscillator, stack, vibrated bed.
+    Classic,
+    /// (d)-(e): the stiff settling bed and the stiff sleeper.
+    Stiff,
+}
 
 /// Options of `cargo xtask chart`.
 #[derive(clap::Args)]
@@ -62,6 +79,9 @@ pub struct Args {
     /// Runs at a time (each on one thread).
     #[arg(long, default_value_t = 2)]
     jobs: usize,
+    /// Which scenes to run (each writes its own section of the doc).
+    #[arg(long, value_enum, default_value = "all")]
+    scenes: SceneSet,
 }
 
 /// Samples of the vibrated bed per vibration period; its errors compare period means.
@@ -76,6 +96,40 @@ const METHODS: [Method; 5] = [
     Method::Park(JacobianMode::Full),
     Method::Park(JacobianMode::Krylov),
 ];
+
+/// What a curve runs: a method, with the inertia scaled or not, on a fixed or adaptive step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Variant {
+    method: Method,
+    /// Mass and inertia multiplied by this (`[simulation] density_scaling`; 1: real inertia).
+    density_scaling: f64,
+    /// `step_control = "adaptive"` (`ballast_integrate::StepControl`) instead of the plain retry.
+    adaptive: bool,
+}
+
+impl Variant {
+    /// `method` at real inertia on a fixed step, as `ballast run` steps by default.
+    const fn plain(method: Method) -> Self {
+        Self {
+            method,
+            density_scaling: 1.0,
+            adaptive: false,
+        }
+    }
+}
+
+impl std::fmt::Display for Variant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.method)?;
+        if self.density_scaling != 1.0 {
+            write!(f, ", density x{}", self.density_scaling)?;
+        }
+        if self.adaptive {
+            write!(f, ", adaptive")?;
+        }
+        Ok(())
+    }
+}
 
 /// One run of a scene: what it cost and what it sampled.
 #[derive(Debug, Clone)]
@@ -94,7 +148,7 @@ struct RunOutcome {
 /// One point of a work-precision curve.
 #[derive(Debug, Clone)]
 struct Point {
-    method: Method,
+    variant: Variant,
     /// The step as the scene states it (`h omega`, or `h / h_crit`).
     step: f64,
     h: f64,
@@ -117,21 +171,35 @@ trait Scene: Sync {
     fn closed_form_error(&self, _world: &World) -> f64 {
         0.0
     }
+    /// Newton's settings (the scene's own where it has a scene file).
+    fn newton(&self) -> NewtonSettings {
+        NewtonSettings::default()
+    }
+    /// The body the chaos floor's run displaces by a nanometre.
+    fn perturbed_body(&self) -> usize {
+        bed::FIRST_STONE
+    }
 }
 
-/// Runs `scene` with `method` at step `h` (no retries: a fault is a failed point), sampling by
-/// linear interpolation between the two steps around each sample time.
-fn run_scene(scene: &dyn Scene, method: Method, h: f64, perturb: f64) -> Result<RunOutcome, String> {
+/// Runs `scene` with `variant` at step `h` (a faulty step is retried as halves, as `ballast run`
+/// does, and counted; a fault after the last halving is a failed point), sampling by linear
+/// interpolation between the two steps around each sample time.
+fn run_scene(scene: &dyn Scene, variant: Variant, h: f64, perturb: f64) -> Result<RunOutcome, String> {
     let mut world = scene.world().map_err(|e| e.to_string())?;
+    // As `ballast run` sets up its main phase: the method's detection margin and the inertia.
+    ballast_scene::build::detect_for(&mut world, variant.method);
+    if world.density_scaling() != variant.density_scaling {
+        world.set_density_scaling(variant.density_scaling);
+    }
     if perturb != 0.0 {
-        if let Some(state) = world.states_mut().get_mut(bed::FIRST_STONE) {
+        if let Some(state) = world.states_mut().get_mut(scene.perturbed_body()) {
             state.position.x += perturb;
         }
         world.invalidate_contacts();
     }
-    // As `ballast run` does: a faulty step is redone as two halves, up to 3 levels (counted).
-    let mut integrator = Integrator::new(method, NewtonSettings::default());
+    let mut integrator = Integrator::new(variant.method, scene.newton());
     integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
+    integrator.adaptive = variant.adaptive;
     let times = scene.sample_times();
     let steps = (scene.duration() / h).round().max(1.0) as usize;
     let mut samples: Vec<Vec<f64>> = Vec::with_capacity(times.len());
@@ -390,7 +458,7 @@ impl Scene for VibratedBed {
 #[derive(Debug, Clone, Copy)]
 struct Job {
     scene: usize,
-    method: Method,
+    variant: Variant,
     step: f64,
     h: f64,
     perturb: f64,
@@ -399,10 +467,10 @@ struct Job {
 /// Runs a job, repeated until it has used at least 50 ms of CPU (at most 2000 times) so that
 /// the tiny scenes get a measurable time; the CPU time is the mean of the repetitions.
 fn repeated(scene: &dyn Scene, job: &Job) -> Result<RunOutcome, String> {
-    let mut outcome = run_scene(scene, job.method, job.h, job.perturb)?;
+    let mut outcome = run_scene(scene, job.variant, job.h, job.perturb)?;
     let (mut total, mut runs) = (outcome.cpu, 1usize);
     while total < 0.05 && runs < 2000 {
-        total += run_scene(scene, job.method, job.h, job.perturb)?.cpu;
+        total += run_scene(scene, job.variant, job.h, job.perturb)?.cpu;
         runs += 1;
     }
     outcome.cpu = total / runs as f64;
@@ -435,7 +503,7 @@ fn run_jobs(
                     eprintln!(
                         "chart: scene {} {} step {:.3}: {}",
                         job.scene,
-                        job.method,
+                        job.variant,
                         job.step,
                         match &outcome {
                             Ok(o) => format!("{:.3e} CPU s", o.cpu),
@@ -470,6 +538,26 @@ struct Steps {
 
 /// Runs the work-precision study.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.scenes != SceneSet::Stiff {
+        run_classic(&args)?;
+    }
+    if args.scenes != SceneSet::Classic {
+        let write = !(args.quick || args.no_write);
+        if write {
+            std::fs::create_dir_all(&args.figures)?;
+        }
+        let text = stiff::run(args.quick, args.jobs, write.then_some(args.figures.as_path()))?;
+        println!("{text}");
+        if write {
+            replace_section(&args.doc, "chart-stiff-scenes", &text)?;
+            eprintln!("chart: wrote the stiff scenes' section of {}", args.doc.display());
+        }
+    }
+    Ok(())
+}
+
+/// Scenes (a)-(c).
+fn run_classic(args: &Args) -> anyhow::Result<()> {
     let quick = args.quick;
     let (stack_time, stones, bed_time) = if quick { (0.1, 150, 0.04) } else { (0.5, 500, 0.5) };
     let steps = if quick {
@@ -503,7 +591,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut jobs = Vec::new();
     let job = |scene, method, step, h| Job {
         scene,
-        method,
+        variant: Variant::plain(method),
         step,
         h,
         perturb: 0.0,
@@ -547,7 +635,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             (
                 j.scene,
                 Point {
-                    method: j.method,
+                    variant: j.variant,
                     step: j.step,
                     h: j.h,
                     outcome,
@@ -572,7 +660,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The chaos floor: the perturbed run against its unperturbed twin among the curves.
     let twin = points[3..]
         .iter()
-        .find(|(s, p)| *s == 2 && p.method == Method::Explicit && p.step == floor_step)
+        .find(|(s, p)| *s == 2 && p.variant == Variant::plain(Method::Explicit) && p.step == floor_step)
         .map(|(_, p)| p.clone());
     let chaos_floor = match (&floor.outcome, twin.as_ref().map(|t| &t.outcome)) {
         (Ok(a), Some(Ok(b))) => Some(bed_errors(&a.samples, &b.samples)),
@@ -626,7 +714,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .filter(|(s, _)| *s == scene)
             .map(|(_, p)| {
                 let mut row = vec![
-                    p.method.to_string(),
+                    p.variant.to_string(),
                     format!("{}", p.step),
                     format!("{:.2e}", p.h),
                 ];
@@ -634,7 +722,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Ok(o) => {
                         row.push(o.steps.to_string());
                         row.push(o.retries.to_string());
-                        row.push(if matches!(p.method, Method::Park(_)) {
+                        row.push(if matches!(p.variant.method, Method::Park(_)) {
                             format!("{:.2}", o.newton as f64 / o.steps as f64)
                         } else {
                             "-".into()
@@ -728,9 +816,9 @@ fn short(e: &str) -> String {
 /// the chaos floor and the explicit method's errors at its automatic step (0.2 h_crit, the
 /// default). The time to solution of a method is its cheapest accurate run.
 fn equal_accuracy(curves: &[(usize, Point)], floor: Option<&[f64]>) -> Option<String> {
-    let auto = curves
-        .iter()
-        .find(|(s, p)| *s == 2 && p.method == Method::Explicit && (p.step - 0.2).abs() < 1e-9)?;
+    let auto = curves.iter().find(|(s, p)| {
+        *s == 2 && p.variant == Variant::plain(Method::Explicit) && (p.step - 0.2).abs() < 1e-9
+    })?;
     let threshold: Vec<f64> = (0..2)
         .map(|k| {
             let own = auto.1.errors.get(k).copied().unwrap_or(f64::NAN);
@@ -741,7 +829,7 @@ fn equal_accuracy(curves: &[(usize, Point)], floor: Option<&[f64]>) -> Option<St
     let cheapest = |method: Method| {
         curves
             .iter()
-            .filter(|(s, p)| *s == 2 && p.method == method)
+            .filter(|(s, p)| *s == 2 && p.variant == Variant::plain(method))
             .filter_map(|(_, p)| {
                 let o = p.outcome.as_ref().ok()?;
                 let accurate = (0..2).all(|k| p.errors.get(k).is_some_and(|e| *e <= threshold[k]));
@@ -758,6 +846,7 @@ fn equal_accuracy(curves: &[(usize, Point)], floor: Option<&[f64]>) -> Option<St
         Method::Park(JacobianMode::None),
         Method::Park(JacobianMode::Block),
         Method::Park(JacobianMode::Full),
+        Method::Park(JacobianMode::Krylov),
     ] {
         parts.push(match cheapest(method) {
             Some((t, step)) => format!(
@@ -789,10 +878,17 @@ fn chart(
     spec.log_x = true;
     spec.log_y = true;
     spec.legend_at = LegendCorner::UpperRight;
-    for method in METHODS {
+    // One curve per variant of the scene, in the order the jobs were made.
+    let mut variants: Vec<Variant> = Vec::new();
+    for (_, p) in curves.iter().filter(|(s, _)| *s == scene) {
+        if !variants.contains(&p.variant) {
+            variants.push(p.variant);
+        }
+    }
+    for variant in variants {
         let mut points: Vec<(f64, f64)> = curves
             .iter()
-            .filter(|(s, p)| *s == scene && p.method == method)
+            .filter(|(s, p)| *s == scene && p.variant == variant)
             .filter_map(|(_, p)| Some((p.outcome.as_ref().ok()?.cpu, *p.errors.get(measure)?)))
             .filter(|(t, e)| *t > 0.0 && *e > 0.0 && e.is_finite())
             .collect();
@@ -801,7 +897,7 @@ fn chart(
             continue;
         }
         spec.series.push(Series {
-            name: method.to_string(),
+            name: variant.to_string(),
             points,
             style: SeriesStyle::LineAndMarkers,
             color: None,
