@@ -439,8 +439,7 @@ impl Scene for VibratedBed {
         self.duration
     }
     fn sample_times(&self) -> Vec<f64> {
-        let n = (self.duration / self.spacing).round() as usize;
-        (1..=n).map(|k| k as f64 * self.spacing).collect()
+        evenly_spaced(self.duration, self.spacing)
     }
     fn observe(&self, world: &World) -> Vec<f64> {
         vec![
@@ -523,6 +522,27 @@ fn run_jobs(
         .unwrap_or_else(|p| p.into_inner())
         .into_iter()
         .map(|r| r.unwrap_or_else(|| Err("not run".into())))
+        .collect())
+}
+
+/// Runs the jobs ([`run_jobs`]) and makes each a point of its scene, errors still empty.
+fn run_points(scenes: &[&dyn Scene], jobs: &[Job], parallel: usize) -> anyhow::Result<Vec<(usize, Point)>> {
+    let outcomes = run_jobs(scenes, jobs, parallel)?;
+    Ok(jobs
+        .iter()
+        .zip(outcomes)
+        .map(|(j, outcome)| {
+            (
+                j.scene,
+                Point {
+                    variant: j.variant,
+                    step: j.step,
+                    h: j.h,
+                    outcome,
+                    errors: Vec::new(),
+                },
+            )
+        })
         .collect())
 }
 
@@ -627,23 +647,7 @@ fn run_classic(args: &Args) -> anyhow::Result<()> {
             jobs.push(job(0, method, s, s / oscillator.omega));
         }
     }
-    let outcomes = run_jobs(&scenes, &jobs, args.jobs)?;
-    let mut points: Vec<(usize, Point)> = jobs
-        .iter()
-        .zip(outcomes)
-        .map(|(j, outcome)| {
-            (
-                j.scene,
-                Point {
-                    variant: j.variant,
-                    step: j.step,
-                    h: j.h,
-                    outcome,
-                    errors: Vec::new(),
-                },
-            )
-        })
-        .collect();
+    let mut points = run_points(&scenes, &jobs, args.jobs)?;
     let (reference_stack, reference_bed, floor) =
         (points[1].1.clone(), points[0].1.clone(), points[2].1.clone());
     let reference_samples = |p: &Point| p.outcome.as_ref().ok().map(|o| o.samples.clone());
@@ -684,62 +688,20 @@ fn run_classic(args: &Args) -> anyhow::Result<()> {
         } else {
             "h omega"
         };
-        let header: Vec<&str> = if scene == 2 {
-            vec![
-                "method",
-                step_name,
-                "h (s)",
-                "steps",
-                "retried",
-                "Newton it./step",
-                "CPU s",
+        let errors: &[&str] = if scene == 2 {
+            &[
                 "bed height, period means (stone sizes)",
                 "KE, period means (relative)",
                 "final settlement (stone sizes)",
             ]
         } else {
-            vec![
-                "method",
-                step_name,
-                "h (s)",
-                "steps",
-                "retried",
-                "Newton it./step",
-                "CPU s",
-                "error",
-            ]
+            &["error"]
         };
+        let header = table_header("method", step_name, errors);
         let rows: Vec<Vec<String>> = curves
             .iter()
             .filter(|(s, _)| *s == scene)
-            .map(|(_, p)| {
-                let mut row = vec![
-                    p.variant.to_string(),
-                    format!("{}", p.step),
-                    format!("{:.2e}", p.h),
-                ];
-                match &p.outcome {
-                    Ok(o) => {
-                        row.push(o.steps.to_string());
-                        row.push(o.retries.to_string());
-                        row.push(if matches!(p.variant.method, Method::Park(_)) {
-                            format!("{:.2}", o.newton as f64 / o.steps as f64)
-                        } else {
-                            "-".into()
-                        });
-                        row.push(format!("{:.3e}", o.cpu));
-                        row.extend(p.errors.iter().map(|e| format!("{e:.2e}")));
-                    }
-                    Err(e) => {
-                        row.extend(["-".to_string(), "-".to_string(), "-".to_string(), "-".to_string()]);
-                        row.push(format!("failed: {}", short(e)));
-                        if scene == 2 {
-                            row.extend(["-".to_string(), "-".to_string()]);
-                        }
-                    }
-                }
-                row
-            })
+            .map(|(_, p)| point_row(p, errors.len()))
             .collect();
         let _ = writeln!(text, "**({}) {name}**\n", ["a", "b", "c"][scene]);
         text.push_str(&table(&header, &rows));
@@ -802,6 +764,55 @@ fn run_classic(args: &Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The header of a table of points: the variant, its step, the run's figures and `errors`.
+fn table_header<'a>(variant: &'a str, step: &'a str, errors: &[&'a str]) -> Vec<&'a str> {
+    let mut header = vec![
+        variant,
+        step,
+        "h (s)",
+        "steps",
+        "retried",
+        "Newton it./step",
+        "CPU s",
+    ];
+    header.extend_from_slice(errors);
+    header
+}
+
+/// A point's row under [`table_header`] with `errors` error columns.
+fn point_row(p: &Point, errors: usize) -> Vec<String> {
+    let mut row = vec![
+        p.variant.to_string(),
+        format!("{}", p.step),
+        format!("{:.2e}", p.h),
+    ];
+    match &p.outcome {
+        Ok(o) => {
+            row.push(o.steps.to_string());
+            row.push(o.retries.to_string());
+            row.push(if matches!(p.variant.method, Method::Park(_)) {
+                format!("{:.2}", o.newton as f64 / o.steps as f64)
+            } else {
+                "-".into()
+            });
+            row.push(format!("{:.3e}", o.cpu));
+            row.extend(p.errors.iter().map(|e| format!("{e:.2e}")));
+        }
+        Err(e) => {
+            row.extend(["-", "-", "-", "-"].map(String::from));
+            row.push(format!("failed: {}", short(e)));
+            row.extend((1..errors).map(|_| "-".to_string()));
+        }
+    }
+    row
+}
+
+/// Sample times every `spacing` up to `duration` (the last at `duration` when it is a multiple).
+fn evenly_spaced(duration: f64, spacing: f64) -> Vec<f64> {
+    let n = (duration / spacing).round() as usize;
+    (1..=n).map(|k| k as f64 * spacing).collect()
 }
 
 /// The first clause of an error message.

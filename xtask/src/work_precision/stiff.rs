@@ -289,8 +289,7 @@ impl Scene for StiffScene {
         self.duration
     }
     fn sample_times(&self) -> Vec<f64> {
-        let n = (self.duration / self.spacing).round() as usize;
-        (1..=n).map(|k| k as f64 * self.spacing).collect()
+        super::evenly_spaced(self.duration, self.spacing)
     }
     /// (d): bed height (stone sizes), kinetic energy (J), porosity; (e): settlement (m),
     /// kinetic energy (J).
@@ -387,23 +386,7 @@ pub(super) fn run(
             });
         }
     }
-    let outcomes = super::run_jobs(&dyn_scenes, &jobs, jobs_at_once)?;
-    let mut points: Vec<(usize, super::Point)> = jobs
-        .iter()
-        .zip(outcomes)
-        .map(|(j, outcome)| {
-            (
-                j.scene,
-                super::Point {
-                    variant: j.variant,
-                    step: j.step,
-                    h: j.h,
-                    outcome,
-                    errors: Vec::new(),
-                },
-            )
-        })
-        .collect();
+    let mut points = super::run_points(&dyn_scenes, &jobs, jobs_at_once)?;
     let mut curves = points.split_off(specials);
     let mut text = format!(
         "Produced by `cargo xtask chart{}` in {:.0} s ({jobs_at_once} runs at a time, each on one thread; times are on-CPU seconds of the run's thread; the fills are not counted).\n\n",
@@ -429,46 +412,15 @@ pub(super) fn run(
             _ => None,
         };
         let [first, second] = scene.error_names();
-        let header = vec![
+        let header = super::table_header(
             "variant",
             "step (explicit: h / h_crit of its inertia; Park: h omega)",
-            "h (s)",
-            "steps",
-            "retried",
-            "Newton it./step",
-            "CPU s",
-            first,
-            second,
-        ];
+            &[first, second],
+        );
         let rows: Vec<Vec<String>> = curves
             .iter()
             .filter(|(s, _)| *s == k)
-            .map(|(_, p)| {
-                let mut row = vec![
-                    p.variant.to_string(),
-                    format!("{}", p.step),
-                    format!("{:.2e}", p.h),
-                ];
-                match &p.outcome {
-                    Ok(o) => {
-                        row.push(o.steps.to_string());
-                        row.push(o.retries.to_string());
-                        row.push(if matches!(p.variant.method, Method::Park(_)) {
-                            format!("{:.2}", o.newton as f64 / o.steps as f64)
-                        } else {
-                            "-".into()
-                        });
-                        row.push(format!("{:.3e}", o.cpu));
-                        row.extend(p.errors.iter().map(|e| format!("{e:.2e}")));
-                    }
-                    Err(e) => {
-                        row.extend(["-", "-", "-", "-"].map(String::from));
-                        row.push(format!("failed: {}", super::short(e)));
-                        row.push("-".into());
-                    }
-                }
-                row
-            })
+            .map(|(_, p)| super::point_row(p, 2))
             .collect();
         let (title, what) = match scene.kind {
             StiffKind::Settle => (

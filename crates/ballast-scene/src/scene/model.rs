@@ -94,6 +94,18 @@ pub enum Jacobian {
     None,
 }
 
+impl Jacobian {
+    /// Its name in a scene file (`jacobian = "..."`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Jacobian::Block => "block",
+            Jacobian::Full => "full",
+            Jacobian::Krylov => "krylov",
+            Jacobian::None => "none",
+        }
+    }
+}
+
 /// `[simulation]`, resolved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Simulation {

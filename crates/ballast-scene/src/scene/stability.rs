@@ -24,7 +24,7 @@
 use ballast_contact::ContactLaw;
 use ballast_contact::material::PairLaw;
 
-use super::model::{Drive, FillTarget, Integrator, Material, Scene, SleeperDrive};
+use super::model::{Drive, FillTarget, Integrator, Jacobian, Material, Scene, SleeperDrive};
 
 /// Area of the smallest stone the grading allows, as a multiple of the smallest sieve size
 /// squared.
@@ -45,6 +45,26 @@ pub const AUTO_EXPLICIT_FRACTION: f64 = 0.2;
 /// an unresolved contact comes back livelier than its law. A quasi-static scene whose contacts
 /// need not be resolved can take a larger `dt` (docs/dynamics.md).
 pub const AUTO_PARK_STEP_TIMES_OMEGA: f64 = 0.25;
+
+/// `dt = "auto"` with Park's method in a quasi-static scene ([`StepRegime::QuasiStatic`]): `h
+/// omega` of the stiffest contact for each Jacobian. These are the largest steps of the stiff
+/// scenes of `cargo xtask chart` (a settling bed and a sleeper under a 3 Hz load, `k_n = 1e9`
+/// N/m; docs/performance.md, "The stiff scenes (d) and (e)") at which Newton converged with few
+/// retries and the answer stayed within the issue's bounds: porosity within 1.2e-4 of the
+/// reference, settlement within the 8.5 % chaos floor. Block-Jacobi Newton needs 6 iterations
+/// per step at 3 and 15 at 7 there, the coupled solves 3-5 at 7. Without a Jacobian the
+/// fixed-point iteration fails above about 0.3 (28 410 retries at 1), so it keeps
+/// [`AUTO_PARK_STEP_TIMES_OMEGA`].
+pub fn quasi_static_park_h_omega(jacobian: Jacobian) -> f64 {
+    match jacobian {
+        Jacobian::None => AUTO_PARK_STEP_TIMES_OMEGA,
+        Jacobian::Block => 3.0,
+        Jacobian::Krylov | Jacobian::Full => 7.0,
+    }
+}
+
+/// `dt = "auto"` never exceeds a load cycle's period divided by this (quasi-static scenes).
+pub const AUTO_STEPS_PER_LOAD_PERIOD: f64 = 20.0;
 
 /// `dt = "auto"` never exceeds a vibration period divided by this.
 pub const AUTO_STEPS_PER_VIBRATION_PERIOD: f64 = 20.0;
@@ -321,23 +341,111 @@ pub fn explicit_stability_limit(scene: &Scene) -> f64 {
     stiffest_contact(scene).map_or(f64::INFINITY, |c| c.critical_step)
 }
 
-/// The time step `dt = "auto"` stands for, s: from the stiffest contact and the method
-/// ([`AUTO_EXPLICIT_FRACTION`] of the limit for explicit, `h omega =`
-/// [`AUTO_PARK_STEP_TIMES_OMEGA`] for Park), at most 1/[`AUTO_STEPS_PER_VIBRATION_PERIOD`] of
-/// the shortest vibration period, and `duration / `[`AUTO_STEPS_WITHOUT_CONTACT`] without
-/// contacts.
-pub fn auto_time_step(scene: &Scene) -> f64 {
-    auto_time_step_of(
-        stiffest_contact(scene).as_ref(),
-        scene.simulation.integrator,
-        highest_frequency(scene),
-        scene.simulation.duration,
-    )
+/// What the motion of a scene's main phase asks of Park's automatic step.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StepRegime {
+    /// Impacts must be resolved so that they rebound with the law's restitution: the reason
+    /// (a vibration, a prescribed motion, a body that starts moving or in flight).
+    Impacts(String),
+    /// Loads change slowly and bodies start at rest in contact (or on a filled bed, whose fill
+    /// has its own step): nothing needs a contact resolved in time, so the step is what Newton
+    /// converges at ([`quasi_static_park_h_omega`]).
+    QuasiStatic,
 }
 
-/// The rule of [`auto_time_step`] on its ingredients, without a scene: the `stiffest` contact
-/// (`None`: no contact can occur), the `integrator`, the highest vibration frequency (Hz) and
-/// the duration (s).
+/// The regime of a scene's main phase (docs/dynamics.md, section 9): impacts when the container
+/// vibrates, a body or sleeper is prescribed or vibrated, or an explicit `[[body]]` starts
+/// moving, or free and apart from every other body and wall (it will fall onto them: its
+/// square hull, grown by its depth of sensitivity, overlaps none of theirs); quasi-static
+/// otherwise. A sleeper placed on the bed counts as at rest (it is placed 1 mm above it).
+pub fn step_regime(scene: &Scene) -> StepRegime {
+    use ballast_geom::{Aabb, Pose};
+    if scene.container.as_ref().is_some_and(|c| c.vibration.is_some()) {
+        return StepRegime::Impacts("the container vibrates".into());
+    }
+    for sleeper in &scene.sleepers {
+        if matches!(
+            sleeper.drive,
+            SleeperDrive::Prescribed(_) | SleeperDrive::Free { exciter: Some(_), .. }
+        ) {
+            return StepRegime::Impacts(format!("sleeper {} is driven or vibrated", sleeper.id));
+        }
+    }
+    let hull = |shape: &ballast_geom::Polygon, position| shape.aabb(&Pose::new(position, 0.0));
+    let obstacles: Vec<(Option<usize>, Aabb)> = scene
+        .bodies
+        .iter()
+        .map(|b| (Some(b.id), hull(&b.shape, b.position)))
+        .chain(
+            scene
+                .container
+                .iter()
+                .flat_map(|c| c.walls.iter().map(|w| (None, hull(&w.shape, w.position)))),
+        )
+        .collect();
+    for body in &scene.bodies {
+        match body.drive {
+            Drive::Prescribed(_) => {
+                return StepRegime::Impacts(format!("body {} moves as prescribed", body.id));
+            }
+            Drive::Fixed => continue,
+            Drive::Free { .. } => {}
+        }
+        if body.velocity != ballast_geom::Vec2::ZERO || body.angular_velocity != 0.0 {
+            return StepRegime::Impacts(format!("body {} starts moving", body.id));
+        }
+        let depth = scene.materials[body.material].sensitivity_depth;
+        let own = hull(&body.shape, body.position).expanded(depth);
+        let touches = obstacles
+            .iter()
+            .any(|(id, other)| *id != Some(body.id) && own.overlaps(other));
+        if !touches {
+            return StepRegime::Impacts(format!(
+                "body {} starts apart from every other body and wall and will fall onto them",
+                body.id
+            ));
+        }
+    }
+    StepRegime::QuasiStatic
+}
+
+/// Park's `h omega` for `dt = "auto"` in a regime: [`quasi_static_park_h_omega`] when
+/// quasi-static, [`AUTO_PARK_STEP_TIMES_OMEGA`] with impacts.
+pub fn auto_park_h_omega(regime: &StepRegime, jacobian: Jacobian) -> f64 {
+    match regime {
+        StepRegime::QuasiStatic => quasi_static_park_h_omega(jacobian),
+        StepRegime::Impacts(_) => AUTO_PARK_STEP_TIMES_OMEGA,
+    }
+}
+
+/// The time step `dt = "auto"` stands for, s: from the stiffest contact and the method
+/// ([`AUTO_EXPLICIT_FRACTION`] of the limit for explicit; for Park, `h omega =`
+/// [`AUTO_PARK_STEP_TIMES_OMEGA`] where there are impacts and [`quasi_static_park_h_omega`] of
+/// the Jacobian in a quasi-static scene, [`step_regime`]), at most
+/// 1/[`AUTO_STEPS_PER_VIBRATION_PERIOD`] of the shortest vibration period and
+/// 1/[`AUTO_STEPS_PER_LOAD_PERIOD`] of the shortest load cycle, and
+/// `duration / `[`AUTO_STEPS_WITHOUT_CONTACT`] without contacts.
+pub fn auto_time_step(scene: &Scene) -> f64 {
+    auto_time_step_of_scene(scene).0
+}
+
+/// [`auto_time_step`] with what limited it and the regime it was chosen for.
+pub fn auto_time_step_of_scene(scene: &Scene) -> (f64, AutoStepLimit, StepRegime) {
+    let regime = step_regime(scene);
+    let (step, limit) = auto_time_step_with(
+        stiffest_contact(scene).as_ref(),
+        scene.simulation.integrator,
+        auto_park_h_omega(&regime, scene.simulation.jacobian),
+        highest_frequency(scene),
+        highest_load_frequency(scene),
+        scene.simulation.duration,
+    );
+    (step, limit, regime)
+}
+
+/// The rule of [`auto_time_step`] on its ingredients, without a scene, where impacts must be
+/// resolved: the `stiffest` contact (`None`: no contact can occur), the `integrator`, the
+/// highest vibration frequency (Hz) and the duration (s).
 pub fn auto_time_step_of(
     stiffest: Option<&ContactFrequency>,
     integrator: Integrator,
@@ -354,6 +462,8 @@ pub enum AutoStepLimit {
     Contact,
     /// The vibration of this frequency, Hz.
     Vibration(f64),
+    /// The load cycle of this frequency, Hz.
+    LoadCycle(f64),
     /// No contact can occur: a thousandth of the duration.
     NoContact,
     /// The duration itself.
@@ -367,17 +477,43 @@ pub fn auto_time_step_limited_by(
     highest_frequency: Option<f64>,
     duration: f64,
 ) -> (f64, AutoStepLimit) {
+    auto_time_step_with(
+        stiffest,
+        integrator,
+        AUTO_PARK_STEP_TIMES_OMEGA,
+        highest_frequency,
+        None,
+        duration,
+    )
+}
+
+/// The automatic step with Park's `h omega` given (`park_h_omega`), and the load cycle's
+/// frequency (Hz) as a limit beside the vibration's.
+pub fn auto_time_step_with(
+    stiffest: Option<&ContactFrequency>,
+    integrator: Integrator,
+    park_h_omega: f64,
+    highest_frequency: Option<f64>,
+    load_frequency: Option<f64>,
+    duration: f64,
+) -> (f64, AutoStepLimit) {
     let mut step = match stiffest {
         None => (duration / AUTO_STEPS_WITHOUT_CONTACT, AutoStepLimit::NoContact),
         Some(c) => match integrator {
             Integrator::Explicit => (AUTO_EXPLICIT_FRACTION * c.critical_step, AutoStepLimit::Contact),
-            Integrator::Park => (AUTO_PARK_STEP_TIMES_OMEGA / c.omega, AutoStepLimit::Contact),
+            Integrator::Park => (park_h_omega / c.omega, AutoStepLimit::Contact),
         },
     };
     if let Some(f) = highest_frequency {
         let vibration = 1.0 / (f * AUTO_STEPS_PER_VIBRATION_PERIOD);
         if vibration < step.0 {
             step = (vibration, AutoStepLimit::Vibration(f));
+        }
+    }
+    if let Some(f) = load_frequency {
+        let load = 1.0 / (f * AUTO_STEPS_PER_LOAD_PERIOD);
+        if load < step.0 {
+            step = (load, AutoStepLimit::LoadCycle(f));
         }
     }
     if duration < step.0 {
@@ -392,33 +528,53 @@ pub fn auto_step_explanation(scene: &Scene) -> Option<String> {
     if !scene.simulation.dt_is_auto {
         return None;
     }
-    let stiffest = stiffest_contact(scene);
-    let (_, limit) = auto_time_step_limited_by(
-        stiffest.as_ref(),
-        scene.simulation.integrator,
-        highest_frequency(scene),
-        scene.simulation.duration,
-    );
-    Some(match (limit, scene.simulation.integrator) {
-        (AutoStepLimit::Contact, Integrator::Explicit) => format!(
+    let (_, limit, regime) = auto_time_step_of_scene(scene);
+    Some(match (limit, scene.simulation.integrator, regime) {
+        (AutoStepLimit::Contact, Integrator::Explicit, _) => format!(
             "why: {AUTO_EXPLICIT_FRACTION} of the explicit stability limit of the stiffest contact, \
              the usual DEM margin"
         ),
-        (AutoStepLimit::Contact, Integrator::Park) => format!(
-            "why: h omega = {AUTO_PARK_STEP_TIMES_OMEGA} of the stiffest contact, so that an impact is \
-             resolved and rebounds with its restitution (docs/dynamics.md, section 9); a slow, \
-             quasi-static scene may give a larger dt (with jacobian = \"krylov\", h omega = 7 matched \
-             the explicit porosity on a settling bed: docs/performance.md)"
+        (AutoStepLimit::Contact, Integrator::Park, StepRegime::Impacts(reason)) => format!(
+            "why: {reason}, so impacts must be resolved: h omega = {AUTO_PARK_STEP_TIMES_OMEGA} of the \
+             stiffest contact, at which an impact rebounds with its restitution (docs/dynamics.md, \
+             section 9)"
         ),
-        (AutoStepLimit::Vibration(f), _) => format!(
+        (AutoStepLimit::Contact, Integrator::Park, StepRegime::QuasiStatic) => format!(
+            "why: a quasi-static scene (no vibration, no prescribed motion, bodies at rest in \
+             contact or on a filled bed): h omega = {} of the stiffest contact for jacobian = \
+             \"{}\", the largest step at which Newton converged with few retries and the answer \
+             stayed within bounds on the stiff scenes of `cargo xtask chart` (docs/dynamics.md, \
+             section 9); impacts at this step rebound livelier than their restitution",
+            quasi_static_park_h_omega(scene.simulation.jacobian),
+            scene.simulation.jacobian.name()
+        ),
+        (AutoStepLimit::Vibration(f), _, _) => format!(
             "why: 1/{AUTO_STEPS_PER_VIBRATION_PERIOD} of the period of the {f} Hz vibration, \
              shorter than what the contacts need"
         ),
-        (AutoStepLimit::NoContact, _) => {
+        (AutoStepLimit::LoadCycle(f), _, _) => format!(
+            "why: 1/{AUTO_STEPS_PER_LOAD_PERIOD} of the period of the {f} Hz load cycle, \
+             shorter than what the contacts need"
+        ),
+        (AutoStepLimit::NoContact, _, _) => {
             format!("why: no contact can occur, so 1/{AUTO_STEPS_WITHOUT_CONTACT} of the duration")
         }
-        (AutoStepLimit::Duration, _) => "why: the whole duration in one step".to_string(),
+        (AutoStepLimit::Duration, _, _) => "why: the whole duration in one step".to_string(),
     })
+}
+
+/// The highest frequency of a sleeper's load cycle in the scene, Hz.
+pub fn highest_load_frequency(scene: &Scene) -> Option<f64> {
+    scene
+        .sleepers
+        .iter()
+        .filter_map(|s| match &s.drive {
+            SleeperDrive::Free {
+                load_cycle: Some(c), ..
+            } => Some(c.frequency),
+            _ => None,
+        })
+        .reduce(f64::max)
 }
 
 /// The highest vibration frequency in the scene, Hz.
@@ -544,6 +700,84 @@ passing_percent = [0.0, 37.5, 95.0, 100.0]
             );
             assert_eq!(without.to_bits(), scene.simulation.dt.to_bits(), "{integrator:?}");
         }
+    }
+
+    fn example(name: &str) -> String {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples")
+            .join(name);
+        std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    }
+
+    fn parsed(text: &str) -> Scene {
+        crate::scene::parse_scene(text, "scene.toml").unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The incline's block starts at rest on the slope: quasi-static. Moving, vibrated or in
+    /// flight, the same scene has impacts, and each says why.
+    #[test]
+    fn the_regime_sees_what_makes_impacts() {
+        let incline = example("incline.toml");
+        assert_eq!(step_regime(&parsed(&incline)), StepRegime::QuasiStatic);
+        let moving = incline.replace("track = [1]", "track = [1]\n") + "velocity = [0.1, 0.0]\n";
+        assert_eq!(
+            step_regime(&parsed(&moving)),
+            StepRegime::Impacts("body 1 starts moving".into())
+        );
+        // The block lifted 0.5 m above the slope's square hull: it will fall onto it.
+        let lifted = incline
+            .replace("[[0.389736432, 0.224956699]", "[[0.389736432, 1.224956699]")
+            .replace("[0.476338972, 0.274956699]", "[0.476338972, 1.274956699]")
+            .replace("[0.451338972, 0.318257969]", "[0.451338972, 1.318257969]")
+            .replace("[0.364736432, 0.268257969]", "[0.364736432, 1.268257969]");
+        assert_ne!(lifted, incline);
+        assert!(matches!(step_regime(&parsed(&lifted)), StepRegime::Impacts(r) if r.contains("apart")));
+        let sleeper = example("sleeper-cyclic.toml");
+        assert_eq!(step_regime(&parsed(&sleeper)), StepRegime::QuasiStatic);
+        let vibrated = example("vibro-vertical.toml");
+        assert_eq!(
+            step_regime(&parsed(&vibrated)),
+            StepRegime::Impacts("the container vibrates".into())
+        );
+    }
+
+    /// Park's automatic step of a quasi-static scene is the Jacobian's `h omega`; the fill that
+    /// shares its method keeps the impact step (a rain of stones is impacts); explicit is
+    /// unchanged; a fast load cycle limits the step.
+    #[test]
+    fn a_quasi_static_scene_gets_the_step_newton_converges_at() {
+        let incline = example("incline.toml");
+        let omega = |scene: &Scene| stiffest_contact(scene).unwrap().omega;
+        for (jacobian, h_omega) in [("block", 3.0), ("krylov", 7.0), ("full", 7.0), ("none", 0.25)] {
+            let scene =
+                parsed(&incline.replace("jacobian = \"block\"", &format!("jacobian = \"{jacobian}\"")));
+            assert_eq!(scene.simulation.jacobian.name(), jacobian);
+            assert_eq!(scene.simulation.dt, h_omega / omega(&scene), "{jacobian}");
+            assert_eq!(quasi_static_park_h_omega(scene.simulation.jacobian), h_omega);
+        }
+        let explicit = parsed(&incline.replace("integrator = \"park\"", "integrator = \"explicit\""));
+        let stiffest = stiffest_contact(&explicit).unwrap();
+        assert_eq!(
+            explicit.simulation.dt,
+            AUTO_EXPLICIT_FRACTION * stiffest.critical_step
+        );
+
+        let sleeper =
+            example("sleeper-cyclic.toml").replace("integrator = \"explicit\"", "integrator = \"park\"");
+        let scene = parsed(&sleeper);
+        let fill = scene.fill.as_ref().unwrap();
+        assert_eq!(scene.simulation.dt, 3.0 / omega(&scene));
+        assert_eq!(fill.dt, AUTO_PARK_STEP_TIMES_OMEGA / omega(&scene));
+        assert!(auto_step_explanation(&scene).unwrap().contains("quasi-static"));
+
+        let fast = parsed(&sleeper.replace("frequency = 3.0", "frequency = 5000.0"));
+        assert_eq!(highest_load_frequency(&fast), Some(5000.0));
+        assert_eq!(fast.simulation.dt, 1.0 / (5000.0 * AUTO_STEPS_PER_LOAD_PERIOD));
+        assert!(
+            auto_step_explanation(&fast)
+                .unwrap()
+                .contains("5000 Hz load cycle")
+        );
     }
 
     #[test]

@@ -399,6 +399,9 @@ pub(crate) fn validate(raw: RawScene) -> Check<Scene> {
         }
         _ => stiffest.clone(),
     };
+    let quasi_static_auto = given_dt.is_none()
+        && simulation.integrator == Integrator::Park
+        && stability::step_regime(&scene) == stability::StepRegime::QuasiStatic;
     if let (Some(fill), Some(raw_fill)) = (scene.fill.as_mut(), raw.fill.as_ref()) {
         let fill_path = root.key("fill");
         fill.integrator = raw_fill.integrator.unwrap_or(simulation.integrator);
@@ -419,7 +422,8 @@ pub(crate) fn validate(raw: RawScene) -> Check<Scene> {
             }
             // The scene's step as given (checked against the fill's own inertia), or its
             // automatic one when the inertia is the same too.
-            None if same_method && (given_dt.is_some() || same_inertia) => {
+            // Not when the scene's automatic step is quasi-static Park's: a fill is impacts.
+            None if same_method && (given_dt.is_some() || (same_inertia && !quasi_static_auto)) => {
                 if !same_inertia {
                     check_given_step(
                         &dt_path,
