@@ -587,7 +587,7 @@ fn print_check(path: &Path, scene: &Scene) {
             println!("  stiffest pair: {}", c.description);
             println!("  explicit stability limit: {:.3e} s", c.critical_step);
             println!(
-                "  chosen step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian",
+                "  chosen step: {:.3e} s ({}; h omega = {:.3}), {}",
                 scene.simulation.dt,
                 if scene.simulation.dt_is_auto {
                     "auto"
@@ -595,8 +595,7 @@ fn print_check(path: &Path, scene: &Scene) {
                     "given"
                 },
                 scene.simulation.dt * c.omega,
-                scene.simulation.integrator,
-                scene.simulation.jacobian
+                method_label(scene.simulation.integrator, scene.simulation.jacobian)
             );
         }
         None => println!("  no contact can occur; step {:.3e} s", scene.simulation.dt),
@@ -621,12 +620,11 @@ fn print_check(path: &Path, scene: &Scene) {
         // The fill's frequency with its own inertia (`[fill] density_scaling`).
         let omega = scene::stiffest_contact_with_scaling(scene, f.density_scaling).map_or(0.0, |c| c.omega);
         println!(
-            "  fill step: {:.3e} s ({}; h omega = {:.3}), {:?} integrator, {:?} Jacobian{}",
+            "  fill step: {:.3e} s ({}; h omega = {:.3}), {}{}",
             f.dt,
             if f.dt_is_auto { "auto" } else { "given" },
             f.dt * omega,
-            f.integrator,
-            f.jacobian,
+            method_label(f.integrator, f.jacobian),
             if f.density_scaling == 1.0 {
                 String::new()
             } else {
@@ -652,4 +650,13 @@ fn print_check(path: &Path, scene: &Scene) {
             String::new()
         }
     );
+}
+
+/// "Explicit integrator", or "Park integrator, Block Jacobian" (the Jacobian only where it is
+/// used).
+fn method_label(integrator: scene::Integrator, jacobian: scene::Jacobian) -> String {
+    match integrator {
+        scene::Integrator::Explicit => "Explicit integrator".into(),
+        scene::Integrator::Park => format!("Park integrator, {jacobian:?} Jacobian"),
+    }
 }
