@@ -22,6 +22,67 @@ pub fn scene_notes(scene: &Scene) -> Vec<String> {
     stretched_walls(scene)
         .into_iter()
         .chain(density_scaling(scene))
+        .chain(bearing_failures(scene))
+        .collect()
+}
+
+/// Porosity of the bed assumed by [`surface_bearing_capacity`] (a settled fill is at 0.19-0.23).
+pub const BEARING_POROSITY: f64 = 0.2;
+
+/// The pressure a strip footing of width `width` (m) on the surface of a cohesionless bed of
+/// stones of `density` (kg/m^3) can carry under `gravity` (m/s^2), Pa: Terzaghi's
+/// `q_ult = 0.5 gamma B N_gamma` with `gamma = (1 - n) rho g` at [`BEARING_POROSITY`] and
+/// Vesic's `N_gamma = 2 (N_q + 1) tan phi`, `N_q = e^(pi tan phi) tan^2(45 deg + phi / 2)`,
+/// with the bed's friction angle taken as `atan(friction)`. An estimate (the friction angle of
+/// an assembly of angular stones is not its stones' friction coefficient), good for telling a
+/// bearing failure from a load the bed carries.
+pub fn surface_bearing_capacity(width: f64, density: f64, friction: f64, gravity: f64) -> f64 {
+    let tan_phi = friction;
+    let phi = tan_phi.atan();
+    let n_q =
+        (std::f64::consts::PI * tan_phi).exp() * (std::f64::consts::FRAC_PI_4 + 0.5 * phi).tan().powi(2);
+    let n_gamma = 2.0 * (n_q + 1.0) * tan_phi;
+    0.5 * (1.0 - BEARING_POROSITY) * density * gravity * width * n_gamma
+}
+
+/// A free sleeper whose largest load, spread over its width and the bed's thickness, exceeds the
+/// bed's [`surface_bearing_capacity`]: it will punch into the bed (a bearing failure, most of
+/// the settlement in the first load), which a user asking for cyclic settlement should know.
+fn bearing_failures(scene: &Scene) -> Vec<String> {
+    use super::model::SleeperDrive;
+    let Some(fill) = scene.fill.as_ref() else {
+        return Vec::new();
+    };
+    let stone = &scene.materials[fill.material];
+    let g = scene.simulation.gravity.length();
+    scene
+        .sleepers
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let load = match &s.drive {
+                SleeperDrive::Free {
+                    load_cycle: Some(c), ..
+                } => c.max,
+                SleeperDrive::Free { load, .. } => *load,
+                SleeperDrive::Prescribed(_) => return None,
+            };
+            let pressure = (load + s.mass * g) / (s.width * stone.thickness);
+            let capacity = surface_bearing_capacity(s.width, stone.density, stone.friction, g);
+            (pressure > capacity).then(|| {
+                format!(
+                    "sleeper[{i}]: its largest load with its weight is {} kPa on the bed, above the {} kPa a \
+                     {} m footing on the surface of this bed carries (Terzaghi, friction angle atan({}), \
+                     porosity {BEARING_POROSITY}): it will punch into the bed, most of its settlement in the \
+                     first load (a bearing failure, not cyclic settlement; docs/performance.md, \
+                     \"Why the sleeper's settlement comes almost all in the first cycle\")",
+                    short(pressure * 1e-3),
+                    short(capacity * 1e-3),
+                    short(s.width),
+                    short(stone.friction)
+                )
+            })
+        })
         .collect()
 }
 
@@ -256,4 +317,43 @@ pub fn plausibility(scene: &Scene) -> Vec<String> {
         warnings.extend(warning);
     }
     warnings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Vesic's bearing factor at 30 degrees is 22.40 (his table; Das, *Principles of Foundation
+    /// Engineering*, table 3.3): the capacity of a 1 m footing is `0.5 gamma N_gamma`.
+    #[test]
+    fn the_bearing_capacity_follows_vesics_table() {
+        let gamma = (1.0 - BEARING_POROSITY) * 2000.0 * 10.0;
+        let q = surface_bearing_capacity(1.0, 2000.0, 30f64.to_radians().tan(), 10.0);
+        assert!((q / (0.5 * gamma) / 22.40 - 1.0).abs() < 1e-3, "{q}");
+        // Linear in the width.
+        let q2 = surface_bearing_capacity(2.0, 2000.0, 30f64.to_radians().tan(), 10.0);
+        assert!((q2 / q - 2.0).abs() < 1e-12);
+    }
+
+    /// The cyclic sleeper example's 50 kN on 0.25 m (200 kPa) is above the 68 kPa its bed
+    /// carries; its 5 kN preload alone is not.
+    #[test]
+    fn a_sleeper_loaded_past_the_beds_capacity_gets_a_note() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/sleeper-cyclic.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let scene = crate::scene::parse_scene(&text, "sleeper-cyclic.toml").unwrap();
+        let notes = bearing_failures(&scene);
+        assert_eq!(notes.len(), 1, "{notes:?}");
+        assert!(
+            notes[0].starts_with("sleeper[0]: its largest load with its weight is 204.7"),
+            "{}",
+            notes[0]
+        );
+        assert!(notes[0].contains("above the 68.47"), "{}", notes[0]);
+        let light = text.replace("max = 50000.0", "max = 5000.0");
+        let scene = crate::scene::parse_scene(&light, "sleeper-cyclic.toml").unwrap();
+        assert!(bearing_failures(&scene).is_empty());
+        assert!(scene_notes(&scene).iter().all(|n| !n.contains("punch")));
+    }
 }
