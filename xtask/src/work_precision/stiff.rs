@@ -14,7 +14,9 @@
 //! Every variant starts from the same filled bed (the fill is run once per scene, here, as
 //! `ballast run` runs it: the scene's fill method and step, for the fill time). The references
 //! are explicit at 0.05 h_crit (d) and 0.1 h_crit (e); the chaos floor is explicit at its
-//! automatic step against the same with the first stone moved by 1 nm.
+//! automatic step against the same with the first stone moved by 1 nm. Fixed steps retry a
+//! failed step as halves and the adaptive variant subdivides, both down to `dt / 2^3` (the
+//! default `max_halvings`).
 
 use std::fmt::Write as _;
 
@@ -222,21 +224,23 @@ impl StiffScene {
 
     /// The scene's errors of `samples` against `reference` (module docs).
     pub fn errors(&self, samples: &[Vec<f64>], reference: &[Vec<f64>]) -> Vec<f64> {
-        let (Some(last), Some(last_ref)) = (samples.last(), reference.last()) else {
+        let (Some(value), Some(against)) = (self.final_value(samples), self.final_value(reference)) else {
             return vec![f64::NAN, f64::NAN];
         };
+        let rms = super::rms_difference(samples, reference, Some(0));
+        let rms = match self.kind {
+            StiffKind::Settle => rms,
+            StiffKind::Sleeper => rms / against.abs(),
+        };
+        vec![self.answer_difference(value, against), rms]
+    }
+
+    /// How far a final value is from another: absolute for the porosity, relative to `against`
+    /// for the settlement (the bounds: 0.002 of porosity, 5 % of settlement).
+    pub fn answer_difference(&self, value: f64, against: f64) -> f64 {
         match self.kind {
-            StiffKind::Settle => vec![
-                (last[2] - last_ref[2]).abs(),
-                super::rms_difference(samples, reference, Some(0)),
-            ],
-            StiffKind::Sleeper => {
-                let scale = last_ref[0].abs();
-                vec![
-                    (last[0] - last_ref[0]).abs() / scale,
-                    super::rms_difference(samples, reference, Some(0)) / scale,
-                ]
-            }
+            StiffKind::Settle => (value - against).abs(),
+            StiffKind::Sleeper => (value - against).abs() / against.abs(),
         }
     }
 
@@ -339,8 +343,8 @@ fn answer_bound(kind: StiffKind) -> f64 {
     }
 }
 
-/// Runs (d) and (e): fills both (in parallel), runs every variant, writes the tables (returned)
-/// and, unless `write` is false, the figures.
+/// Runs (d) and (e): fills both (in parallel), runs every variant, returns the tables and
+/// writes the figures into `figures` when given.
 pub(super) fn run(
     quick: bool,
     jobs_at_once: usize,
@@ -505,13 +509,8 @@ fn verdict(scene: &StiffScene, curves: &[(usize, super::Point)], k: usize, floor
     // The floor is in the scene's error units: absolute porosity, or relative settlement.
     let chaos = floor.and_then(|f| f.first().copied()).unwrap_or(0.0);
     let tolerance = bound.max(chaos);
-    let off = |o: &super::RunOutcome| {
-        let value = scene.final_value(&o.samples)?;
-        Some(match scene.kind {
-            StiffKind::Settle => (value - auto_value).abs(),
-            StiffKind::Sleeper => (value - auto_value).abs() / auto_value.abs(),
-        })
-    };
+    let off =
+        |o: &super::RunOutcome| Some(scene.answer_difference(scene.final_value(&o.samples)?, auto_value));
     let mut families: Vec<Variant> = Vec::new();
     for (_, p) in curves.iter().filter(|(s, _)| *s == k) {
         if !families.contains(&p.variant) && p.variant != explicit {

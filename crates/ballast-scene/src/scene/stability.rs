@@ -52,7 +52,7 @@ pub const AUTO_PARK_STEP_TIMES_OMEGA: f64 = 0.25;
 /// N/m; docs/performance.md, "The stiff scenes (d) and (e)") at which Newton converged with few
 /// retries and the answer stayed within the bounds: porosity within 1.2e-4 of the
 /// reference, settlement within the 8.5 % chaos floor. Block-Jacobi Newton needs 6 iterations
-/// per step at 3 and 15 at 7 there, the coupled solves 3-5 at 7. Without a Jacobian the
+/// per step at 3 and 15 at 7 on the bed (10 and 25 on the sleeper), the coupled solves 3-5 at 7. Without a Jacobian the
 /// fixed-point iteration fails above about 0.3 (28 410 retries at 1), so it keeps
 /// [`AUTO_PARK_STEP_TIMES_OMEGA`].
 pub fn quasi_static_park_h_omega(jacobian: Jacobian) -> f64 {
