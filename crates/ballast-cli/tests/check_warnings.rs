@@ -232,3 +232,34 @@ fn check_notes_that_density_scaling_is_on() {
         );
     }
 }
+
+/// `ballast check` names a Jacobian only for Park: the cyclic sleeper's explicit fill under a
+/// Park main phase printed "Explicit integrator, Block Jacobian".
+#[test]
+fn check_names_the_jacobian_only_for_park() {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/sleeper-cyclic.toml");
+    let text = std::fs::read_to_string(example).expect("example");
+    let park = text.replacen(
+        "integrator = \"explicit\"",
+        "integrator = \"park\"\njacobian = \"block\"",
+        1,
+    );
+    assert_ne!(park, text);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scene = dir.path().join("scene.toml");
+    std::fs::write(&scene, park).expect("scene");
+    let output = ballast(&["check".as_ref(), scene.as_os_str()]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = |prefix: &str| {
+        stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(prefix))
+            .unwrap_or_else(|| panic!("no `{prefix}` line in {stdout}"))
+            .to_string()
+    };
+    assert!(
+        line("chosen step:").ends_with("Park integrator, Block Jacobian"),
+        "{stdout}"
+    );
+    assert!(line("fill step:").ends_with("Explicit integrator"), "{stdout}");
+}
