@@ -137,7 +137,10 @@ impl Bed {
                 rng.random_range(-motion..motion),
                 rng.random_range(-motion..motion),
             );
-            pose.angle += rng.random_range(-rotation..rotation);
+            *pose = Pose::new(
+                pose.position,
+                pose.angle() + rng.random_range(-rotation..rotation),
+            );
         }
     }
 

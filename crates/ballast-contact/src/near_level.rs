@@ -234,25 +234,6 @@ impl std::ops::AddAssign for NearLevelCounts {
     }
 }
 
-/// A pose with its unit rotation `(cos angle, sin angle)` computed once, so a body tested
-/// against several neighbours pays one sine and cosine per step, not one per pair.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Placement {
-    /// Position of the body frame's origin, m.
-    pub position: Vec2,
-    /// `(cos angle, sin angle)`.
-    pub rotation: Vec2,
-}
-
-impl From<&Pose> for Placement {
-    fn from(pose: &Pose) -> Self {
-        Self {
-            position: pose.position,
-            rotation: pose.rotation(),
-        }
-    }
-}
-
 /// The near-level test of one pair, both directions: vertices of `first` against the cells of
 /// `second`, then vertices of `second` against the cells of `first`. Polygons are in their body
 /// frames, placed by their poses. Contacts are appended to `out` in a fixed order (owner, then
@@ -265,20 +246,8 @@ pub fn detect_pair(
     cell: CellParams,
     out: &mut Vec<VertexEdgeContact>,
 ) -> NearLevelCounts {
-    detect_pair_placed(first, &first_pose.into(), second, &second_pose.into(), cell, out)
-}
-
-/// [`detect_pair`] with placements whose rotations are already known.
-pub fn detect_pair_placed(
-    first: &Polygon,
-    first_place: &Placement,
-    second: &Polygon,
-    second_place: &Placement,
-    cell: CellParams,
-    out: &mut Vec<VertexEdgeContact>,
-) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
-    for direction in both_directions(first, first_place, second, second_place) {
+    for direction in both_directions(first, first_pose, second, second_pose) {
         test_vertices(
             0..direction.vertex_polygon.len(),
             &direction,
@@ -294,9 +263,9 @@ pub fn detect_pair_placed(
 #[derive(Clone, Copy)]
 struct Direction<'a> {
     vertex_polygon: &'a Polygon,
-    vertex_place: &'a Placement,
+    vertex_pose: &'a Pose,
     edge_polygon: &'a Polygon,
-    edge_place: &'a Placement,
+    edge_pose: &'a Pose,
     owner: VertexOwner,
 }
 
@@ -304,23 +273,23 @@ struct Direction<'a> {
 /// the second's.
 fn both_directions<'a>(
     first: &'a Polygon,
-    first_place: &'a Placement,
+    first_pose: &'a Pose,
     second: &'a Polygon,
-    second_place: &'a Placement,
+    second_pose: &'a Pose,
 ) -> [Direction<'a>; 2] {
     [
         Direction {
             vertex_polygon: first,
-            vertex_place: first_place,
+            vertex_pose: first_pose,
             edge_polygon: second,
-            edge_place: second_place,
+            edge_pose: second_pose,
             owner: VertexOwner::First,
         },
         Direction {
             vertex_polygon: second,
-            vertex_place: second_place,
+            vertex_pose: second_pose,
             edge_polygon: first,
-            edge_place: first_place,
+            edge_pose: first_pose,
             owner: VertexOwner::Second,
         },
     ]
@@ -336,12 +305,12 @@ struct RelativeFrame {
 }
 
 impl RelativeFrame {
-    fn new(vertex_place: &Placement, edge_place: &Placement) -> Self {
+    fn new(vertex_pose: &Pose, edge_pose: &Pose) -> Self {
         // R_E^T is the conjugate rotation.
-        let edge_inverse = Vec2::new(edge_place.rotation.x, -edge_place.rotation.y);
+        let edge_inverse = Vec2::new(edge_pose.rotation().x, -edge_pose.rotation().y);
         Self {
-            rotation: edge_inverse.rotate(vertex_place.rotation),
-            translation: edge_inverse.rotate(vertex_place.position - edge_place.position),
+            rotation: edge_inverse.rotate(vertex_pose.rotation()),
+            translation: edge_inverse.rotate(vertex_pose.position - edge_pose.position),
         }
     }
 
@@ -362,12 +331,12 @@ fn test_vertices(
 ) {
     let Direction {
         vertex_polygon,
-        vertex_place,
+        vertex_pose,
         edge_polygon,
-        edge_place,
+        edge_pose,
         owner,
     } = *direction;
-    let frame = RelativeFrame::new(vertex_place, edge_place);
+    let frame = RelativeFrame::new(vertex_pose, edge_pose);
     // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
     let bounds = edge_polygon.local_bounds().expanded(cell.margin);
     for i in indices {
@@ -388,8 +357,8 @@ fn test_vertices(
                     vertex: i as u32,
                     edge: edge as u32,
                     depth,
-                    normal: edge_place.rotation.rotate(edge_polygon.edge_normal(edge)),
-                    position: vertex_place.position + vertex_place.rotation.rotate(v),
+                    normal: edge_pose.rotation().rotate(edge_polygon.edge_normal(edge)),
+                    position: vertex_pose.position + vertex_pose.rotation().rotate(v),
                 });
             }
             CellHit::Deep => {
@@ -458,20 +427,20 @@ fn may_reach_a_cell(edge_polygon: &Polygon, point: Vec2, margin: f64, reach: f64
 
 /// The candidate vertices of a pair for a neighbour list: the vertices of either body that
 /// could enter a cell of the other while the relative displacement of any vertex stays below
-/// `reach`, in the order [`detect_pair_placed`] reports (first body's vertices, then the
+/// `reach`, in the order [`detect_pair`] reports (first body's vertices, then the
 /// second's, by index). Appends to `out`; returns how many.
 pub fn pair_candidates(
     first: &Polygon,
-    first_place: &Placement,
+    first_pose: &Pose,
     second: &Polygon,
-    second_place: &Placement,
+    second_pose: &Pose,
     cell: CellParams,
     reach: f64,
     out: &mut Vec<CandidateVertex>,
 ) -> usize {
     let before = out.len();
-    for d in both_directions(first, first_place, second, second_place) {
-        let frame = RelativeFrame::new(d.vertex_place, d.edge_place);
+    for d in both_directions(first, first_pose, second, second_pose) {
+        let frame = RelativeFrame::new(d.vertex_pose, d.edge_pose);
         for (i, v) in d.vertex_polygon.vertices().iter().enumerate() {
             if may_reach_a_cell(d.edge_polygon, frame.apply(*v), cell.margin, reach) {
                 out.push(CandidateVertex::new(d.owner, i as u32));
@@ -481,14 +450,14 @@ pub fn pair_candidates(
     out.len() - before
 }
 
-/// [`detect_pair_placed`] restricted to `candidates` (from [`pair_candidates`], in its order):
+/// [`detect_pair`] restricted to `candidates` (from [`pair_candidates`], in its order):
 /// the same contacts in the same order as long as no vertex has moved by `reach` or more
 /// relative to the other body since the candidates were listed.
 pub fn detect_candidates(
     first: &Polygon,
-    first_place: &Placement,
+    first_pose: &Pose,
     second: &Polygon,
-    second_place: &Placement,
+    second_pose: &Pose,
     cell: CellParams,
     candidates: &[CandidateVertex],
     out: &mut Vec<VertexEdgeContact>,
@@ -499,7 +468,7 @@ pub fn detect_candidates(
     for (listed, direction) in
         [of_first, of_second]
             .into_iter()
-            .zip(both_directions(first, first_place, second, second_place))
+            .zip(both_directions(first, first_pose, second, second_pose))
     {
         if !listed.is_empty() {
             let indices = listed.iter().map(|c| c.vertex() as usize);

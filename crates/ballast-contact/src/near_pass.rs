@@ -8,9 +8,9 @@
 //! vertex by vertex, so the concatenation is already sorted by [`ElementKey`].
 
 use crate::elements::ElementKey;
-use crate::near_level::{CellParams, Placement, VertexEdgeContact, VertexOwner, detect_candidates};
+use crate::near_level::{CellParams, VertexEdgeContact, VertexOwner, detect_candidates};
 use crate::neighbour_list::NeighbourList;
-use ballast_geom::Polygon;
+use ballast_geom::{Polygon, Pose};
 use rayon::prelude::*;
 
 /// Pairs of the neighbour list per parallel chunk.
@@ -52,13 +52,13 @@ impl NearPass {
         Self::default()
     }
 
-    /// Tests every pair of `list` (current for `placements`) and writes the keys of the
+    /// Tests every pair of `list` (current for `poses`) and writes the keys of the
     /// contacts found into `keys`, sorted. `shape(i)` is body `i`'s polygon in its frame and
     /// `cell(a, b)` the sensitivity cell of a pair.
     pub fn run<'a, S, C>(
         &mut self,
         list: &NeighbourList,
-        placements: &[Placement],
+        poses: &[Pose],
         shape: S,
         cell: C,
         keys: &mut Vec<ElementKey>,
@@ -83,9 +83,9 @@ impl NearPass {
                     chunk.raw.clear();
                     let counts = detect_candidates(
                         shape(a),
-                        &placements[a],
+                        &poses[a],
                         shape(b),
-                        &placements[b],
+                        &poses[b],
                         cell(a, b),
                         list.candidates(k),
                         &mut chunk.raw,

@@ -21,8 +21,8 @@
 //! (LIGGGHTS' `neighbor` skin) is the same device. A skin of zero rebuilds every step.
 
 use crate::far_level::{BodyPair, SweepAndPrune};
-use crate::near_level::{CandidateVertex, CellParams, Placement, pair_candidates};
-use ballast_geom::{Aabb, BoundingCircle, Polygon, Vec2};
+use crate::near_level::{CandidateVertex, CellParams, pair_candidates};
+use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose};
 use rayon::prelude::*;
 
 /// Share of the skin a body may move before the list is rebuilt: half the skin for each body
@@ -52,8 +52,8 @@ pub struct NeighbourStats {
 
 /// What a rebuild needs to know about the world.
 pub struct ListInputs<'a, S, K, C> {
-    /// Placement of every body now.
-    pub placements: &'a [Placement],
+    /// Pose of every body now.
+    pub poses: &'a [Pose],
     /// Shape of body `i`, in its body frame.
     pub shape: S,
     /// Largest outward cell margin of any material, m.
@@ -74,8 +74,8 @@ pub struct NeighbourList {
     boxes: Vec<Aabb>,
     circles: Vec<BoundingCircle>,
     heap: Vec<BodyPair>,
-    /// Placements at the last build.
-    reference: Vec<Placement>,
+    /// Poses at the last build.
+    reference: Vec<Pose>,
     /// Per body, `R_i + m`: how far from its centroid a point that matters can be.
     reach: Vec<f64>,
     /// Pairs with candidates, sorted.
@@ -124,25 +124,25 @@ impl NeighbourList {
         &self.candidates[self.offsets[k] as usize..self.offsets[k + 1] as usize]
     }
 
-    /// Whether the list built for the reference placements still holds for `placements`.
-    fn holds_for(&self, placements: &[Placement]) -> bool {
-        if !self.built || self.reference.len() != placements.len() {
+    /// Whether the list built for the reference poses still holds for `poses`.
+    fn holds_for(&self, poses: &[Pose]) -> bool {
+        if !self.built || self.reference.len() != poses.len() {
             return false;
         }
         let limit = REBUILD_SHARE * self.skin;
         self.reference
             .par_iter()
             .zip(&self.reach)
-            .zip(placements.par_iter())
+            .zip(poses.par_iter())
             .with_min_len(4096)
             .all(|((old, reach), now)| {
-                let moved =
-                    (now.position - old.position).length() + reach * (now.rotation - old.rotation).length();
+                let moved = (now.position - old.position).length()
+                    + reach * (now.rotation() - old.rotation()).length();
                 moved <= limit
             })
     }
 
-    /// Makes the list valid for `inputs.placements`, rebuilding it if some body has moved too
+    /// Makes the list valid for `inputs.poses`, rebuilding it if some body has moved too
     /// far. Returns whether it was rebuilt. The result does not depend on the thread count.
     pub fn refresh<'a, S, K, C>(&mut self, inputs: ListInputs<'a, S, K, C>) -> bool
     where
@@ -153,40 +153,31 @@ impl NeighbourList {
         self.stats.refreshes += 1;
         let clock = std::time::Instant::now();
         let ListInputs {
-            placements,
+            poses,
             shape,
             margin,
             circle_filter,
             keep_pair,
             cell,
         } = inputs;
-        if self.holds_for(placements) {
+        if self.holds_for(poses) {
             return false;
         }
         // 1. Square and circle hulls grown by the margin and half the skin.
         let grow = margin + 0.5 * self.skin;
-        placements
+        poses
             .par_iter()
             .enumerate()
             .with_min_len(1024)
-            .map(|(i, place)| {
-                let mut min = Vec2::splat(f64::INFINITY);
-                let mut max = Vec2::splat(f64::NEG_INFINITY);
-                for v in shape(i).vertices() {
-                    let w = place.position + place.rotation.rotate(*v);
-                    min = min.min(w);
-                    max = max.max(w);
-                }
-                Aabb { min, max }.expanded(grow)
-            })
+            .map(|(i, pose)| shape(i).aabb(pose).expanded(grow))
             .collect_into_vec(&mut self.boxes);
         self.circles.clear();
-        self.circles
-            .extend(placements.iter().enumerate().map(|(i, place)| BoundingCircle {
-                // Body frames have the centroid at the origin.
-                center: place.position,
-                radius: shape(i).bounding_radius() + grow,
-            }));
+        self.circles.extend(
+            poses
+                .iter()
+                .enumerate()
+                .map(|(i, pose)| shape(i).bounding_circle(pose).expanded(grow)),
+        );
         // 2. Far level: incremental sort and sweep of the bound lists; the collision heap.
         self.far_level.update(&self.boxes);
         self.heap.clear();
@@ -212,9 +203,9 @@ impl NeighbourList {
                     let (i, j) = (a as usize, b as usize);
                     let found = pair_candidates(
                         shape(i),
-                        &placements[i],
+                        &poses[i],
                         shape(j),
-                        &placements[j],
+                        &poses[j],
                         cell(a, b),
                         skin,
                         candidates,
@@ -239,10 +230,10 @@ impl NeighbourList {
             }
         }
         self.reference.clear();
-        self.reference.extend_from_slice(placements);
+        self.reference.extend_from_slice(poses);
         self.reach.clear();
         self.reach
-            .extend((0..placements.len()).map(|i| shape(i).bounding_radius() + margin));
+            .extend((0..poses.len()).map(|i| shape(i).bounding_radius() + margin));
         self.built = true;
         self.stats.builds += 1;
         self.stats.heap_pairs = self.heap.len();

@@ -247,7 +247,7 @@ fn circle_filter_is_exact_and_never_drops_overlapping_stones() {
     for step in 0..30 {
         for pose in &mut poses {
             pose.position += Vec2::new(rng.random_range(-0.001..0.001), rng.random_range(-0.001..0.001));
-            pose.angle += rng.random_range(-0.05..0.05);
+            *pose = Pose::new(pose.position, pose.angle() + rng.random_range(-0.05..0.05));
         }
         let boxes: Vec<Aabb> = stones.iter().zip(&poses).map(|(s, p)| s.aabb(p)).collect();
         let circles: Vec<BoundingCircle> = stones

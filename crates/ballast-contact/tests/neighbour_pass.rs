@@ -4,7 +4,7 @@
 //! the margin and half the skin overlap, it is reused while no body has moved 0.45 skin, a
 //! translation alone beyond that rebuilds it, and its counts say so.
 
-use ballast_contact::near_level::{CellParams, Placement, detect_pair_placed};
+use ballast_contact::near_level::{CellParams, detect_pair};
 use ballast_contact::{ElementKey, ListInputs, NearPass, NeighbourList};
 use ballast_geom::{Polygon, Pose, Vec2};
 
@@ -28,19 +28,19 @@ fn square(half: f64) -> Polygon {
 /// A row of eight 100 mm squares, each overlapping the next by 5 mm and offset up and down by
 /// 10 mm (so that no corner lies on an edge line), and two squares far away from the row and
 /// from each other.
-fn scene() -> (Vec<Polygon>, Vec<Placement>) {
+fn scene() -> (Vec<Polygon>, Vec<Pose>) {
     let mut poses: Vec<Pose> = (0..8)
         .map(|i| Pose::new(Vec2::new(0.095 * i as f64, 0.01 * (i % 2) as f64), 0.0))
         .collect();
     poses.push(Pose::new(Vec2::new(5.0, 0.0), 0.3));
     poses.push(Pose::new(Vec2::new(6.0, 0.0), 0.0));
     let shapes = poses.iter().map(|_| square(0.05)).collect();
-    (shapes, poses.iter().map(Placement::from).collect())
+    (shapes, poses)
 }
 
-fn refresh(list: &mut NeighbourList, shapes: &[Polygon], placements: &[Placement]) -> bool {
+fn refresh(list: &mut NeighbourList, shapes: &[Polygon], poses: &[Pose]) -> bool {
     list.refresh(ListInputs {
-        placements,
+        poses,
         shape: |i: usize| &shapes[i],
         margin: MARGIN,
         circle_filter: true,
@@ -50,19 +50,12 @@ fn refresh(list: &mut NeighbourList, shapes: &[Polygon], placements: &[Placement
 }
 
 /// The near level over every pair, as element keys.
-fn brute_force(shapes: &[Polygon], placements: &[Placement]) -> Vec<ElementKey> {
+fn brute_force(shapes: &[Polygon], poses: &[Pose]) -> Vec<ElementKey> {
     let mut keys = Vec::new();
     for a in 0..shapes.len() {
         for b in a + 1..shapes.len() {
             let mut raw = Vec::new();
-            detect_pair_placed(
-                &shapes[a],
-                &placements[a],
-                &shapes[b],
-                &placements[b],
-                CELL,
-                &mut raw,
-            );
+            detect_pair(&shapes[a], &poses[a], &shapes[b], &poses[b], CELL, &mut raw);
             keys.extend(raw.iter().map(|c| c.key(a as u32, b as u32)));
         }
     }
@@ -72,12 +65,12 @@ fn brute_force(shapes: &[Polygon], placements: &[Placement]) -> Vec<ElementKey> 
 
 #[test]
 fn the_pass_over_the_list_finds_the_contacts_of_all_pairs() {
-    let (shapes, placements) = scene();
+    let (shapes, poses) = scene();
     let mut list = NeighbourList::new(SKIN);
-    assert!(refresh(&mut list, &shapes, &placements));
+    assert!(refresh(&mut list, &shapes, &poses));
     let mut keys = Vec::new();
-    let outcome = NearPass::new().run(&list, &placements, |i| &shapes[i], |_, _| CELL, &mut keys);
-    let expected = brute_force(&shapes, &placements);
+    let outcome = NearPass::new().run(&list, &poses, |i| &shapes[i], |_, _| CELL, &mut keys);
+    let expected = brute_force(&shapes, &poses);
     // Each overlap puts two corners of one square into the other's cells.
     assert_eq!(expected.len(), 14, "{expected:?}");
     assert_eq!(keys, expected);
@@ -87,9 +80,9 @@ fn the_pass_over_the_list_finds_the_contacts_of_all_pairs() {
 
 #[test]
 fn the_list_holds_only_the_pairs_within_reach_and_counts_its_builds() {
-    let (shapes, placements) = scene();
+    let (shapes, poses) = scene();
     let mut list = NeighbourList::new(SKIN);
-    assert!(refresh(&mut list, &shapes, &placements));
+    assert!(refresh(&mut list, &shapes, &poses));
     // Only neighbours in the row: the squares two apart are 90 mm apart, far beyond the margin
     // and the skin, and so are the two far squares.
     assert_eq!(
@@ -102,9 +95,9 @@ fn the_list_holds_only_the_pairs_within_reach_and_counts_its_builds() {
     assert_eq!(stats.pairs, 7);
     assert!(stats.candidates > 0);
 
-    // The same placements, then a move of 0.4 skin: the list still holds.
-    assert!(!refresh(&mut list, &shapes, &placements));
-    let mut moved = placements.clone();
+    // The same poses, then a move of 0.4 skin: the list still holds.
+    assert!(!refresh(&mut list, &shapes, &poses));
+    let mut moved = poses.clone();
     moved[3].position.x += 0.4 * SKIN;
     assert!(!refresh(&mut list, &shapes, &moved));
     assert_eq!((list.stats().builds, list.stats().refreshes), (1, 3));

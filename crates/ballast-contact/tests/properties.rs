@@ -6,8 +6,7 @@
 
 use ballast_contact::far_level::{SweepAndPrune, brute_force_pairs};
 use ballast_contact::{
-    CellParams, VertexEdgeContact, VertexOwner, detect_candidates, detect_pair, detect_pair_placed,
-    pair_candidates,
+    CellParams, VertexEdgeContact, VertexOwner, detect_candidates, detect_pair, pair_candidates,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2, cross, perp};
 use proptest::prelude::*;
@@ -418,7 +417,7 @@ fn moved(pose: &Pose, radius: f64, bound: f64, share: f64, direction: f64, turn_
     let shift = share * bound * Vec2::from_angle(direction);
     // A point at distance r moves by 2 r sin(|turn| / 2) <= r |turn|.
     let turn = turn_sign * (1.0 - share) * bound / radius;
-    Pose::new(pose.position + shift, pose.angle + turn)
+    Pose::new(pose.position + shift, pose.angle() + turn)
 }
 
 proptest! {
@@ -438,10 +437,9 @@ proptest! {
         use_of_bound in 0.0f64..=1.0,
     ) {
         let skin = skin_fraction * p.cell.depth;
-        let place = |pose: &Pose| ballast_contact::Placement::from(pose);
         let mut candidates = Vec::new();
         pair_candidates(
-            &p.first, &place(&p.first_pose), &p.second, &place(&p.second_pose), p.cell, skin,
+            &p.first, &p.first_pose, &p.second, &p.second_pose, p.cell, skin,
             &mut candidates,
         );
         let bound = 0.45 * skin * use_of_bound;
@@ -449,9 +447,9 @@ proptest! {
         let rb = p.second.bounding_radius() + p.cell.margin;
         let first_pose = moved(&p.first_pose, ra, bound, share_a, dir_a, sign_a);
         let second_pose = moved(&p.second_pose, rb, bound, share_b, dir_b, sign_b);
-        let (fa, fb) = (place(&first_pose), place(&second_pose));
+        let (fa, fb) = (first_pose, second_pose);
         let mut whole = Vec::new();
-        let all = detect_pair_placed(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
+        let all = detect_pair(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
         let mut listed = Vec::new();
         let some = detect_candidates(&p.first, &fa, &p.second, &fb, p.cell, &candidates, &mut listed);
         prop_assert_eq!(&whole, &listed);
@@ -478,31 +476,23 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
     assert!(tip.y < tri.vertex(0).y && tip.y < tri.vertex(2).y);
     let before = Pose::new(Vec2::new(0.0, 0.051) - tip, 0.0);
     let after = Pose::new(before.position - Vec2::new(0.0, 0.002), 0.0);
-    let place = |pose: &Pose| ballast_contact::Placement::from(pose);
     let mut candidates = Vec::new();
     pair_candidates(
         &tri,
-        &place(&before),
+        &before,
         &square,
-        &place(&Pose::default()),
+        &Pose::default(),
         cell,
         0.0,
         &mut candidates,
     );
     let (mut whole, mut listed) = (Vec::new(), Vec::new());
-    detect_pair_placed(
-        &tri,
-        &place(&after),
-        &square,
-        &place(&Pose::default()),
-        cell,
-        &mut whole,
-    );
+    detect_pair(&tri, &after, &square, &Pose::default(), cell, &mut whole);
     detect_candidates(
         &tri,
-        &place(&after),
+        &after,
         &square,
-        &place(&Pose::default()),
+        &Pose::default(),
         cell,
         &candidates,
         &mut listed,
@@ -513,9 +503,9 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
     candidates.clear();
     pair_candidates(
         &tri,
-        &place(&before),
+        &before,
         &square,
-        &place(&Pose::default()),
+        &Pose::default(),
         cell,
         0.005,
         &mut candidates,
@@ -523,9 +513,9 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
     listed.clear();
     detect_candidates(
         &tri,
-        &place(&after),
+        &after,
         &square,
-        &place(&Pose::default()),
+        &Pose::default(),
         cell,
         &candidates,
         &mut listed,

@@ -75,6 +75,15 @@ impl BoundingCircle {
         self.center.distance_squared(other.center) <= r * r
     }
 
+    /// The circle grown by `margin`.
+    #[inline]
+    pub fn expanded(&self, margin: f64) -> Self {
+        Self {
+            center: self.center,
+            radius: self.radius + margin,
+        }
+    }
+
     /// The square hull of the circle.
     #[inline]
     pub fn aabb(&self) -> Aabb {

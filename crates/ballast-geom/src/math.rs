@@ -18,50 +18,97 @@ pub fn perp(v: Vec2) -> Vec2 {
 }
 
 /// A rigid planar pose: a body-frame point `p` sits at `position + R(angle) p` in the world.
-#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+///
+/// The pose carries its unit rotation `(cos angle, sin angle)`, computed once in
+/// [`Pose::new`] (as parry's `Isometry` and Box2D's `b2Rot` do): a body tested against
+/// several neighbours, or evaluated at several contacts, pays one sine and cosine per pose, not
+/// one per use. The angle and the rotation are private so they cannot disagree; serialised,
+/// a pose is its position and angle only.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, PartialEq)]
+#[serde(from = "PoseRecord", into = "PoseRecord")]
 pub struct Pose {
     /// World position of the body-frame origin (the centroid for bodies), m.
     pub position: Vec2,
     /// Rotation angle, rad, counter-clockwise.
-    pub angle: f64,
+    angle: f64,
+    /// `(cos angle, sin angle)`.
+    rotation: Vec2,
+}
+
+/// The serialised form of a [`Pose`]: the rotation is recomputed on reading.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct PoseRecord {
+    position: Vec2,
+    angle: f64,
+}
+
+impl From<PoseRecord> for Pose {
+    fn from(record: PoseRecord) -> Self {
+        Pose::new(record.position, record.angle)
+    }
+}
+
+impl From<Pose> for PoseRecord {
+    fn from(pose: Pose) -> Self {
+        PoseRecord {
+            position: pose.position,
+            angle: pose.angle,
+        }
+    }
+}
+
+impl Default for Pose {
+    /// The identity: at the origin, not rotated.
+    fn default() -> Self {
+        Pose::new(Vec2::ZERO, 0.0)
+    }
 }
 
 impl Pose {
-    /// A pose from a position and an angle.
+    /// A pose from a position and an angle (one sine and cosine).
+    #[inline]
     pub fn new(position: Vec2, angle: f64) -> Self {
-        Self { position, angle }
+        Self {
+            position,
+            angle,
+            rotation: Vec2::from_angle(angle),
+        }
+    }
+
+    /// Rotation angle, rad, counter-clockwise.
+    #[inline]
+    pub fn angle(&self) -> f64 {
+        self.angle
     }
 
     /// The unit rotation `(cos angle, sin angle)`, to be used with [`Vec2::rotate`].
     #[inline]
     pub fn rotation(&self) -> Vec2 {
-        Vec2::from_angle(self.angle)
+        self.rotation
     }
 
     /// Maps a body-frame point to the world.
     #[inline]
     pub fn transform_point(&self, local: Vec2) -> Vec2 {
-        self.position + self.rotation().rotate(local)
+        self.position + self.rotation.rotate(local)
     }
 
     /// Maps a body-frame direction to the world (rotation only).
     #[inline]
     pub fn transform_vector(&self, local: Vec2) -> Vec2 {
-        self.rotation().rotate(local)
+        self.rotation.rotate(local)
     }
 
     /// Maps a world point into the body frame.
     #[inline]
     pub fn inverse_transform_point(&self, world: Vec2) -> Vec2 {
-        let r = self.rotation();
-        let w = world - self.position;
-        Vec2::new(r.x * w.x + r.y * w.y, -r.y * w.x + r.x * w.y)
+        self.inverse_transform_vector(world - self.position)
     }
 
     /// Maps a world direction into the body frame.
     #[inline]
     pub fn inverse_transform_vector(&self, world: Vec2) -> Vec2 {
-        let r = self.rotation();
+        let r = self.rotation;
         Vec2::new(r.x * world.x + r.y * world.y, -r.y * world.x + r.x * world.y)
     }
 }
@@ -78,6 +125,17 @@ mod tests {
         let back = pose.inverse_transform_point(pose.transform_point(p));
         assert_relative_eq!(back.x, p.x, epsilon = 1e-14);
         assert_relative_eq!(back.y, p.y, epsilon = 1e-14);
+    }
+
+    #[test]
+    fn the_rotation_is_the_angles_and_survives_serialisation() {
+        let pose = Pose::new(Vec2::new(1.0, -2.0), 0.7);
+        assert_eq!(pose.rotation(), Vec2::new(0.7f64.cos(), 0.7f64.sin()));
+        let text = serde_json::to_string(&pose).unwrap();
+        assert_eq!(text, r#"{"position":[1.0,-2.0],"angle":0.7}"#);
+        let back: Pose = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, pose);
+        assert_eq!(Pose::default().rotation(), Vec2::X);
     }
 
     #[test]

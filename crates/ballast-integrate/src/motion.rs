@@ -163,7 +163,7 @@ impl PrescribedMotion {
         (
             Pose::new(
                 self.base.position + self.velocity * t + s,
-                self.base.angle + self.angular_velocity * t,
+                self.base.angle() + self.angular_velocity * t,
             ),
             self.velocity + v,
             self.angular_velocity,

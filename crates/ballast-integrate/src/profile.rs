@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 /// The stages of one step, in the order a step runs them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Stage {
-    /// Stages 1-2 of the paper: placements, square hulls, bound lists, far level and the
+    /// Stages 1-2 of the paper: poses, square hulls, bound lists, far level and the
     /// candidate vertices of each pair (the neighbour list; rebuilt only when a body has moved
     /// too far, but its check runs every step).
     NeighbourList,

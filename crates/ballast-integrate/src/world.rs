@@ -24,7 +24,7 @@ use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
     ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey, ListInputs,
-    NearPass, NeighbourList, NeighbourStats, PairLaw, Placement, contact_force, contact_force_and_stiffness,
+    NearPass, NeighbourList, NeighbourStats, PairLaw, contact_force, contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -208,7 +208,7 @@ pub struct LateArrivals {
 #[derive(Debug)]
 pub struct Detection {
     states: Vec<BodyState>,
-    placements: Vec<Placement>,
+    poses: Vec<Pose>,
     keys: Vec<ElementKey>,
     /// What was found.
     pub report: DetectionReport,
@@ -332,13 +332,13 @@ pub struct World {
     neighbours: NeighbourList,
     #[serde(skip)]
     near_pass: NearPass,
-    /// Placements of `states`, from their detection (valid unless `contacts_stale`): evaluations
+    /// Poses of `states`, from their detection (valid unless `contacts_stale`): evaluations
     /// at the current states reuse their rotations instead of a second sine and cosine per body.
     #[serde(skip)]
-    placements: Vec<Placement>,
+    poses: Vec<Pose>,
     /// Buffers of the next detection.
     #[serde(skip)]
-    spare_placements: Vec<Placement>,
+    spare_poses: Vec<Pose>,
     #[serde(skip)]
     spare_keys: Vec<ElementKey>,
     elements: ContactElements,
@@ -400,8 +400,8 @@ impl World {
             dof_bodies: Vec::new(),
             neighbours: NeighbourList::new(0.0),
             near_pass: NearPass::new(),
-            placements: Vec::new(),
-            spare_placements: Vec::new(),
+            poses: Vec::new(),
+            spare_poses: Vec::new(),
             spare_keys: Vec::new(),
             elements: ContactElements::new(),
             dof_revision: 0,
@@ -441,7 +441,7 @@ impl World {
             let (pose, velocity, angular_velocity) = motion.at(self.time);
             state = BodyState {
                 position: pose.position,
-                angle: pose.angle,
+                angle: pose.angle(),
                 velocity,
                 angular_velocity,
             };
@@ -645,7 +645,7 @@ impl World {
                 let (pose, velocity, angular_velocity) = motion.at(t);
                 *state = BodyState {
                     position: pose.position,
-                    angle: pose.angle,
+                    angle: pose.angle(),
                     velocity,
                     angular_velocity,
                 };
@@ -707,7 +707,7 @@ impl World {
         DetectionReport { changes, ..report }
     }
 
-    /// Stages 1-3 for `states` (the end of a proposed step): placements, the neighbour list
+    /// Stages 1-3 for `states` (the end of a proposed step): poses, the neighbour list
     /// (square hulls, bound lists, far level, candidate vertices; rebuilt only when a body has
     /// moved too far for the last one) and the near level. The world is not changed: the
     /// [`Detection`] is accepted with [`World::accept_step`] or dropped (a step whose end is
@@ -715,15 +715,12 @@ impl World {
     pub fn find_contacts(&mut self, states: Vec<BodyState>, profile: &mut StepProfile) -> Detection {
         let clock = profile.start();
         // One sine and cosine per body per step.
-        let mut placements = std::mem::take(&mut self.spare_placements);
+        let mut poses = std::mem::take(&mut self.spare_poses);
         states
             .par_iter()
             .with_min_len(1024)
-            .map(|s| Placement {
-                position: s.position,
-                rotation: Vec2::from_angle(s.angle),
-            })
-            .collect_into_vec(&mut placements);
+            .map(|s| Pose::new(s.position, s.angle))
+            .collect_into_vec(&mut poses);
         // Hulls are grown by the cell margin so that a vertex within the margin is still seen.
         let max_depth = self
             .materials
@@ -737,7 +734,7 @@ impl World {
         let (bodies, materials, detection) = (&self.bodies, &self.materials, self.detection);
         let cell = |a: usize, b: usize| pair_cell_params(materials, bodies, detection, a, b);
         let list_rebuilt = self.neighbours.refresh(ListInputs {
-            placements: &placements,
+            poses: &poses,
             shape: |i: usize| &bodies[i].shape,
             margin: max_depth * detection.margin_fraction,
             circle_filter: detection.circle_filter,
@@ -751,7 +748,7 @@ impl World {
         let mut keys = std::mem::take(&mut self.spare_keys);
         let found = self.near_pass.run(
             &self.neighbours,
-            &placements,
+            &poses,
             |i: usize| &bodies[i].shape,
             cell,
             &mut keys,
@@ -759,7 +756,7 @@ impl World {
         profile.stop(Stage::NearLevel, clock);
         Detection {
             states,
-            placements,
+            poses,
             keys,
             report: DetectionReport {
                 pairs_tested: found.pairs_tested,
@@ -813,7 +810,7 @@ impl World {
     }
 
     /// Stage 4 for a detection: creates, keeps (with history) and destroys force elements, and
-    /// makes the detection's states and placements the world's. Returns the changes and the
+    /// makes the detection's states and poses the world's. Returns the changes and the
     /// world's previous states (a buffer for the caller's next step).
     fn install(
         &mut self,
@@ -821,10 +818,7 @@ impl World {
         profile: &mut StepProfile,
     ) -> (ElementChanges, Vec<BodyState>) {
         let Detection {
-            states,
-            placements,
-            keys,
-            ..
+            states, poses, keys, ..
         } = detection;
         let clock = profile.start();
         let mut elements = std::mem::take(&mut self.elements);
@@ -832,7 +826,7 @@ impl World {
         self.elements = elements;
         profile.stop(Stage::Elements, clock);
         self.spare_keys = keys;
-        self.spare_placements = std::mem::replace(&mut self.placements, placements);
+        self.spare_poses = std::mem::replace(&mut self.poses, poses);
         self.contacts_stale = false;
         (changes, std::mem::replace(&mut self.states, states))
     }
@@ -869,7 +863,7 @@ impl World {
     fn evaluate_at(
         &self,
         states: &[BodyState],
-        placements_are_current: bool,
+        poses_are_current: bool,
         t: f64,
         h: f64,
         jacobians: Jacobians,
@@ -881,7 +875,7 @@ impl World {
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact; none at all at the current states,
         // whose rotations the last detection computed.
-        if placements_are_current {
+        if poses_are_current {
             out.rotations.clear();
         } else {
             states
@@ -890,10 +884,10 @@ impl World {
                 .map(|s| Vec2::from_angle(s.angle))
                 .collect_into_vec(&mut out.rotations);
         }
-        let (rotations, placements) = (&out.rotations, &self.placements);
+        let (rotations, poses) = (&out.rotations, &self.poses);
         let rotation_of = |b: u32| {
-            if placements_are_current {
-                placements[b as usize].rotation
+            if poses_are_current {
+                poses[b as usize].rotation()
             } else {
                 rotations[b as usize]
             }

@@ -1,7 +1,7 @@
 //! Determinism across thread counts on a bed large enough that every parallel path of a step
 //! splits into several chunks: 2,100 stones pressed into a lattice, so that the element merge
 //! holds more than one chunk of 4,096 keys, the near level more than two chunks of 256 pairs,
-//! and the neighbour list, the placements and Newton's block solves more than 1,024 bodies.
+//! and the neighbour list, the poses and Newton's block solves more than 1,024 bodies.
 //! The same steps in rayon pools of 1, 2 and 8 threads must give bitwise the same states,
 //! elements and forces (docs/reliability.md).
 
