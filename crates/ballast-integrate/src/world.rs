@@ -469,6 +469,56 @@ impl World {
         Ok(id as u32)
     }
 
+    /// Changes the kind of body `id` in place, keeping its pose, its contact elements and their
+    /// tangential springs (a box that was fixed while a bed settled starts to vibrate, a stone
+    /// is frozen):
+    /// - to [`BodyKind::Fixed`]: its velocities become zero;
+    /// - to [`BodyKind::Driven`]: the motion's base pose is chosen so that the motion puts the
+    ///   body where it is now at the world's time (`base = pose - motion's displacement by
+    ///   then`), and its velocities become the motion's (a velocity jump, no position jump);
+    /// - to [`BodyKind::Dynamic`]: it keeps its velocities and gains its three DOFs (a guidance
+    ///   it had is kept).
+    ///
+    /// The dashpots of its elements are sized again (the effective mass of a pair with a
+    /// non-dynamic body is the dynamic one's mass), the degrees of freedom change
+    /// ([`World::dof_revision`]) and the contacts are detected again before the next step.
+    pub fn set_kind(&mut self, id: usize, kind: BodyKind) {
+        let state = &mut self.states[id];
+        let kind = match kind {
+            BodyKind::Driven(mut motion) => {
+                let (reached, velocity, angular_velocity) = motion.at(self.time);
+                motion.base = Pose::new(
+                    motion.base.position + (state.position - reached.position),
+                    motion.base.angle() + (state.angle - reached.angle()),
+                );
+                state.velocity = velocity;
+                state.angular_velocity = angular_velocity;
+                BodyKind::Driven(motion)
+            }
+            BodyKind::Fixed => {
+                state.velocity = Vec2::ZERO;
+                state.angular_velocity = 0.0;
+                BodyKind::Fixed
+            }
+            BodyKind::Dynamic => BodyKind::Dynamic,
+        };
+        let id32 = id as u32;
+        let listed = self.dof_bodies.binary_search(&id32);
+        match (matches!(kind, BodyKind::Dynamic), listed) {
+            (true, Err(at)) => self.dof_bodies.insert(at, id32),
+            (false, Ok(at)) => {
+                self.dof_bodies.remove(at);
+            }
+            _ => {}
+        }
+        self.bodies[id].kind = kind;
+        self.dof_revision += 1;
+        let mut elements = std::mem::take(&mut self.elements);
+        elements.set_laws(|key| self.describe(key).1);
+        self.elements = elements;
+        self.invalidate_contacts();
+    }
+
     /// Gives body `id` a cyclic load along `-y` (or removes it with `None`), besides its
     /// constant applied force.
     pub fn set_load_cycle(&mut self, id: usize, cycle: Option<crate::motion::LoadCycle>) {
@@ -527,8 +577,8 @@ impl World {
         self.density_scaling
     }
 
-    /// A number that changes whenever the degrees of freedom change (bodies added, guidance
-    /// set, density scaling set).
+    /// A number that changes whenever the degrees of freedom change (bodies added, a kind
+    /// changed, guidance set, density scaling set).
     pub fn dof_revision(&self) -> u64 {
         self.dof_revision
     }

@@ -722,34 +722,17 @@ pub fn settle(bed: &mut Bed, speed: f64, max_time: f64) -> anyhow::Result<f64> {
     Ok(time)
 }
 
-/// The same stones at their current poses and velocities in a new box of the same size, fixed
-/// or vibrating (the world cannot change a body's kind, so the world is rebuilt; contacts and
-/// friction history start afresh).
+/// The same bed with its box fixed or vibrating from now on (`World::set_kind`: the walls stay
+/// where they are, the stones keep their velocities, contacts and friction history).
 pub fn rebox(bed: &Bed, vibration: Option<Vibration>) -> anyhow::Result<Bed> {
-    let old = &bed.world;
-    let mut world = World::new(
-        old.materials().to_vec(),
-        old.gravity(),
-        DetectionSettings::default(),
-    )?;
-    let kind = match vibration {
-        Some(v) => BodyKind::Driven(Box::new(PrescribedMotion::vibrating(v))),
-        None => BodyKind::Fixed,
-    };
-    for wall in walls(bed.width, bed.wall_height)? {
-        world.add_body(body(wall, kind.clone())).context("wall")?;
+    let mut world = bed.world.clone();
+    for wall in 0..FIRST_STONE {
+        let kind = match vibration {
+            Some(v) => BodyKind::Driven(Box::new(PrescribedMotion::vibrating(v))),
+            None => BodyKind::Fixed,
+        };
+        world.set_kind(wall, kind);
     }
-    for (b, state) in old.bodies().iter().zip(old.states()).skip(FIRST_STONE) {
-        let mut def = body(
-            b.shape
-                .transformed(&ballast_geom::Pose::new(state.position, state.angle)),
-            BodyKind::Dynamic,
-        );
-        def.velocity = state.velocity;
-        def.angular_velocity = state.angular_velocity;
-        world.add_body(def).context("stone")?;
-    }
-    world.set_time(old.time());
     world.detect_contacts();
     Ok(Bed {
         world,

@@ -51,6 +51,9 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use rayon::prelude::*;
 
+mod criteria;
+use criteria::{Agreement, FamilySummary, Summary};
+
 /// Depth of sensitivity as a fraction of the smaller stone's minimum Feret width.
 const DEPTH_RATIO: f64 = 0.10;
 /// Largest target penetration, as a fraction of `d`.
@@ -678,15 +681,31 @@ fn percent(k: usize, n: usize) -> f64 {
     }
 }
 
-/// Prints the tables and judges the criteria.
+/// Prints the tables, then judges the criteria ([`criteria::judge`]) on the same summary.
 fn report(outcomes: &[Outcome], failed_pairs: usize, strict: bool) -> anyhow::Result<()> {
-    let mut failures: Vec<String> = Vec::new();
-    if failed_pairs > 0 {
-        failures.push(format!(
-            "{failed_pairs} pairs could not be placed in {POSE_ATTEMPTS} poses"
-        ));
+    let summary = criteria::summarise(outcomes);
+    print_overlap_table(&summary, strict);
+    for family in &summary.families {
+        print_family(family, outcomes);
     }
+    let failures = criteria::judge(&summary, failed_pairs, strict);
+    if failures.is_empty() {
+        println!("\nall criteria hold{}", if strict { " (strict)" } else { "" });
+        Ok(())
+    } else {
+        bail!("oracle criteria failed: {}", failures.join("; "))
+    }
+}
 
+fn aim_name(aim: Aim) -> &'static str {
+    match aim {
+        Aim::Overlap => "overlap",
+        Aim::NearMiss => "near miss",
+    }
+}
+
+/// The overlap yes/no table, and the crossing-corner misses when they are not judged.
+fn print_overlap_table(summary: &Summary, strict: bool) {
     println!("\n## Overlap yes/no (pairs with |parry dist| <= {TINY:e} m are 'touching', left out)\n");
     println!(
         "| family     | aim       |   pairs | parry overlap | parry apart | touching | ours overlap | missed: no vertex inside | missed: vertex inside | spurious | deep-vertex pairs | re-posed |"
@@ -694,250 +713,167 @@ fn report(outcomes: &[Outcome], failed_pairs: usize, strict: bool) -> anyhow::Re
     println!(
         "|------------|-----------|--------:|--------------:|------------:|---------:|-------------:|-------------------------:|----------------------:|---------:|------------------:|---------:|"
     );
-    let (mut crossing_misses, mut vertex_misses, mut spurious_total) = (0, 0, 0);
-    for family in [Family::Convex, Family::NonConvex] {
-        for aim in [Aim::Overlap, Aim::NearMiss] {
-            let group: Vec<&Outcome> = outcomes
-                .iter()
-                .filter(|o| o.family == family && o.aim == aim)
-                .collect();
-            let count = |f: &dyn Fn(&Outcome) -> bool| group.iter().filter(|o| f(o)).count();
-            let overlap = count(&|o| o.parry_overlaps());
-            let apart = count(&|o| o.parry_separated());
-            let missed_crossing = count(&|o| o.parry_overlaps() && !o.ours_overlap() && !o.vertex_inside);
-            let missed_vertex = count(&|o| o.parry_overlaps() && !o.ours_overlap() && o.vertex_inside);
-            let spurious = count(&|o| o.parry_separated() && o.ours_overlap());
-            crossing_misses += missed_crossing;
-            vertex_misses += missed_vertex;
-            spurious_total += spurious;
-            println!(
-                "| {:<10} | {:<9} | {:>7} | {:>13} | {:>11} | {:>8} | {:>12} | {:>24} | {:>21} | {:>8} | {:>17} | {:>8} |",
-                family.name(),
-                match aim {
-                    Aim::Overlap => "overlap",
-                    Aim::NearMiss => "near miss",
-                },
-                group.len(),
-                overlap,
-                apart,
-                group.len() - overlap - apart,
-                count(&|o| o.ours_overlap()),
-                missed_crossing,
-                missed_vertex,
-                spurious,
-                count(&|o| o.deep_vertices > 0),
-                count(&|o| o.retries > 0),
-            );
-        }
-    }
-    if spurious_total > 0 {
-        failures.push(format!(
-            "{spurious_total} separated pairs reported as overlapping"
-        ));
-    }
-    if vertex_misses > 0 {
-        failures.push(format!(
-            "{vertex_misses} overlaps missed although a vertex is inside the other stone"
-        ));
-    }
-    if crossing_misses > 0 {
-        let message = format!(
-            "{crossing_misses} overlaps with no vertex inside either stone (crossing corners) \
-             missed"
+    for row in &summary.overlap_rows {
+        println!(
+            "| {:<10} | {:<9} | {:>7} | {:>13} | {:>11} | {:>8} | {:>12} | {:>24} | {:>21} | {:>8} | {:>17} | {:>8} |",
+            row.family.name(),
+            aim_name(row.aim),
+            row.pairs,
+            row.parry_overlap,
+            row.parry_apart,
+            row.pairs - row.parry_overlap - row.parry_apart,
+            row.ours_overlap,
+            row.missed_crossing,
+            row.missed_vertex,
+            row.spurious,
+            row.deep_vertex_pairs,
+            row.reposed,
         );
-        if strict {
-            failures.push(message);
-        } else {
-            println!(
-                "\n{message}: invisible to any vertex-in-cell test by construction; reported, \
-                 not judged (--strict judges them)"
-            );
-        }
     }
+    let crossing_misses = summary.crossing_misses();
+    if crossing_misses > 0 && !strict {
+        println!(
+            "\n{}: invisible to any vertex-in-cell test by construction; reported, not judged \
+             (--strict judges them)",
+            criteria::crossing_message(crossing_misses)
+        );
+    }
+}
 
-    for family in [Family::Convex, Family::NonConvex] {
-        let overlapping: Vec<&Outcome> = outcomes
+/// One family's tables: distributions of the disagreement, agreement by population and by
+/// penetration, the causes of disagreement, and the lower-bound line.
+fn print_family(family: &FamilySummary, outcomes: &[Outcome]) {
+    let overlapping: Vec<&Outcome> = outcomes
+        .iter()
+        .filter(|o| o.family == family.family && o.parry_overlaps())
+        .collect();
+    let n = family.overlapping;
+    let convex = family.family == Family::Convex;
+    println!(
+        "\n## {} overlapping pairs: our deepest contact vs parry (-dist, normal1)\n",
+        family.family.name()
+    );
+    println!(
+        "| quantity                                       |   pairs |       p50 |       p90 |       p99 |     p99.9 |       max | unit"
+    );
+    println!(
+        "|------------------------------------------------|--------:|----------:|----------:|----------:|----------:|----------:|-----"
+    );
+    distribution_row(
+        "parry penetration / d",
+        overlapping
             .iter()
-            .filter(|o| o.family == family && o.parry_overlaps())
-            .collect();
-        let n = overlapping.len();
-        let convex = family == Family::Convex;
-        println!(
-            "\n## {} overlapping pairs: our deepest contact vs parry (-dist, normal1)\n",
-            family.name()
-        );
-        println!(
-            "| quantity                                       |   pairs |       p50 |       p90 |       p99 |     p99.9 |       max | unit"
-        );
-        println!(
-            "|------------------------------------------------|--------:|----------:|----------:|----------:|----------:|----------:|-----"
-        );
+            .map(|o| o.parry_depth() / o.cell_depth)
+            .collect(),
+        1.0,
+        "-",
+    );
+    let subsets: [(&str, Selector); 3] = [
+        ("all", |_| true),
+        ("one stone's vertices", Outcome::one_sided),
+        ("both stones' vertices", Outcome::both_stones_penetrate),
+    ];
+    for (label, subset) in subsets {
+        let chosen: Vec<&&Outcome> = overlapping.iter().filter(|o| subset(o)).collect();
         distribution_row(
-            "parry penetration / d",
-            overlapping
+            &format!("|ours - parry| / parry, {label}"),
+            chosen
                 .iter()
-                .map(|o| o.parry_depth() / o.cell_depth)
+                .filter_map(|o| o.depth_error().map(|e| e / o.parry_depth()))
                 .collect(),
             1.0,
             "-",
         );
-        let subsets: [(&str, Selector); 3] = [
-            ("all", |_| true),
-            ("one stone's vertices", Outcome::one_sided),
-            ("both stones' vertices", Outcome::both_stones_penetrate),
-        ];
-        for (label, subset) in subsets {
-            let chosen: Vec<&&Outcome> = overlapping.iter().filter(|o| subset(o)).collect();
-            distribution_row(
-                &format!("|ours - parry| / parry, {label}"),
-                chosen
-                    .iter()
-                    .filter_map(|o| o.depth_error().map(|e| e / o.parry_depth()))
-                    .collect(),
-                1.0,
-                "-",
-            );
-            distribution_row(
-                &format!("normal angle, {label}"),
-                chosen.iter().filter_map(|o| o.normal_angle_deg()).collect(),
-                1.0,
-                "deg",
-            );
-        }
         distribution_row(
-            "|ours - parry|, all",
-            overlapping.iter().filter_map(|o| o.depth_error()).collect(),
-            1e6,
-            "um",
+            &format!("normal angle, {label}"),
+            chosen.iter().filter_map(|o| o.normal_angle_deg()).collect(),
+            1.0,
+            "deg",
         );
-        if convex {
-            distribution_row(
-                "|parry - exact SAT| / SAT",
-                overlapping
-                    .iter()
-                    .filter_map(|o| o.sat_depth.map(|s| (o.parry_depth() - s).abs() / s))
-                    .collect(),
-                1.0,
-                "-",
-            );
-        }
-
-        println!(
-            "\n| population                                   |   pairs | depth within {:.0} % | normal within {NORMAL_TOLERANCE_DEG} deg |",
-            100.0 * DEPTH_RELATIVE_TOLERANCE
-        );
-        println!(
-            "|----------------------------------------------|--------:|-----------------:|--------------------:|"
-        );
-        let one_sided: Vec<&&Outcome> = overlapping.iter().filter(|o| o.one_sided()).collect();
-        let shares = |set: &[&&Outcome]| {
-            (
-                percent(set.iter().filter(|o| o.depth_ok()).count(), set.len()),
-                percent(set.iter().filter(|o| o.normal_ok()).count(), set.len()),
-            )
-        };
-        let everything: Vec<&&Outcome> = overlapping.iter().collect();
-        let (all_depth, all_normal) = shares(&everything);
-        let small: Vec<&&Outcome> = overlapping
-            .iter()
-            .filter(|o| o.parry_depth() <= SMALL_OVERLAP * o.cell_depth)
-            .collect();
-        let (small_depth, small_normal) = shares(&small);
-        let (one_depth, one_normal) = shares(&one_sided);
-        println!(
-            "| all overlapping (criterion as briefed)       | {n:>7} | {all_depth:>15.3} % | {all_normal:>16.3} % |"
-        );
-        println!(
-            "| all overlapping, parry penetration <= {SMALL_OVERLAP:.1} d  | {:>7} | {small_depth:>15.3} % | {small_normal:>16.3} % |",
-            small.len()
-        );
-        println!(
-            "| vertex-edge: one stone's vertices, none deep | {:>7} | {one_depth:>15.3} % | {one_normal:>16.3} % |",
-            one_sided.len()
-        );
-        for (lo, hi) in PENETRATION_BINS {
-            let bin: Vec<&&Outcome> = overlapping
+    }
+    distribution_row(
+        "|ours - parry|, all",
+        overlapping.iter().filter_map(|o| o.depth_error()).collect(),
+        1e6,
+        "um",
+    );
+    if convex {
+        distribution_row(
+            "|parry - exact SAT| / SAT",
+            overlapping
                 .iter()
-                .filter(|o| (lo..hi).contains(&(o.parry_depth() / o.cell_depth)))
-                .collect();
-            let (d, a) = shares(&bin);
-            println!(
-                "| all, parry penetration {lo:.1} d - {hi:.1} d         | {:>7} | {d:>15.3} % | {a:>16.3} % |",
-                bin.len()
-            );
-        }
-
-        println!(
-            "\n| outside the tolerances: cause                |   pairs | share of overlapping | parry axis = an edge normal | next to our edge | on the vertex owner |"
+                .filter_map(|o| o.sat_depth.map(|s| (o.parry_depth() - s).abs() / s))
+                .collect(),
+            1.0,
+            "-",
         );
-        println!(
-            "|----------------------------------------------|--------:|---------------------:|----------------------------:|-----------------:|--------------------:|"
-        );
-        for cause in Cause::ALL {
-            let group: Vec<&&Outcome> = overlapping.iter().filter(|o| o.cause() == Some(cause)).collect();
-            println!(
-                "| {:<44} | {:>7} | {:>18.3} % | {:>27} | {:>16} | {:>19} |",
-                cause.describe(),
-                group.len(),
-                percent(group.len(), n),
-                group.iter().filter(|o| o.parry_axis.is_some()).count(),
-                group.iter().filter(|o| o.parry_axis_next_to_our_edge()).count(),
-                group.iter().filter(|o| o.parry_axis_on_vertex_owner()).count(),
-            );
-        }
-
-        let above = overlapping.iter().filter(|o| o.ours_exceeds_parry()).count();
-        println!(
-            "\nours deeper than parry (beyond {LOWER_BOUND_SLACK:e} relative + \
-             {DEPTH_ABSOLUTE_TOLERANCE:e} m): {above} of {n}{}",
-            if convex {
-                " -- required 0: for convex stones the deepest vertex depth is a lower bound of the MTD"
-            } else {
-                " -- reported only: a compound's depth is per piece"
-            }
-        );
-        if !convex {
-            continue;
-        }
-        if n == 0 {
-            failures.push("no convex overlapping pair".to_string());
-        }
-        if above > 0 {
-            failures.push(format!(
-                "our deepest depth exceeds the convex MTD on {above} pairs"
-            ));
-        }
-        let required = 100.0 * REQUIRED_SHARE;
-        let briefed_holds = all_depth >= required && all_normal >= required;
-        println!(
-            "as briefed (all convex overlapping pairs, {required:.0} %): {}",
-            if briefed_holds { "holds" } else { "does NOT hold" }
-        );
-        if strict && !briefed_holds {
-            failures.push(format!(
-                "convex agreement over all overlapping pairs: depth {all_depth:.3} %, normal \
-                 {all_normal:.3} % < {required:.0} %"
-            ));
-        }
-        if convex && !(small_depth >= required && small_normal >= required) {
-            failures.push(format!(
-                "convex agreement over small overlaps (<= {SMALL_OVERLAP} d): depth {small_depth:.3} %, normal \
-                 {small_normal:.3} % < {required:.0} %"
-            ));
-        }
-        if !(one_depth >= required && one_normal >= required) {
-            failures.push(format!(
-                "convex vertex-edge agreement: depth {one_depth:.3} %, normal {one_normal:.3} % \
-                 < {required:.0} %"
-            ));
-        }
     }
 
-    if failures.is_empty() {
-        println!("\nall criteria hold{}", if strict { " (strict)" } else { "" });
-        Ok(())
-    } else {
-        bail!("oracle criteria failed: {}", failures.join("; "))
+    println!(
+        "\n| population                                   |   pairs | depth within {:.0} % | normal within {NORMAL_TOLERANCE_DEG} deg |",
+        100.0 * DEPTH_RELATIVE_TOLERANCE
+    );
+    println!(
+        "|----------------------------------------------|--------:|-----------------:|--------------------:|"
+    );
+    let row = |label: &str, a: &Agreement| {
+        println!(
+            "| {label:<44} | {:>7} | {:>15.3} % | {:>16.3} % |",
+            a.pairs, a.depth, a.normal
+        );
+    };
+    row("all overlapping (criterion as briefed)", &family.all);
+    row(
+        &format!("all overlapping, parry penetration <= {SMALL_OVERLAP:.1} d"),
+        &family.small,
+    );
+    row("vertex-edge: one stone's vertices, none deep", &family.one_sided);
+    for (lo, hi, agreement) in &family.bins {
+        row(
+            &format!("all, parry penetration {lo:.1} d - {hi:.1} d"),
+            agreement,
+        );
+    }
+
+    println!(
+        "\n| outside the tolerances: cause                |   pairs | share of overlapping | parry axis = an edge normal | next to our edge | on the vertex owner |"
+    );
+    println!(
+        "|----------------------------------------------|--------:|---------------------:|----------------------------:|-----------------:|--------------------:|"
+    );
+    for cause in Cause::ALL {
+        let group: Vec<&&Outcome> = overlapping.iter().filter(|o| o.cause() == Some(cause)).collect();
+        println!(
+            "| {:<44} | {:>7} | {:>18.3} % | {:>27} | {:>16} | {:>19} |",
+            cause.describe(),
+            group.len(),
+            percent(group.len(), n),
+            group.iter().filter(|o| o.parry_axis.is_some()).count(),
+            group.iter().filter(|o| o.parry_axis_next_to_our_edge()).count(),
+            group.iter().filter(|o| o.parry_axis_on_vertex_owner()).count(),
+        );
+    }
+
+    println!(
+        "\nours deeper than parry (beyond {LOWER_BOUND_SLACK:e} relative + \
+         {DEPTH_ABSOLUTE_TOLERANCE:e} m): {} of {n}{}",
+        family.ours_deeper,
+        if convex {
+            " -- required 0: for convex stones the deepest vertex depth is a lower bound of the MTD"
+        } else {
+            " -- reported only: a compound's depth is per piece"
+        }
+    );
+    if convex {
+        let required = 100.0 * REQUIRED_SHARE;
+        println!(
+            "as briefed (all convex overlapping pairs, {required:.0} %): {}",
+            if family.all.holds() {
+                "holds"
+            } else {
+                "does NOT hold"
+            }
+        );
     }
 }
 
