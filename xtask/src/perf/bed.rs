@@ -26,7 +26,7 @@ use ballast_integrate::{
     BodyDef, BodyKind, DetectionSettings, Integrator, Method, NewtonSettings, PrescribedMotion, Vibration,
     World,
 };
-use ballast_scene::scene::{self, Scene};
+use ballast_scene::scene;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -133,7 +133,8 @@ pub const FIRST_STONE: usize = 3;
 pub struct AutoSteps {
     /// `0.2 h_crit`, s.
     pub explicit: f64,
-    /// `1 / omega` of the stiffest contact, s.
+    /// Park's automatic step, s: `h omega = 0.25` in a vibrating box (impacts), that of the
+    /// block Jacobian in a quasi-static scene in a fixed one (3).
     pub park: f64,
     /// The explicit stability limit `h_crit`, s.
     pub critical: f64,
@@ -141,73 +142,60 @@ pub struct AutoSteps {
     pub omega: f64,
 }
 
-/// The scene text of a bed: the material, grading and shapes of the benchmarks, a box of the
-/// given size, optionally vibrated. Only used to get the CLI's materials and automatic steps,
-/// so the fill holds a token number of stones.
-pub fn scene_text(width: f64, height: f64, vibration: Option<&Vibration>, integrator: &str) -> String {
-    let sieves = SIEVES_MM.map(|s| s.to_string()).join(", ");
-    let passing = PASSING_PERCENT.map(|p| p.to_string()).join(", ");
-    let mut text = format!(
-        r#"[simulation]
-duration = 1.0
-integrator = "{integrator}"
-
-[[material]]
-name = "granite"
-density = {DENSITY:?}
-thickness = {THICKNESS:?}
-normal_stiffness = {NORMAL_STIFFNESS:e}
-restitution = {RESTITUTION:?}
-friction = {FRICTION:?}
-tangential_stiffness = {TANGENTIAL_STIFFNESS:e}
-sensitivity_depth = {SENSITIVITY_DEPTH:?}
-
-[container]
-width = {width:?}
-height = {height:?}
-wall_thickness = {WALL_THICKNESS:?}
-
-[fill]
-method = "lattice"
-count = 10
-
-[fill.grading]
-sieves_mm = [{sieves}]
-passing_percent = [{passing}]
-
-[fill.shape]
-vertices = [{}, {}]
-elongation = [{:?}, {:?}]
-irregularity = {IRREGULARITY:?}
-convex = true
-"#,
-        VERTICES.0, VERTICES.1, ELONGATION.0, ELONGATION.1
-    );
-    if let Some(v) = vibration {
-        text.push_str(&format!(
-            "\n[container.vibration]\nmode = \"vertical\"\namplitude = {:?}\nfrequency = {:?}\nstart = {:?}\nramp = {:?}\n",
-            v.amplitude.y, v.frequency, v.start, v.ramp
-        ));
+/// The benchmarks' granite as a scene material (what a `[[material]]` of these values parses
+/// to).
+fn scene_material() -> scene::Material {
+    scene::Material {
+        name: "granite".to_owned(),
+        density: DENSITY,
+        thickness: THICKNESS,
+        normal_stiffness: NORMAL_STIFFNESS,
+        normal_damping: ballast_contact::NormalDamping::Restitution(RESTITUTION),
+        friction: FRICTION,
+        tangential_stiffness: TANGENTIAL_STIFFNESS,
+        tangential_damping: 0.0,
+        sensitivity_depth: SENSITIVITY_DEPTH,
     }
-    text
 }
 
-fn parse(width: f64, height: f64, vibration: Option<&Vibration>, integrator: &str) -> anyhow::Result<Scene> {
-    scene::parse_scene(
-        &scene_text(width, height, vibration, integrator),
-        "bench-bed.toml",
-    )
-    .map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// The automatic steps of the CLI for a box of this size.
-pub fn auto_steps(width: f64, height: f64, vibration: Option<&Vibration>) -> anyhow::Result<AutoSteps> {
-    let explicit = parse(width, height, vibration, "explicit")?;
-    let park = parse(width, height, vibration, "park")?;
-    let stiffest = scene::stiffest_contact(&explicit).context("the bed scene has no contact")?;
+/// The automatic steps of the CLI for a bed of the benchmarks' stones in a box, fixed or
+/// vibrating: the library's rule ([`scene::auto_time_step_with`]) on the stiffest contact
+/// the bed can have (its smallest stone against another or against a wall,
+/// [`scene::stiffest_contact_among`]), with Park's `h omega` of the regime (impacts in a
+/// vibrating box, quasi-static in a fixed one, [`scene::auto_park_h_omega`]), as `ballast run`
+/// chooses them for such a scene.
+pub fn auto_steps(vibration: Option<&Vibration>) -> anyhow::Result<AutoSteps> {
+    let materials = [scene_material()];
+    let many = true;
+    // As the scene parser converts the smallest sieve.
+    let smallest = SIEVES_MM[0] * 1e-3;
+    let moving = vec![scene::MovingBody::smallest_stone(&materials, 0, smallest, many)];
+    let walls = vec![scene::ImmovableBody {
+        material: 0,
+        description: "the box walls".to_owned(),
+    }];
+    let stiffest =
+        scene::stiffest_contact_among(&materials, moving, walls).context("the bed has no contact")?;
+    let regime = match vibration {
+        Some(_) => scene::StepRegime::Impacts("the container vibrates".to_owned()),
+        None => scene::StepRegime::QuasiStatic,
+    };
+    let frequency = vibration.map(|v| v.frequency);
+    let step = |integrator| {
+        let h_omega = scene::auto_park_h_omega(&regime, scene::Jacobian::Block);
+        scene::auto_time_step_with(
+            Some(&stiffest),
+            integrator,
+            h_omega,
+            frequency,
+            None,
+            f64::INFINITY,
+        )
+        .0
+    };
     Ok(AutoSteps {
-        explicit: scene::auto_time_step(&explicit),
-        park: scene::auto_time_step(&park),
+        explicit: step(scene::Integrator::Explicit),
+        park: step(scene::Integrator::Park),
         critical: stiffest.critical_step,
         omega: stiffest.omega,
     })
@@ -254,10 +242,9 @@ pub fn build(options: &BedOptions) -> anyhow::Result<Bed> {
     }
     let top = deposit.top();
     let wall_height = top + HEADROOM;
-    let auto_dt = auto_steps(width, wall_height, options.vibration.as_ref())?;
-    let probe = parse(width, wall_height, options.vibration.as_ref(), "explicit")?;
+    let auto_dt = auto_steps(options.vibration.as_ref())?;
     let mut world = World::new(
-        ballast_scene::build::materials_of(&probe),
+        vec![scene_material().to_simulator()],
         Vec2::new(0.0, -GRAVITY),
         DetectionSettings::default(),
     )
@@ -736,7 +723,7 @@ pub fn rebox(bed: &Bed, vibration: Option<Vibration>) -> anyhow::Result<Bed> {
     world.detect_contacts();
     Ok(Bed {
         world,
-        auto_dt: auto_steps(bed.width, bed.wall_height, vibration.as_ref())?,
+        auto_dt: auto_steps(vibration.as_ref())?,
         ..bed.clone()
     })
 }
@@ -762,6 +749,87 @@ pub fn bed_height(world: &World, width: f64, mean_size: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The scene a user would write for a bed of `width` x `height`: the automatic steps and
+    /// the material the bench computes without a scene must be the CLI's for it, bitwise.
+    fn scene_text(width: f64, height: f64, vibration: Option<&Vibration>, integrator: &str) -> String {
+        let sieves = SIEVES_MM.map(|s| s.to_string()).join(", ");
+        let passing = PASSING_PERCENT.map(|p| p.to_string()).join(", ");
+        let mut text = format!(
+            r#"[simulation]
+duration = 1.0
+integrator = "{integrator}"
+
+[[material]]
+name = "granite"
+density = {DENSITY:?}
+thickness = {THICKNESS:?}
+normal_stiffness = {NORMAL_STIFFNESS:e}
+restitution = {RESTITUTION:?}
+friction = {FRICTION:?}
+tangential_stiffness = {TANGENTIAL_STIFFNESS:e}
+sensitivity_depth = {SENSITIVITY_DEPTH:?}
+
+[container]
+width = {width:?}
+height = {height:?}
+wall_thickness = {WALL_THICKNESS:?}
+
+[fill]
+method = "lattice"
+count = 10
+
+[fill.grading]
+sieves_mm = [{sieves}]
+passing_percent = [{passing}]
+
+[fill.shape]
+vertices = [{}, {}]
+elongation = [{:?}, {:?}]
+irregularity = {IRREGULARITY:?}
+convex = true
+"#,
+            VERTICES.0, VERTICES.1, ELONGATION.0, ELONGATION.1
+        );
+        if let Some(v) = vibration {
+            text.push_str(&format!(
+                "\n[container.vibration]\nmode = \"vertical\"\namplitude = {:?}\nfrequency = {:?}\nstart = {:?}\nramp = {:?}\n",
+                v.amplitude.y, v.frequency, v.start, v.ramp
+            ));
+        }
+        text
+    }
+
+    #[test]
+    fn the_beds_steps_and_material_are_the_clis_for_the_same_scene() {
+        for vibration in [None, Some(paper_vibration())] {
+            let parse = |integrator| {
+                scene::parse_scene(&scene_text(1.2, 0.6, vibration.as_ref(), integrator), "bed.toml").unwrap()
+            };
+            let (explicit, park) = (parse("explicit"), parse("park"));
+            let stiffest = scene::stiffest_contact(&explicit).unwrap();
+            let ours = auto_steps(vibration.as_ref()).unwrap();
+            assert_eq!(
+                ours,
+                AutoSteps {
+                    explicit: scene::auto_time_step(&explicit),
+                    park: scene::auto_time_step(&park),
+                    critical: stiffest.critical_step,
+                    omega: stiffest.omega,
+                }
+            );
+            assert_eq!(explicit.materials, [scene_material()]);
+        }
+        // The regimes differ: Park's step is 12 times larger in the fixed box.
+        let (fixed, vibrated) = (
+            auto_steps(None).unwrap(),
+            auto_steps(Some(&paper_vibration())).unwrap(),
+        );
+        assert!(
+            (fixed.park / vibrated.park - 12.0).abs() < 1e-9,
+            "{fixed:?} {vibrated:?}"
+        );
+    }
 
     /// Largest depth of a vertex of one placed stone inside another, m.
     fn deepest_overlap(deposit: &Deposit) -> (f64, usize, usize) {
