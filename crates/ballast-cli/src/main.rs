@@ -40,22 +40,8 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Override the scene's main-phase duration, s. Every default derived from the
-        /// duration follows: a vibration's `stop`, `output.every` (duration / 100), and the
-        /// automatic step of a scene without contacts.
-        #[arg(long, allow_negative_numbers = true)]
-        duration: Option<f64>,
-        /// Cap the fill's settling time, s (a quick look at a scene, or CI).
-        #[arg(long, allow_negative_numbers = true)]
-        max_fill_time: Option<f64>,
-        /// Write a checkpoint (DIR/checkpoint.bin, atomically) every this many seconds of
-        /// simulated time; `ballast resume DIR` continues from it.
-        #[arg(long, allow_negative_numbers = true)]
-        checkpoint_every: Option<f64>,
-        /// Most bytes of output the run may be expected to write (default: the scene's
-        /// `output.max_bytes`, 2e9); `ballast check` prints the estimate.
-        #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
-        max_output: Option<f64>,
+        #[command(flatten)]
+        limits: RunLimits,
     },
     /// Continue a run from the checkpoint in its output directory.
     Resume {
@@ -83,7 +69,9 @@ enum Command {
     },
     /// Run a parameter study: every run of a sweep over scene keys and seeds, in parallel,
     /// gathered into study.csv, study_summary.csv and plots (docs/studies.md). A rerun skips
-    /// finished runs and resumes checkpointed ones.
+    /// finished runs and resumes checkpointed ones. The run limits (--duration,
+    /// --max-fill-time, --checkpoint-every, --max-output) apply to every run, as `ballast run`
+    /// takes them; --checkpoint-every overrides the study file's `checkpoint_every`.
     #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Study {
         #[command(subcommand)]
@@ -100,20 +88,8 @@ enum Command {
         /// No progress display.
         #[arg(long)]
         quiet: bool,
-        /// Override every run's main-phase duration, s (as `ballast run --duration`).
-        #[arg(long, allow_negative_numbers = true)]
-        duration: Option<f64>,
-        /// Cap every run's fill settling time, s (as `ballast run --max-fill-time`).
-        #[arg(long, allow_negative_numbers = true)]
-        max_fill_time: Option<f64>,
-        /// Every run writes a checkpoint this often (simulated s), so that a stopped study
-        /// resumes its unfinished runs (overrides the study file's `checkpoint_every`).
-        #[arg(long, allow_negative_numbers = true)]
-        checkpoint_every: Option<f64>,
-        /// Most bytes of output each run may be expected to write (as `ballast run
-        /// --max-output`; default: each run's `output.max_bytes`, 2e9).
-        #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
-        max_output: Option<f64>,
+        #[command(flatten)]
+        limits: RunLimits,
         /// Most bytes of output all the runs together may be expected to write (default: the
         /// study file's `max_study_output`, else 2e10).
         #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
@@ -167,24 +143,55 @@ enum StudyAction {
     },
 }
 
-/// Refuses a `--duration`, `--max-fill-time` or `--checkpoint-every` that is not a positive
-/// number of seconds.
-fn check_seconds(
+/// The limits a run takes from the command line (of `ballast run`, and of every run of a
+/// `ballast study`).
+#[derive(clap::Args)]
+struct RunLimits {
+    /// Override the scene's main-phase duration, s. Every default derived from the
+    /// duration follows: a vibration's `stop`, `output.every` (duration / 100), and the
+    /// automatic step of a scene without contacts.
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
+    /// Cap the fill's settling time, s (a quick look at a scene, or CI).
+    #[arg(long, allow_negative_numbers = true)]
     max_fill_time: Option<f64>,
+    /// Write a checkpoint (DIR/checkpoint.bin, atomically) every this many seconds of
+    /// simulated time; `ballast resume DIR` continues from it.
+    #[arg(long, allow_negative_numbers = true)]
     checkpoint_every: Option<f64>,
-) -> Result<(), ExitCode> {
-    for (flag, value) in [
-        ("--duration", duration),
-        ("--max-fill-time", max_fill_time),
-        ("--checkpoint-every", checkpoint_every),
-    ] {
-        if let Some(d) = value
-            && !(d.is_finite() && d > 0.0)
-        {
-            eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
-            return Err(ExitCode::from(2));
+    /// Most bytes of output a run may be expected to write (default: the scene's
+    /// `output.max_bytes`, 2e9); `ballast check` prints the estimate.
+    #[arg(long, allow_negative_numbers = true, value_name = "BYTES")]
+    max_output: Option<f64>,
+}
+
+impl RunLimits {
+    /// Refuses a `--duration`, `--max-fill-time` or `--checkpoint-every` that is not a positive
+    /// number of seconds, and a `--max-output` that is not a positive number of bytes.
+    fn check(&self) -> Result<(), ExitCode> {
+        for (flag, value) in [
+            ("--duration", self.duration),
+            ("--max-fill-time", self.max_fill_time),
+            ("--checkpoint-every", self.checkpoint_every),
+        ] {
+            if let Some(d) = value
+                && !(d.is_finite() && d > 0.0)
+            {
+                eprintln!("error: {flag}: must be a positive number of seconds, got {d}");
+                return Err(ExitCode::from(2));
+            }
         }
+        check_bytes("--max-output", self.max_output)
+    }
+}
+
+/// Refuses a byte limit that is not a positive number.
+fn check_bytes(flag: &str, value: Option<f64>) -> Result<(), ExitCode> {
+    if let Some(bytes) = value
+        && !(bytes.is_finite() && bytes > 0.0)
+    {
+        eprintln!("error: {flag}: must be a positive number of bytes, got {bytes}");
+        return Err(ExitCode::from(2));
     }
     Ok(())
 }
@@ -204,20 +211,17 @@ fn main() -> ExitCode {
             out,
             force,
             quiet,
-            duration,
-            max_fill_time,
-            checkpoint_every,
-            max_output,
+            limits,
         } => {
-            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+            if let Err(code) = limits.check() {
                 return code;
             }
-            if let Some(bytes) = max_output
-                && !(bytes.is_finite() && bytes > 0.0)
-            {
-                eprintln!("error: --max-output: must be a positive number of bytes, got {bytes}");
-                return ExitCode::from(2);
-            }
+            let RunLimits {
+                duration,
+                max_fill_time,
+                checkpoint_every,
+                max_output,
+            } = limits;
             let scene = match load(&path, duration) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -309,10 +313,7 @@ fn main() -> ExitCode {
             out,
             jobs,
             quiet,
-            duration,
-            max_fill_time,
-            checkpoint_every,
-            max_output,
+            limits,
             max_study_output,
             retry_failed,
             slurm,
@@ -325,20 +326,18 @@ fn main() -> ExitCode {
             cpus_per_task,
             signal_lead,
         } => {
-            if let Err(code) = check_seconds(duration, max_fill_time, checkpoint_every) {
+            if let Err(code) = limits
+                .check()
+                .and_then(|()| check_bytes("--max-study-output", max_study_output))
+            {
                 return code;
             }
-            for (flag, value) in [
-                ("--max-output", max_output),
-                ("--max-study-output", max_study_output),
-            ] {
-                if let Some(bytes) = value
-                    && !(bytes.is_finite() && bytes > 0.0)
-                {
-                    eprintln!("error: {flag}: must be a positive number of bytes, got {bytes}");
-                    return ExitCode::from(2);
-                }
-            }
+            let RunLimits {
+                duration,
+                max_fill_time,
+                checkpoint_every,
+                max_output,
+            } = limits;
             let options = study::StudyOptions {
                 out,
                 jobs,

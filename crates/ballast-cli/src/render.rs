@@ -845,6 +845,62 @@ fn time_label(time_s: f64) -> String {
     format!("t = {time_s:.3} s")
 }
 
+/// A picture being drawn: the world's mapping placed below the header, the layout, the text
+/// painter and the pixmap (with the colour bar's footer when the picture has one).
+struct Canvas {
+    mapping: WorldToPixel,
+    layout: Layout,
+    text: TextPainter,
+    pixmap: Pixmap,
+}
+
+impl Canvas {
+    /// The canvas for `bodies` in `mapping` (the view's, validated), after checking the bodies.
+    fn new(
+        view: &FrameView,
+        mut mapping: WorldToPixel,
+        bodies: &[DrawnBody],
+        with_colour_bar: bool,
+    ) -> Result<Self, RenderError> {
+        validate_bodies(bodies)?;
+        let layout = Layout::for_width(view.width_px, with_colour_bar);
+        let text = TextPainter::new()?;
+        mapping.top_px = f64::from(layout.header_px);
+        let pixmap = new_pixmap(
+            view.width_px,
+            layout.header_px + mapping.height_px + layout.footer_px,
+        )?;
+        Ok(Self {
+            mapping,
+            layout,
+            text,
+            pixmap,
+        })
+    }
+}
+
+/// Fills every body by its kind, `(driven, fixed, stone(body))`, and outlines it with
+/// `(rgb, alpha, width)`.
+fn draw_bodies(
+    pixmap: &mut Pixmap,
+    bodies: &[DrawnBody],
+    mapping: &WorldToPixel,
+    fills: ([u8; 3], [u8; 3], impl Fn(&DrawnBody) -> [u8; 3]),
+    outline: ([u8; 3], u8, f32),
+) {
+    let (driven, fixed, stone) = fills;
+    for body in bodies {
+        let fill = if body.driven {
+            driven
+        } else if body.fixed {
+            fixed
+        } else {
+            stone(body)
+        };
+        draw_body(pixmap, body, mapping, fill, Some(outline));
+    }
+}
+
 /// Draws a coloured frame into memory; see [`render_frame`].
 pub fn draw_frame(
     bodies: &[DrawnBody],
@@ -854,33 +910,26 @@ pub fn draw_frame(
     value_range: (f64, f64),
     time_s: f64,
 ) -> Result<RgbaFrame, RenderError> {
-    let mut mapping = view.validate()?;
+    let mapping = view.validate()?;
     let range = validate_range(value_range)?;
-    validate_bodies(bodies)?;
-    let layout = Layout::for_width(view.width_px, true);
-    let text = TextPainter::new()?;
-    mapping.top_px = f64::from(layout.header_px);
-    let height = layout.header_px + mapping.height_px + layout.footer_px;
-    let mut pixmap = new_pixmap(view.width_px, height)?;
+    let Canvas {
+        mapping,
+        layout,
+        text,
+        mut pixmap,
+    } = Canvas::new(view, mapping, bodies, true)?;
 
     // A thin dark outline separates touching stones of similar colour.
     let outline_width = (view.width_px as f32 / 1200.0).clamp(0.6, 2.0);
-    for body in bodies {
-        let fill = if body.driven {
-            DRIVEN_BODY_RGB
-        } else if body.fixed {
-            FIXED_BODY_RGB
-        } else {
+    draw_bodies(
+        &mut pixmap,
+        bodies,
+        &mapping,
+        (DRIVEN_BODY_RGB, FIXED_BODY_RGB, |body| {
             color_for_value(body.value, range)
-        };
-        draw_body(
-            &mut pixmap,
-            body,
-            &mapping,
-            fill,
-            Some(([0, 0, 0], 150, outline_width)),
-        );
-    }
+        }),
+        ([0, 0, 0], 150, outline_width),
+    );
     if let Some(contacts) = contacts {
         let max_width = OVERLAY_MAX_WIDTH_FRACTION * mean_stone_size_px(bodies, &mapping, view.width_px);
         // A light line on a dark halo stays visible on both ends of the colormap.
@@ -938,31 +987,23 @@ pub fn draw_force_chains(
     view: &FrameView,
     time_s: f64,
 ) -> Result<RgbaFrame, RenderError> {
-    let mut mapping = view.validate()?;
-    validate_bodies(bodies)?;
-    let layout = Layout::for_width(view.width_px, false);
-    let text = TextPainter::new()?;
-    mapping.top_px = f64::from(layout.header_px);
-    let height = layout.header_px + mapping.height_px;
-    let mut pixmap = new_pixmap(view.width_px, height)?;
+    let Canvas {
+        mapping,
+        layout,
+        text,
+        mut pixmap,
+    } = Canvas::new(view, view.validate()?, bodies, false)?;
 
     let outline_width = (view.width_px as f32 / 1000.0).clamp(0.75, 2.5);
-    for body in bodies {
-        let fill = if body.driven {
-            CHAIN_DRIVEN_FILL_RGB
-        } else if body.fixed {
-            CHAIN_FIXED_FILL_RGB
-        } else {
+    draw_bodies(
+        &mut pixmap,
+        bodies,
+        &mapping,
+        (CHAIN_DRIVEN_FILL_RGB, CHAIN_FIXED_FILL_RGB, |_| {
             CHAIN_STONE_FILL_RGB
-        };
-        draw_body(
-            &mut pixmap,
-            body,
-            &mapping,
-            fill,
-            Some((CHAIN_STONE_OUTLINE_RGB, 255, outline_width)),
-        );
-    }
+        }),
+        (CHAIN_STONE_OUTLINE_RGB, 255, outline_width),
+    );
     let max_width = CHAIN_MAX_WIDTH_FRACTION * mean_stone_size_px(bodies, &mapping, view.width_px);
     let max_force = draw_force_segments(&mut pixmap, contacts, &mapping, (max_width, 0.0), CHAIN_RGB, 255);
 

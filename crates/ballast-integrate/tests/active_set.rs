@@ -4,7 +4,7 @@
 //! Newton cycles between the two directions; holding the status while iterating and holding a
 //! reversed contact sticking solves the step.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::Vec2;
 use ballast_integrate::*;
 
@@ -17,19 +17,7 @@ const FRICTION: f64 = 0.5;
 
 /// A 50 x 100 mm block resting at its static sink on a fixed floor, sliding at `speed`.
 fn sliding_block(speed: f64) -> (World, f64) {
-    let material = Material {
-        name: "m".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: K,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: FRICTION,
-            tangential_stiffness: 0.5 * K,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.01,
-    };
+    let material = common::stone(2600.0, K, NormalDamping::Restitution(0.5), FRICTION, 0.01);
     let detection = DetectionSettings::for_method(Method::Park(JacobianMode::Full));
     let mut world = World::new(vec![material], Vec2::new(0.0, -G), detection).unwrap();
     world

@@ -1,7 +1,7 @@
 //! `World::set_kind`: a body's kind changed in place, keeping its pose, its contact elements and
 //! their history; the degrees of freedom, the dashpots and the prescribed motion follow.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::Vec2;
 use ballast_integrate::*;
 
@@ -12,19 +12,7 @@ const G: f64 = 9.81;
 const K: f64 = 1e7;
 
 fn material() -> Material {
-    Material {
-        name: "m".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: K,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: 0.5,
-            tangential_stiffness: 0.5 * K,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.005,
-    }
+    common::stone(2600.0, K, NormalDamping::Restitution(0.5), 0.5, 0.005)
 }
 
 /// A fixed floor (body 0) and two 100 mm blocks (1 and 2) resting on it side by side, sunk by

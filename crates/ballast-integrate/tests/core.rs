@@ -3,7 +3,7 @@
 //! history, the retry by halving, the explicit method's fault checks, and the contract of the
 //! world's stages (find, synchronise, evaluate, accept).
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
@@ -14,19 +14,7 @@ const G: f64 = 9.81;
 const K: f64 = 1e6;
 
 fn material(depth: f64) -> Material {
-    Material {
-        name: "m".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: K,
-            normal_damping: NormalDamping::Coefficient(0.0),
-            friction: 0.0,
-            tangential_stiffness: 0.5 * K,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: depth,
-    }
+    common::stone(2600.0, K, NormalDamping::Coefficient(0.0), 0.0, depth)
 }
 
 /// A 50 x 100 mm block standing on a floor, sunk by 1.5 times its static sink: it bounces on

@@ -4,27 +4,17 @@
 //! skin of the neighbour list, the cell margin and the circle filter on (none of which may
 //! change the set), with the explicit method and with Park.
 
-use ballast_contact::{CellParams, ContactMaterial, ElementKey, NormalDamping, detect_pair};
+use ballast_contact::{CellParams, ElementKey, NormalDamping, detect_pair};
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
+
+mod common;
 
 const DEPTH: f64 = 0.004;
 const MARGIN_FRACTION: f64 = 0.25;
 
 fn material() -> Material {
-    Material {
-        name: "granite".into(),
-        density: 2700.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: 2e6,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: 0.6,
-            tangential_stiffness: 1e6,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: DEPTH,
-    }
+    common::stone(2700.0, 2e6, NormalDamping::Restitution(0.5), 0.6, DEPTH)
 }
 
 fn def(shape: Polygon, kind: BodyKind, velocity: Vec2, angular_velocity: f64) -> BodyDef {
@@ -43,15 +33,7 @@ fn pile() -> World {
         skin_fraction: 1.0,
     };
     let mut world = World::new(vec![material()], Vec2::new(0.0, -9.81), detection).unwrap();
-    let wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
-        Polygon::try_new(vec![
-            Vec2::new(x0, y0),
-            Vec2::new(x1, y0),
-            Vec2::new(x1, y1),
-            Vec2::new(x0, y1),
-        ])
-        .unwrap()
-    };
+    let wall = common::rectangle;
     for w in [
         wall(-0.05, -0.05, 0.55, 0.0),
         wall(-0.05, 0.0, 0.0, 0.6),

@@ -5,9 +5,11 @@
 //! The same steps in rayon pools of 1, 2 and 8 threads must give bitwise the same states,
 //! elements and forces (docs/reliability.md).
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
+
+mod common;
 
 const COLUMNS: usize = 50;
 const ROWS: usize = 42;
@@ -35,19 +37,7 @@ impl Sequence {
 }
 
 fn material() -> Material {
-    Material {
-        name: "granite".into(),
-        density: 2700.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: 1e5,
-            normal_damping: NormalDamping::Restitution(0.4),
-            friction: 0.5,
-            tangential_stiffness: 5e4,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.004,
-    }
+    common::stone(2700.0, 1e5, NormalDamping::Restitution(0.4), 0.5, 0.004)
 }
 
 /// The pressed bed: stones of 5 to 9 vertices on a jittered lattice with random spin and

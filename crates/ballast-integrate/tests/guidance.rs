@@ -3,24 +3,14 @@
 //! off it as a free body; guided vertically it stays upright and at its x with every method,
 //! and the guide's reaction balances the contact force on the held DOFs.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
+mod common;
+
 fn material() -> Material {
-    Material {
-        name: "stone".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: 1e8,
-            normal_damping: NormalDamping::Restitution(0.3),
-            friction: 0.6,
-            tangential_stiffness: 5e7,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.005,
-    }
+    common::stone(2600.0, 1e8, NormalDamping::Restitution(0.3), 0.6, 0.005)
 }
 
 fn body(vertices: &[[f64; 2]], kind: BodyKind) -> BodyDef {

@@ -2,7 +2,7 @@
 //! and bouncing follows bitwise the same trajectory with a skin of 0 (far level and candidate
 //! vertices rebuilt every step) and with skins that let the list live for many steps.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
@@ -10,19 +10,7 @@ mod common;
 use common::body;
 
 fn material() -> Material {
-    Material {
-        name: "granite".into(),
-        density: 2700.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: 2e6,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: 0.6,
-            tangential_stiffness: 1e6,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.004,
-    }
+    common::stone(2700.0, 2e6, NormalDamping::Restitution(0.5), 0.6, 0.004)
 }
 
 /// A box of three walls and 40 irregular polygons in a loose grid, thrown in with some spin.
@@ -32,15 +20,7 @@ fn pile(skin_fraction: f64) -> World {
         ..DetectionSettings::default()
     };
     let mut world = World::new(vec![material()], Vec2::new(0.0, -9.81), detection).unwrap();
-    let wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
-        Polygon::try_new(vec![
-            Vec2::new(x0, y0),
-            Vec2::new(x1, y0),
-            Vec2::new(x1, y1),
-            Vec2::new(x0, y1),
-        ])
-        .unwrap()
-    };
+    let wall = common::rectangle;
     for w in [
         wall(-0.05, -0.05, 0.55, 0.0),
         wall(-0.05, 0.0, 0.0, 0.6),

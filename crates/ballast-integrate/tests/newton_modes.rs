@@ -2,24 +2,14 @@
 //! the answer of the sparse LU, modified Newton forms fewer matrices than it iterates, and the
 //! step profile counts what the step did.
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
+mod common;
+
 fn material() -> Material {
-    Material {
-        name: "stone".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: 1e8,
-            normal_damping: NormalDamping::Restitution(0.5),
-            friction: 0.6,
-            tangential_stiffness: 5e7,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.005,
-    }
+    common::stone(2600.0, 1e8, NormalDamping::Restitution(0.5), 0.6, 0.005)
 }
 
 fn body(shape: Polygon, kind: BodyKind) -> BodyDef {

@@ -1,23 +1,13 @@
 //! Quick physical checks of the step loop (the full validation suite is `cargo xtask validate`).
 
-use ballast_contact::{ContactMaterial, NormalDamping};
+use ballast_contact::NormalDamping;
 use ballast_geom::{Polygon, Vec2};
 use ballast_integrate::*;
 
+mod common;
+
 fn material(k: f64, damping: NormalDamping, friction: f64) -> Material {
-    Material {
-        name: "m".into(),
-        density: 2600.0,
-        thickness: 1.0,
-        contact: ContactMaterial {
-            normal_stiffness: k,
-            normal_damping: damping,
-            friction,
-            tangential_stiffness: 0.5 * k,
-            tangential_damping: 0.0,
-        },
-        sensitivity_depth: 0.01,
-    }
+    common::stone(2600.0, k, damping, friction, 0.01)
 }
 
 fn block_on_floor(method: Method, k: f64, gravity: f64) -> (World, Integrator, f64) {

@@ -2,8 +2,28 @@
 //! declares `mod common;`). Each test crate uses some of them, hence the `allow`.
 #![allow(dead_code)]
 
+use ballast_contact::{ContactMaterial, NormalDamping};
 use ballast_geom::{Polygon, Vec2};
-use ballast_integrate::{BodyDef, BodyKind};
+use ballast_integrate::{BodyDef, BodyKind, Material};
+
+/// A stone material 1 m thick of `density` (kg/m^3) whose contacts have the normal stiffness
+/// `k` (N/m), the tangential stiffness `k / 2` without tangential damping, the normal `damping`,
+/// the `friction` coefficient and the depth of sensitivity `depth` (m).
+pub fn stone(density: f64, k: f64, damping: NormalDamping, friction: f64, depth: f64) -> Material {
+    Material {
+        name: "stone".into(),
+        density,
+        thickness: 1.0,
+        contact: ContactMaterial {
+            normal_stiffness: k,
+            normal_damping: damping,
+            friction,
+            tangential_stiffness: 0.5 * k,
+            tangential_damping: 0.0,
+        },
+        sensitivity_depth: depth,
+    }
+}
 
 /// The axis-aligned rectangle from `(x0, y0)` to `(x1, y1)`, counter-clockwise.
 pub fn rectangle(x0: f64, y0: f64, x1: f64, y1: f64) -> Polygon {
