@@ -3,12 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
-use ballast_cli::scene::{
+use ballast_contact::NormalDamping;
+use ballast_contact::material::damping_ratio_for_restitution;
+use ballast_scene::scene::{
     self, ColorBy, Drive, ErrorKind, FillMethod, FillTarget, Integrator, Jacobian, Motion, Scene, SceneError,
     SleeperDrive, VibrationMode, explicit_stability_limit, parse_scene, stiffest_contact,
 };
-use ballast_contact::NormalDamping;
-use ballast_contact::material::damping_ratio_for_restitution;
 
 fn corpus_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/bad-scenes")
@@ -262,7 +262,7 @@ fn a_full_scene_resolves_names_ids_masses_and_defaults() {
     assert_eq!(scene.bodies.len(), 3);
     let block = &scene.bodies[0];
     assert_eq!(block.id, 0);
-    assert!((block.position - glam::DVec2::new(0.15, 0.35)).length() < 1e-12);
+    assert!((block.position - ballast_geom::Vec2::new(0.15, 0.35)).length() < 1e-12);
     assert!((block.mass - 7800.0 * 0.05 * 0.01).abs() < 1e-9);
     // I = m (a^2 + b^2) / 12 for a square of side a = b = 0.1.
     assert!((block.inertia - block.mass * 0.02 / 12.0).abs() < 1e-12);
@@ -270,7 +270,7 @@ fn a_full_scene_resolves_names_ids_masses_and_defaults() {
     assert_eq!(
         block.drive,
         Drive::Free {
-            force: glam::DVec2::ZERO
+            force: ballast_geom::Vec2::ZERO
         }
     );
     assert_eq!(scene.bodies[1].drive, Drive::Fixed);
@@ -510,7 +510,7 @@ fn the_stiffest_contact_is_two_small_stones_and_sets_the_limits() {
     assert!((limit - 2.0 / omega).abs() < 1e-12 * limit);
     // Park's automatic step: h omega = AUTO_PARK_STEP_TIMES_OMEGA unless a vibration period is
     // shorter.
-    let expected = (ballast_cli::scene::AUTO_PARK_STEP_TIMES_OMEGA / omega).min(1.0 / (45.0 * 20.0));
+    let expected = (ballast_scene::scene::AUTO_PARK_STEP_TIMES_OMEGA / omega).min(1.0 / (45.0 * 20.0));
     assert!((scene.simulation.dt - expected).abs() < 1e-15);
 
     // Explicit: "auto" is a fraction of the limit; a dt just below passes, just above fails.

@@ -1,17 +1,15 @@
 //! Every key documented in docs/scene-format.md has a bad-value test, generated from the
 //! documentation's tables: for each row, a value that breaks the row's type or range is put
-//! into a valid scene that holds every section, and `ballast check` must refuse the scene with
-//! exit code 2 in one line that names the key's path (`key \`fill.shape.vertices\`: ...`). A
+//! into a valid scene that holds every section, and the scene parser must refuse the scene with
+//! an error of one line that names the key's path (`key \`fill.shape.vertices\`: ...`; the
+//! CLI prints it as it is, cli.rs). A
 //! row whose type has no rule here fails the test, so a newly documented key cannot go
 //! untested. The rules between keys (one of two keys, ranges of pairs) have cases of their
 //! own below.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-fn binary() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ballast"))
-}
+use ballast_scene::scene::parse_scene;
 
 fn docs() -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/scene-format.md");
@@ -254,15 +252,12 @@ fn parse_value(text: &str) -> toml::Value {
     doc["v"].clone()
 }
 
-/// `ballast check` on `doc`: (exit code, stderr).
-fn check(dir: &Path, name: &str, doc: &toml::Table) -> (Option<i32>, String) {
-    let path = dir.join(format!("{}.toml", name.replace(['[', ']', '.'], "_")));
-    std::fs::write(&path, toml::to_string(doc).unwrap()).unwrap();
-    let out = Command::new(binary()).arg("check").arg(&path).output().unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+/// The parser on `doc` written as a file `name`: its error message, `None` when it accepts it.
+fn check(name: &str, doc: &toml::Table) -> Option<String> {
+    let file = format!("{}.toml", name.replace(['[', ']', '.'], "_"));
+    parse_scene(&toml::to_string(doc).unwrap(), &file)
+        .err()
+        .map(|e| e.to_string())
 }
 
 fn base() -> toml::Table {
@@ -292,27 +287,22 @@ fn prepared_for(path: &str) -> toml::Table {
     doc
 }
 
-fn assert_refused_naming(dir: &Path, label: &str, doc: &toml::Table, key: &str) -> Result<(), String> {
-    let (code, stderr) = check(dir, label, doc);
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("warning")).collect();
-    if code != Some(2) || lines.len() != 1 || !lines[0].contains(&format!("`{key}")) {
-        return Err(format!(
-            "{label}: exit {code:?}, expected one line naming `{key}`, got: {stderr}"
-        ));
+fn assert_refused_naming(label: &str, doc: &toml::Table, key: &str) -> Result<(), String> {
+    match check(label, doc) {
+        Some(message) if message.lines().count() == 1 && message.contains(&format!("`{key}")) => Ok(()),
+        other => Err(format!(
+            "{label}: expected one line naming `{key}`, got: {other:?}"
+        )),
     }
-    Ok(())
 }
 
 #[test]
 fn the_base_scene_is_valid() {
-    let dir = tempfile::tempdir().unwrap();
-    let (code, stderr) = check(dir.path(), "base", &base());
-    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(check("base", &base()), None);
 }
 
 #[test]
 fn every_documented_key_refuses_a_bad_value_naming_its_path() {
-    let dir = tempfile::tempdir().unwrap();
     let keys = documented_keys();
     // The documentation's tables hold about seventy keys; a parse that found few is broken.
     assert!(
@@ -330,7 +320,7 @@ fn every_documented_key_refuses_a_bad_value_naming_its_path() {
         };
         let mut doc = prepared_for(path);
         set(&mut doc, path, parse_value(&value));
-        if let Err(e) = assert_refused_naming(dir.path(), path, &doc, path) {
+        if let Err(e) = assert_refused_naming(path, &doc, path) {
             failures.push(format!("{e} (value {value})"));
         }
     }
@@ -350,7 +340,6 @@ type BetweenKeys<'a> = (&'a str, Vec<(&'a str, &'a str)>, Vec<&'a str>, &'a str)
 /// Rules between keys, each with the key the message must name.
 #[test]
 fn rules_between_keys_are_refused_naming_a_key() {
-    let dir = tempfile::tempdir().unwrap();
     let cases: Vec<BetweenKeys> = vec![
         // (label, keys to set, keys to remove, key the message names)
         (
@@ -555,7 +544,7 @@ fn rules_between_keys_are_refused_naming_a_key() {
         for (path, value) in sets {
             set(&mut doc, path, parse_value(value));
         }
-        if let Err(e) = assert_refused_naming(dir.path(), label, &doc, key) {
+        if let Err(e) = assert_refused_naming(label, &doc, key) {
             failures.push(e);
         }
     }
