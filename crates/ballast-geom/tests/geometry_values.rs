@@ -115,3 +115,65 @@ fn irregular_hexagons_have_their_vertex_angles_jittered() {
         "only {jittered} of 20 hexagons have non-concurrent long diagonals"
     );
 }
+
+#[test]
+fn a_grown_box_moves_both_of_its_corners_out() {
+    let aabb = square(1.0).aabb(&Pose::default()).expanded(0.25);
+    assert!(close(aabb.min, Vec2::new(-1.25, -1.25)), "{aabb:?}");
+    assert!(close(aabb.max, Vec2::new(1.25, 1.25)), "{aabb:?}");
+}
+
+#[test]
+fn a_centred_polygons_own_box_is_moved_with_it() {
+    let moved = Polygon::try_new(vec![
+        Vec2::new(3.0, 5.0),
+        Vec2::new(5.0, 5.0),
+        Vec2::new(5.0, 6.0),
+        Vec2::new(3.0, 6.0),
+    ])
+    .unwrap();
+    let (centred, centroid) = moved.centered();
+    assert!(close(centroid, Vec2::new(4.0, 5.5)));
+    let bounds = centred.local_bounds();
+    assert!(close(bounds.min, Vec2::new(-1.0, -0.5)), "{bounds:?}");
+    assert!(close(bounds.max, Vec2::new(1.0, 0.5)), "{bounds:?}");
+}
+
+#[test]
+fn the_equivalent_diameter_is_that_of_the_circle_of_equal_area() {
+    // A square of area 4: the circle of area 4 has the diameter 4 / sqrt(pi).
+    let d = square(1.0).equivalent_diameter();
+    assert!((d - 4.0 / std::f64::consts::PI.sqrt()).abs() < 1e-12, "{d}");
+}
+
+#[test]
+fn self_intersections_are_found_in_either_orientation_and_where_they_are() {
+    use ballast_geom::PolygonError;
+    let v = Vec2::new;
+    // A bow tie and its mirror image: edge 0 crosses edge 2 with either sign of the crossing.
+    for vertices in [
+        vec![v(0.0, 0.0), v(1.0, 1.0), v(1.0, 0.0), v(0.0, 1.0)],
+        vec![v(0.0, 0.0), v(1.0, 1.0), v(0.0, 1.0), v(1.0, 0.0)],
+    ] {
+        assert_eq!(
+            Polygon::try_new(vertices.clone()),
+            Err(PolygonError::SelfIntersection { first: 0, second: 2 }),
+            "{vertices:?}"
+        );
+    }
+    // A fold-back at vertex 1: edge 1 runs back along edge 0. The adjacent pair is named, not
+    // the later pair (0, 2) that the fold also makes touch.
+    assert_eq!(
+        Polygon::try_new(vec![v(0.0, 0.0), v(2.0, 0.0), v(1.0, 0.0), v(1.0, 1.0)]),
+        Err(PolygonError::SelfIntersection { first: 0, second: 1 })
+    );
+}
+
+#[test]
+fn shape_parameters_read_back_and_non_convex_stones_may_have_four_vertices() {
+    let shape =
+        ShapeParams::try_new(4..=6, 1.0..=1.5, 0.3, false).expect("four vertices suffice for a notch");
+    assert_eq!(shape.vertex_count(), 4..=6);
+    assert_eq!(shape.irregularity(), 0.3);
+    assert!(ShapeParams::try_new(3..=6, 1.0..=1.5, 0.3, false).is_err());
+}

@@ -922,7 +922,8 @@ fn chart(
                 name: "chaos floor (1 nm perturbation)".into(),
                 points: vec![(lo, floor), (hi, floor)],
                 style: SeriesStyle::Line,
-                color: Some([120, 120, 120]),
+                // Black: the palette's own grey (its eighth colour) is a variant's.
+                color: Some([0, 0, 0]),
             });
         }
     }

@@ -421,11 +421,10 @@ pub(super) fn run(
             "step (explicit: h / h_crit of its inertia; Park: h omega)",
             &[first, second],
         );
-        let rows: Vec<Vec<String>> = curves
-            .iter()
-            .filter(|(s, _)| *s == k)
-            .map(|(_, p)| super::point_row(p, 2))
-            .collect();
+        // Grouped by variant (the jobs ran longest step first), each group by its step.
+        let mut points: Vec<&super::Point> = curves.iter().filter(|(s, _)| *s == k).map(|(_, p)| p).collect();
+        points.sort_by_cached_key(|p| p.variant.to_string());
+        let rows: Vec<Vec<String>> = points.into_iter().map(|p| super::point_row(p, 2)).collect();
         let (title, what) = match scene.kind {
             StiffKind::Settle => (
                 "(d) stiff settling bed",

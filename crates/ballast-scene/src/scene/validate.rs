@@ -1549,7 +1549,8 @@ fn check_initial_overlaps(
     // Sweep along x over the boxes sorted by their left side.
     let mut order: Vec<usize> = (0..solids.len()).collect();
     order.sort_by(|&a, &b| boxes[a].min.x.total_cmp(&boxes[b].min.x).then(a.cmp(&b)));
-    let mut found: Option<(usize, usize, f64)> = None;
+    // (first, second, deepest boundary point, whether it is deeper than d)
+    let mut found: Option<(usize, usize, f64, bool)> = None;
     let mut contacts = Vec::new();
     for (k, &a) in order.iter().enumerate() {
         for &b in &order[k + 1..] {
@@ -1590,14 +1591,14 @@ fn check_initial_overlaps(
             let crossing = counts.contacts == 0 && counts.deep_vertices == 0 && edges_cross(first, second);
             if too_deep || crossing {
                 // Report the pair deterministically: the lowest pair of indices.
-                let pair = (a.min(b), a.max(b), deepest);
+                let pair = (a.min(b), a.max(b), deepest, too_deep);
                 if found.is_none_or(|f| (pair.0, pair.1) < (f.0, f.1)) {
                     found = Some(pair);
                 }
             }
         }
     }
-    let Some((a, b, deep)) = found else {
+    let Some((a, b, deep, too_deep)) = found else {
         return Ok(());
     };
     // Blame the later moving one (walls come first, then bodies in file order).
@@ -1605,7 +1606,8 @@ fn check_initial_overlaps(
     let depth = materials[solids[a].material]
         .sensitivity_depth
         .min(materials[solids[b].material].sensitivity_depth);
-    let message = if deep > 0.0 {
+    // Crossing edges with every sampled boundary point shallower than `d` are not "deeper".
+    let message = if too_deep {
         format!(
             "{} starts overlapping {} deeper than the depth of sensitivity {} m (a point of \
              its boundary is {} m inside): move them apart",

@@ -1,0 +1,198 @@
+//! Rules of the scene validator that a bad value of one key does not reach (found unchecked by
+//! mutation testing, docs/testing.md): the overlap check's verdict and its message, the
+//! sleeper's extent on both sides of the box, the walls' placement, the warning on a depth of
+//! sensitivity too large for the bodies, and the step a fill shares with its scene.
+
+use ballast_geom::{Pose, Vec2};
+use ballast_scene::scene::{Scene, parse_scene};
+
+const MATERIAL: &str = r#"
+[simulation]
+duration = 1.0
+
+[[material]]
+name = "stone"
+density = 2700
+thickness = 0.05
+normal_stiffness = 1e7
+restitution = 0.5
+friction = 0.6
+"#;
+
+fn parsed(text: &str) -> Result<Scene, String> {
+    parse_scene(text, "scene.toml").map_err(|e| e.to_string())
+}
+
+fn with_bodies(bodies: &str) -> String {
+    format!("{MATERIAL}\n{bodies}")
+}
+
+#[test]
+fn bodies_whose_boxes_overlap_but_which_are_apart_are_accepted() {
+    // Two right triangles facing each other across a 10 mm diagonal gap: their square hulls
+    // overlap on a large square, their edges do not cross and no vertex is near the other.
+    let scene = with_bodies(
+        r#"
+[[body]]
+vertices = [[0.0, 0.0], [0.2, 0.0], [0.0, 0.2]]
+
+[[body]]
+vertices = [[0.21, 0.01], [0.21, 0.21], [0.01, 0.21]]
+"#,
+    );
+    parsed(&scene).expect("two bodies apart are a valid scene");
+}
+
+#[test]
+fn bars_crossing_shallower_than_the_depth_are_refused_as_crossing_not_as_deep() {
+    // A plus sign of 2 mm bars: no vertex of one is inside the other, and no point of either
+    // boundary is more than 1 mm inside the other, less than d = 5 mm.
+    let scene = with_depth_of(
+        0.005,
+        &with_bodies(
+            r#"
+[[body]]
+vertices = [[-0.5, -0.001], [0.5, -0.001], [0.5, 0.001], [-0.5, 0.001]]
+
+[[body]]
+vertices = [[-0.001, -0.5], [0.001, -0.5], [0.001, 0.5], [-0.001, 0.5]]
+"#,
+        ),
+    );
+    let message = parsed(&scene).expect_err("crossing bars");
+    assert!(
+        message.contains("key `body[1].vertices`")
+            && message.contains("body 1 starts crossing body 0 with no vertex inside the other"),
+        "{message}"
+    );
+}
+
+fn with_sleeper_at(x: f64) -> String {
+    format!(
+        r#"{MATERIAL}
+[container]
+width = 0.5
+height = 0.5
+
+[fill]
+count = 50
+grading = {{ sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }}
+
+[[sleeper]]
+width = 0.25
+height = 0.15
+x = {x}
+load = 5000.0
+"#
+    )
+}
+
+#[test]
+fn a_sleeper_must_fit_the_box_on_both_sides() {
+    parsed(&with_sleeper_at(0.25)).expect("a centred sleeper fits");
+    let message = parsed(&with_sleeper_at(0.1)).expect_err("sticks out on the left");
+    assert!(
+        message.contains("key `sleeper[0].x`")
+            && message
+                .contains("the sleeper spans x = -0.025 to 0.225 m, outside the box interior 0 to 0.5 m"),
+        "{message}"
+    );
+    let message = parsed(&with_sleeper_at(0.4)).expect_err("sticks out on the right");
+    assert!(message.contains("key `sleeper[0].x`"), "{message}");
+}
+
+#[test]
+fn the_walls_enclose_the_interior_from_the_floor_to_the_top() {
+    let scene = parsed(&format!(
+        "{MATERIAL}\n[container]\nwidth = 0.6\nheight = 0.4\nwall_thickness = 0.03\n"
+    ))
+    .unwrap();
+    let container = scene.container.expect("a container");
+    let bounds: Vec<_> = container
+        .walls
+        .iter()
+        .map(|w| (w.name, w.shape.aabb(&Pose::new(w.position, 0.0))))
+        .collect();
+    let close = |a: Vec2, b: Vec2| (a - b).length() < 1e-12;
+    let expected = [
+        ("floor", Vec2::new(0.0, -0.03), Vec2::new(0.6, 0.0)),
+        ("left", Vec2::new(-0.03, -0.03), Vec2::new(0.0, 0.4)),
+        ("right", Vec2::new(0.6, -0.03), Vec2::new(0.63, 0.4)),
+    ];
+    assert_eq!(bounds.len(), expected.len());
+    for ((name, aabb), (want, min, max)) in bounds.iter().zip(expected) {
+        assert_eq!(*name, want);
+        assert!(
+            close(aabb.min, min) && close(aabb.max, max),
+            "{name} wall spans {:?} to {:?}, expected {min:?} to {max:?}",
+            aabb.min,
+            aabb.max
+        );
+    }
+}
+
+/// `scene` with the stone's depth of sensitivity given.
+fn with_depth_of(depth: f64, scene: &str) -> String {
+    scene.replacen(
+        "friction = 0.6",
+        &format!("friction = 0.6\nsensitivity_depth = {depth}"),
+        1,
+    )
+}
+
+fn with_depth(depth: f64) -> String {
+    with_depth_of(
+        depth,
+        &with_bodies("[[body]]\nvertices = [[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]]\n"),
+    )
+}
+
+#[test]
+fn a_depth_of_sensitivity_over_a_quarter_of_the_smallest_body_is_warned_about() {
+    let warned =
+        |depth: f64| {
+            parsed(&with_depth(depth)).unwrap().warnings.iter().any(|w| {
+                w.contains("key `material[0].sensitivity_depth`") && w.contains("more than a quarter")
+            })
+        };
+    assert!(warned(0.03), "0.03 m on a 0.1 m body");
+    assert!(!warned(0.02), "0.02 m on a 0.1 m body");
+}
+
+#[test]
+fn an_explicit_fill_shares_the_scenes_automatic_step_even_where_the_vibration_limits_it() {
+    // Soft contacts: the vibration's 20 steps per period (1.1 ms at 45 Hz) are shorter than
+    // 0.2 h_crit, so the scene's automatic step is the vibration's, and the fill, with the same
+    // method, takes it as it is.
+    let scene = parsed(
+        r#"
+[simulation]
+duration = 1.0
+
+[[material]]
+name = "stone"
+density = 2700
+thickness = 0.05
+normal_stiffness = 1e2
+restitution = 0.5
+friction = 0.6
+
+[container]
+width = 0.5
+height = 0.5
+vibration = { mode = "vertical", amplitude = 0.007, frequency = 45.0 }
+
+[fill]
+count = 50
+grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }
+"#,
+    )
+    .unwrap();
+    let fill = scene.fill.as_ref().unwrap();
+    assert!(
+        (scene.simulation.dt - 1.0 / (45.0 * 20.0)).abs() < 1e-15,
+        "the vibration limits the step: {}",
+        scene.simulation.dt
+    );
+    assert_eq!((fill.dt, fill.dt_is_auto), (scene.simulation.dt, true));
+}
