@@ -196,3 +196,85 @@ grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }
     );
     assert_eq!((fill.dt, fill.dt_is_auto), (scene.simulation.dt, true));
 }
+
+/// A box of stones: `simulation` and `fill` lines added to their sections, `extra` at the end.
+fn filled_box(simulation: &str, fill: &str, extra: &str) -> String {
+    format!(
+        r#"
+[simulation]
+duration = 1.0
+{simulation}
+
+[[material]]
+name = "stone"
+density = 2700
+thickness = 0.05
+normal_stiffness = 1e7
+restitution = 0.5
+friction = 0.6
+
+[container]
+width = 0.5
+height = 0.5
+
+[fill]
+grading = {{ sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }}
+{fill}
+{extra}
+"#
+    )
+}
+
+#[test]
+fn integer_and_exact_limits_are_inclusive() {
+    // The deepest allowed subdivision, and one more.
+    let halvings = |n: u32| parsed(&filled_box(&format!("max_halvings = {n}"), "count = 10", ""));
+    halvings(ballast_scene::scene::MAX_HALVINGS).expect("the largest allowed max_halvings");
+    let message = halvings(ballast_scene::scene::MAX_HALVINGS + 1).expect_err("one more");
+    assert!(message.contains("key `simulation.max_halvings`"), "{message}");
+    // A grading of two sieves, the fewest there can be.
+    let two_sieves = filled_box("", "count = 10", "").replace(
+        "grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }",
+        "grading = { sieves_mm = [30, 50], passing_percent = [0, 100] }",
+    );
+    parsed(&two_sieves).expect("a grading of two sieves");
+    // A bed as high as the box.
+    parsed(&filled_box("", "height = 0.5", "")).expect("a bed as high as the box");
+    let message = parsed(&filled_box("", "height = 0.51", "")).expect_err("above the box");
+    assert!(message.contains("key `fill.height`"), "{message}");
+}
+
+#[test]
+fn the_fill_stones_can_be_tracked_up_to_the_last() {
+    // Ids: the walls are not bodies; the two `[[body]]`s are 0 and 1, the 10 fill stones 2 to 11.
+    let bodies = r#"
+[[body]]
+vertices = [[0.1, 0.4], [0.15, 0.4], [0.15, 0.45], [0.1, 0.45]]
+
+[[body]]
+vertices = [[0.3, 0.4], [0.35, 0.4], [0.35, 0.45], [0.3, 0.45]]
+"#;
+    let track = |id: u32| {
+        parsed(&filled_box(
+            "",
+            "count = 10",
+            &format!("{bodies}\n[output]\ntrack = [{id}]"),
+        ))
+    };
+    track(11).expect("the last fill stone");
+    let message = track(12).expect_err("past the last stone");
+    assert!(message.contains("key `output.track"), "{message}");
+}
+
+#[test]
+fn a_fill_sharing_a_given_park_step_warns_about_it_once() {
+    // A given Park step far beyond the stiffest contact's resolution: one warning, from the
+    // scene's own check; the fill, with the same method and inertia, adds none.
+    let scene = parsed(&filled_box("integrator = \"park\"\ndt = 1e-3", "count = 10", "")).unwrap();
+    let unresolved = scene
+        .warnings
+        .iter()
+        .filter(|w| w.contains("key `simulation.dt`: dt * omega"))
+        .count();
+    assert_eq!(unresolved, 1, "{:?}", scene.warnings);
+}
