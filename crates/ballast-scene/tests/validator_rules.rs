@@ -278,3 +278,66 @@ fn a_fill_sharing_a_given_park_step_warns_about_it_once() {
         .count();
     assert_eq!(unresolved, 1, "{:?}", scene.warnings);
 }
+
+#[test]
+fn sleepers_may_touch_each_other_and_the_walls() {
+    let sleepers = |positions: &[f64]| {
+        let mut text = with_sleeper_at(positions[0]);
+        for x in &positions[1..] {
+            text.push_str(&format!(
+                "\n[[sleeper]]\nwidth = 0.25\nheight = 0.15\nx = {x}\nload = 5000.0\n"
+            ));
+        }
+        parsed(&text)
+    };
+    // Flush with both walls and with each other (0.25 m sleepers in a 0.5 m box).
+    sleepers(&[0.125, 0.375]).expect("two sleepers side by side, flush with the walls");
+    let message = sleepers(&[0.125, 0.3]).expect_err("overlapping sleepers");
+    assert!(message.contains("overlaps sleeper[0]"), "{message}");
+}
+
+#[test]
+fn a_sample_interval_shorter_than_the_step_is_warned_about() {
+    let warned = |every: f64| {
+        parsed(&filled_box(
+            "dt = 1e-5",
+            "count = 10",
+            &format!("[output]\nevery = {every}"),
+        ))
+        .unwrap()
+        .warnings
+        .iter()
+        .any(|w| w.contains("key `output.every`") && w.contains("every step is a sample"))
+    };
+    assert!(warned(1e-6));
+    assert!(!warned(1e-3));
+}
+
+#[test]
+fn a_grading_without_its_zero_sieve_is_told_the_next_smaller_standard_sieve() {
+    let scene = filled_box("", "count = 10", "").replace(
+        "grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }",
+        "grading = { sieves_mm = [31.5, 40, 50], passing_percent = [3, 50, 100] }",
+    );
+    let message = parsed(&scene).expect_err("3 % through the smallest sieve");
+    assert!(
+        message.contains("sieves_mm = [22.4, 31.5, 40, 50], passing_percent = [0, 3, 50, 100]"),
+        "{message}"
+    );
+}
+
+#[test]
+fn stones_may_have_one_elongation() {
+    let shape = |elongation: &str| {
+        parsed(&filled_box(
+            "",
+            &format!("count = 10\nshape = {{ elongation = {elongation} }}"),
+            "",
+        ))
+    };
+    let scene = shape("[1.5, 1.5]").expect("a single elongation");
+    let fill = scene.fill.unwrap();
+    assert_eq!((fill.shape.min_elongation, fill.shape.max_elongation), (1.5, 1.5));
+    let message = shape("[1.6, 1.5]").expect_err("min above max");
+    assert!(message.contains("min = 1.6 > max = 1.5"), "{message}");
+}
