@@ -341,3 +341,65 @@ fn stones_may_have_one_elongation() {
     let message = shape("[1.6, 1.5]").expect_err("min above max");
     assert!(message.contains("min = 1.6 > max = 1.5"), "{message}");
 }
+
+#[test]
+fn a_body_without_any_material_defined_is_told_to_add_one() {
+    let scene = r#"
+[simulation]
+duration = 1.0
+
+[[body]]
+vertices = [[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]]
+"#;
+    let message = parsed(scene).expect_err("no material");
+    assert!(message.contains("no [[material]] is defined"), "{message}");
+}
+
+#[test]
+fn a_fill_with_another_jacobian_takes_its_own_step() {
+    // The scene's given Park step with the block Jacobian; the fill's full Jacobian is another
+    // method, so the fill's step is its own automatic one, not the scene's dt.
+    let scene = parsed(&filled_box(
+        "integrator = \"park\"\njacobian = \"block\"\ndt = 1e-4",
+        "count = 10\njacobian = \"full\"",
+        "",
+    ))
+    .unwrap();
+    let fill = scene.fill.as_ref().unwrap();
+    assert!(
+        fill.dt_is_auto && fill.dt != 1e-4,
+        "fill step {} (auto: {})",
+        fill.dt,
+        fill.dt_is_auto
+    );
+    // The same Jacobian shares the scene's step.
+    let scene = parsed(&filled_box(
+        "integrator = \"park\"\njacobian = \"block\"\ndt = 1e-4",
+        "count = 10\njacobian = \"block\"",
+        "",
+    ))
+    .unwrap();
+    let fill = scene.fill.as_ref().unwrap();
+    assert_eq!((fill.dt, fill.dt_is_auto), (1e-4, false));
+}
+
+#[test]
+fn a_sleeper_has_the_mass_and_moment_of_inertia_of_its_rectangle() {
+    let scene = parsed(&with_sleeper_at(0.25)).unwrap();
+    let sleeper = &scene.sleepers[0];
+    let (w, h) = (0.25, 0.15);
+    let mass = 2700.0 * 0.05 * w * h;
+    assert!((sleeper.mass - mass).abs() < 1e-9 * mass, "{}", sleeper.mass);
+    let inertia = mass * (w * w + h * h) / 12.0;
+    assert!(
+        (sleeper.inertia - inertia).abs() < 1e-9 * inertia,
+        "{}",
+        sleeper.inertia
+    );
+}
+
+#[test]
+fn triangles_are_allowed_as_convex_stones() {
+    let scene = parsed(&filled_box("", "count = 10\nshape = { vertices = [3, 5] }", "")).unwrap();
+    assert_eq!(scene.fill.unwrap().shape.min_vertices, 3);
+}
