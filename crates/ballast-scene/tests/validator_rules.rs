@@ -403,3 +403,57 @@ fn triangles_are_allowed_as_convex_stones() {
     let scene = parsed(&filled_box("", "count = 10\nshape = { vertices = [3, 5] }", "")).unwrap();
     assert_eq!(scene.fill.unwrap().shape.min_vertices, 3);
 }
+
+#[test]
+fn a_sample_interval_equal_to_the_step_is_not_warned_about() {
+    let scene = parsed(&filled_box("dt = 1e-5", "count = 10", "[output]\nevery = 1e-5")).unwrap();
+    assert!(
+        !scene.warnings.iter().any(|w| w.contains("key `output.every`")),
+        "{:?}",
+        scene.warnings
+    );
+}
+
+#[test]
+fn a_vibration_phase_is_warned_about_only_where_it_is_unused() {
+    let warned = |mode: &str| {
+        let extra = format!(
+            "[container.vibration]\nmode = \"{mode}\"\namplitude = 0.007\nfrequency = 45.0\nphase = 0.5\n"
+        );
+        parsed(&filled_box("", "count = 10", &extra))
+            .unwrap()
+            .warnings
+            .iter()
+            .any(|w| w.contains("`phase` is only used by mode = \"combined\""))
+    };
+    assert!(warned("vertical"));
+    assert!(!warned("combined"));
+}
+
+#[test]
+fn a_grading_may_pass_the_same_share_at_two_sieves() {
+    // No stone between 40 and 45 mm: a plateau of the curve.
+    let scene = filled_box("", "count = 10", "").replace(
+        "grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }",
+        "grading = { sieves_mm = [30, 40, 45, 50], passing_percent = [0, 50, 50, 100] }",
+    );
+    parsed(&scene).expect("a plateau");
+}
+
+#[test]
+fn a_free_body_sunk_into_a_fixed_one_listed_after_it_is_refused() {
+    let scene = with_bodies(
+        r#"
+[[body]]
+vertices = [[0.0, 0.08], [0.1, 0.08], [0.1, 0.18], [0.0, 0.18]]
+
+[[body]]
+vertices = [[0.05, 0.0], [1.0, 0.0], [1.0, 0.1], [0.05, 0.1]]
+fixed = true
+"#,
+    );
+    // The free body 0 reaches 20 mm into the fixed body 1, more than d = 0.1 of 0.1 m; its box
+    // starts left of the fixed one's, so the overlap sweep meets it first.
+    let message = parsed(&scene).expect_err("sunk 20 mm");
+    assert!(message.contains("body 0 starts overlapping body 1"), "{message}");
+}
