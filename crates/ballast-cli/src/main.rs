@@ -216,19 +216,13 @@ fn main() -> ExitCode {
             if let Err(code) = limits.check() {
                 return code;
             }
-            let RunLimits {
-                duration,
-                max_fill_time,
-                checkpoint_every,
-                max_output,
-            } = limits;
-            let scene = match load(&path, duration) {
+            let scene = match load(&path, limits.duration) {
                 Ok(s) => s,
                 Err(code) => return code,
             };
             // Before anything is written: a run that would fill a disk is refused.
-            let estimate = ballast_cli::outputs::estimate_output(&scene, max_fill_time);
-            let (limit, source) = match max_output {
+            let estimate = ballast_cli::outputs::estimate_output(&scene, limits.max_fill_time);
+            let (limit, source) = match limits.max_output {
                 Some(bytes) => (bytes, "--max-output"),
                 None => (scene.output.max_bytes, "output.max_bytes"),
             };
@@ -266,9 +260,9 @@ fn main() -> ExitCode {
             let options = RunOptions {
                 out_dir: out_dir.clone(),
                 quiet,
-                duration,
-                max_fill_time,
-                checkpoint_every,
+                duration: limits.duration,
+                max_fill_time: limits.max_fill_time,
+                checkpoint_every: limits.checkpoint_every,
             };
             report(
                 &path,
@@ -332,20 +326,14 @@ fn main() -> ExitCode {
             {
                 return code;
             }
-            let RunLimits {
-                duration,
-                max_fill_time,
-                checkpoint_every,
-                max_output,
-            } = limits;
             let options = study::StudyOptions {
                 out,
                 jobs,
                 quiet,
-                duration,
-                max_fill_time,
-                checkpoint_every,
-                max_output,
+                duration: limits.duration,
+                max_fill_time: limits.max_fill_time,
+                checkpoint_every: limits.checkpoint_every,
+                max_output: limits.max_output,
                 max_study_output,
                 retry_failed,
                 program: None,

@@ -6,10 +6,8 @@
 use ballast_geom::{Pose, Vec2};
 use ballast_scene::scene::{Scene, parse_scene};
 
-const MATERIAL: &str = r#"
-[simulation]
-duration = 1.0
-
+/// The stone every scene here is made of.
+const STONE: &str = r#"
 [[material]]
 name = "stone"
 density = 2700
@@ -23,8 +21,13 @@ fn parsed(text: &str) -> Result<Scene, String> {
     parse_scene(text, "scene.toml").map_err(|e| e.to_string())
 }
 
+/// A one-second scene of stone: `simulation` lines added to its section, then `rest`.
+fn scene(simulation: &str, rest: &str) -> String {
+    format!("[simulation]\nduration = 1.0\n{simulation}\n{STONE}\n{rest}")
+}
+
 fn with_bodies(bodies: &str) -> String {
-    format!("{MATERIAL}\n{bodies}")
+    scene("", bodies)
 }
 
 #[test]
@@ -69,7 +72,9 @@ vertices = [[-0.001, -0.5], [0.001, -0.5], [0.001, 0.5], [-0.001, 0.5]]
 
 fn with_sleeper_at(x: f64) -> String {
     format!(
-        r#"{MATERIAL}
+        r#"[simulation]
+duration = 1.0
+{STONE}
 [container]
 width = 0.5
 height = 0.5
@@ -104,7 +109,7 @@ fn a_sleeper_must_fit_the_box_on_both_sides() {
 #[test]
 fn the_walls_enclose_the_interior_from_the_floor_to_the_top() {
     let scene = parsed(&format!(
-        "{MATERIAL}\n[container]\nwidth = 0.6\nheight = 0.4\nwall_thickness = 0.03\n"
+        "[simulation]\nduration = 1.0\n{STONE}\n[container]\nwidth = 0.6\nheight = 0.4\nwall_thickness = 0.03\n"
     ))
     .unwrap();
     let container = scene.container.expect("a container");
@@ -164,30 +169,12 @@ fn an_explicit_fill_shares_the_scenes_automatic_step_even_where_the_vibration_li
     // Soft contacts: the vibration's 20 steps per period (1.1 ms at 45 Hz) are shorter than
     // 0.2 h_crit, so the scene's automatic step is the vibration's, and the fill, with the same
     // method, takes it as it is.
-    let scene = parsed(
-        r#"
-[simulation]
-duration = 1.0
-
-[[material]]
-name = "stone"
-density = 2700
-thickness = 0.05
-normal_stiffness = 1e2
-restitution = 0.5
-friction = 0.6
-
-[container]
-width = 0.5
-height = 0.5
-vibration = { mode = "vertical", amplitude = 0.007, frequency = 45.0 }
-
-[fill]
-count = 50
-grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }
-"#,
-    )
-    .unwrap();
+    let vibrated = filled_box(
+        "",
+        "count = 50",
+        "[container.vibration]\nmode = \"vertical\"\namplitude = 0.007\nfrequency = 45.0\n",
+    );
+    let scene = parsed(&vibrated.replace("normal_stiffness = 1e7", "normal_stiffness = 1e2")).unwrap();
     let fill = scene.fill.as_ref().unwrap();
     assert!(
         (scene.simulation.dt - 1.0 / (45.0 * 20.0)).abs() < 1e-15,
@@ -199,30 +186,11 @@ grading = { sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }
 
 /// A box of stones: `simulation` and `fill` lines added to their sections, `extra` at the end.
 fn filled_box(simulation: &str, fill: &str, extra: &str) -> String {
-    format!(
-        r#"
-[simulation]
-duration = 1.0
-{simulation}
-
-[[material]]
-name = "stone"
-density = 2700
-thickness = 0.05
-normal_stiffness = 1e7
-restitution = 0.5
-friction = 0.6
-
-[container]
-width = 0.5
-height = 0.5
-
-[fill]
-grading = {{ sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }}
-{fill}
-{extra}
-"#
-    )
+    let rest = format!(
+        "[container]\nwidth = 0.5\nheight = 0.5\n\n[fill]\n\
+         grading = {{ sieves_mm = [30, 40, 50], passing_percent = [0, 50, 100] }}\n{fill}\n{extra}\n"
+    );
+    scene(simulation, &rest)
 }
 
 #[test]
