@@ -73,6 +73,12 @@ pub struct NewtonSettings {
     /// while iterating, check it after convergence and solve again where it changed (the
     /// frozen active set; docs/dynamics.md). Used with the full and Krylov Jacobians only.
     pub active_set: bool,
+    /// With `reuse_jacobian`: after an iterate at which a contact changed status (so the matrix
+    /// had to be formed again), evaluate the next iterate's derivatives with its forces, in one
+    /// pass, instead of the forces alone and the derivatives in a second pass if a status
+    /// changes again. The iterates are the same either way; only the number of evaluations
+    /// differs (fewer on large beds, where some contact changes at nearly every iterate).
+    pub derivatives_after_a_change: bool,
 }
 
 impl Default for NewtonSettings {
@@ -83,6 +89,7 @@ impl Default for NewtonSettings {
             max_iterations: 50,
             reuse_jacobian: true,
             active_set: true,
+            derivatives_after_a_change: true,
         }
     }
 }
@@ -474,6 +481,12 @@ impl NewtonSolver {
         let mut holding =
             self.settings.active_set && matches!(self.mode, JacobianMode::Full | JacobianMode::Krylov);
         let mut checking = false;
+        // Whether this iteration's evaluation also computes the derivatives although no matrix
+        // is due: when a contact status changed at the last iterate (its matrix had to be formed
+        // again), one will likely change at this one too, and one pass then gives the forces
+        // and the derivatives instead of two. The matrix is formed by the same rule either way,
+        // from the same derivatives, so the iterates do not change; only the work does.
+        let mut derivatives_likely = false;
         let mut passes = 0usize;
         self.held.clear();
         // Bounded by the cap on linear solves: backtracks and status checks are bounded too.
@@ -501,8 +514,9 @@ impl NewtonSolver {
             profile.stop(Stage::Update, clock);
             // A check needs only the forces; the matrix is formed afterwards if it failed.
             let forming = !checking && (refresh || !reuse);
+            let with_derivatives = forming || (!checking && derivatives_likely);
             let clock = profile.start();
-            let jacobians = if forming {
+            let jacobians = if with_derivatives {
                 derivatives
             } else {
                 Jacobians::ForcesOnly
@@ -621,13 +635,16 @@ impl NewtonSolver {
             // contact's where it now sticks, can make a stiff step diverge, so the derivatives
             // are evaluated at this iterate (same forces) and the matrix formed again.
             let form_now = forming || closed_changed || (checked_and_changed && friction_changed);
-            if !forming && form_now && self.mode != JacobianMode::None {
+            // (The evaluation above had them if it was made with the derivatives: it was not
+            // a check, so it held the same statuses.)
+            if !with_derivatives && form_now && self.mode != JacobianMode::None {
                 let clock = profile.start();
                 let held = holding && !self.held.is_empty();
                 self.evaluate(world, t_new, h, derivatives, held);
                 profile.stop(Stage::Forces, clock);
                 forced_evaluations += 1;
             }
+            derivatives_likely = reuse && self.settings.derivatives_after_a_change && !forming && form_now;
             if form_now {
                 self.form_matrix(world, dofs, alpha, profile)?;
                 matrix_status = status;

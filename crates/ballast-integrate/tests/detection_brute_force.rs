@@ -5,7 +5,7 @@
 //! change the set), with the explicit method and with Park.
 
 use ballast_contact::{CellParams, ElementKey, NormalDamping, detect_pair};
-use ballast_geom::{Polygon, Vec2};
+use ballast_geom::Vec2;
 use ballast_integrate::*;
 
 mod common;
@@ -17,15 +17,7 @@ fn material() -> Material {
     common::stone(2700.0, 2e6, NormalDamping::Restitution(0.5), 0.6, DEPTH)
 }
 
-fn def(shape: Polygon, kind: BodyKind, velocity: Vec2, angular_velocity: f64) -> BodyDef {
-    BodyDef {
-        velocity,
-        angular_velocity,
-        ..BodyDef::new(shape, 0, kind)
-    }
-}
-
-/// A box of three walls and 40 irregular stones (some non-convex) thrown in with spin.
+/// The thrown pile of `tests/common`, detected with the circle filter, a margin and a skin.
 fn pile() -> World {
     let detection = DetectionSettings {
         circle_filter: true,
@@ -33,42 +25,7 @@ fn pile() -> World {
         skin_fraction: 1.0,
     };
     let mut world = World::new(vec![material()], Vec2::new(0.0, -9.81), detection).unwrap();
-    let wall = common::rectangle;
-    for w in [
-        wall(-0.05, -0.05, 0.55, 0.0),
-        wall(-0.05, 0.0, 0.0, 0.6),
-        wall(0.5, 0.0, 0.55, 0.6),
-    ] {
-        world.add_body(def(w, BodyKind::Fixed, Vec2::ZERO, 0.0)).unwrap();
-    }
-    for k in 0..40u32 {
-        let (col, row) = (k % 8, k / 8);
-        let n = 4 + (k % 6) as usize;
-        let centre = Vec2::new(0.04 + 0.06 * col as f64, 0.05 + 0.07 * row as f64);
-        let vertices = (0..n)
-            .map(|i| {
-                let angle = std::f64::consts::TAU * (i as f64 + 0.3 * ((k + i as u32) % 3) as f64) / n as f64;
-                // Every third stone has a dent at every other vertex (non-convex).
-                let dent = if k % 3 == 0 && i % 2 == 1 && n >= 6 {
-                    0.55
-                } else {
-                    1.0
-                };
-                let radius = dent * (0.022 + 0.004 * (((k * 7 + i as u32) % 5) as f64 / 4.0));
-                centre + radius * Vec2::from_angle(angle + 0.1 * k as f64)
-            })
-            .collect();
-        let velocity = Vec2::new(0.3 * ((k % 3) as f64 - 1.0), -1.5);
-        let spin = 2.0 * ((k % 4) as f64 - 1.5);
-        world
-            .add_body(def(
-                Polygon::try_new(vertices).unwrap(),
-                BodyKind::Dynamic,
-                velocity,
-                spin,
-            ))
-            .unwrap();
-    }
+    common::throw_pile(&mut world);
     world
 }
 

@@ -130,3 +130,52 @@ fn a_matrix_formed_every_iteration_gives_the_same_answer() {
         assert!((a.position - b.position).length() < 1e-9, "{a:?} {b:?}");
     }
 }
+
+/// Where contacts keep opening, closing and changing friction mode (a thrown pile landing), a
+/// status change at an iterate forms the matrix again from derivatives at that iterate. After
+/// such an iterate the next evaluation computes its derivatives with its forces: the same
+/// iterates, bitwise, with fewer evaluations than evaluating the derivatives only on demand.
+#[test]
+fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
+    let run = |derivatives_after_a_change: bool| {
+        let mut world = World::new(
+            vec![common::stone(
+                2700.0,
+                2e6,
+                NormalDamping::Restitution(0.5),
+                0.6,
+                0.004,
+            )],
+            Vec2::new(0.0, -9.81),
+            DetectionSettings::for_method(Method::Park(JacobianMode::Block)),
+        )
+        .unwrap();
+        common::throw_pile(&mut world);
+        let settings = NewtonSettings {
+            derivatives_after_a_change,
+            ..NewtonSettings::default()
+        };
+        let mut integrator = Integrator::new(Method::Park(JacobianMode::Block), settings);
+        for _ in 0..500 {
+            integrator.step(&mut world, 3e-4).unwrap();
+        }
+        let p = integrator.profile();
+        // Each iteration evaluates once, and each step once more at its end: the rest are
+        // evaluations made only for the derivatives.
+        let second_evaluations = p.force_evaluations - p.newton_iterations - p.steps;
+        (world, p.jacobian_updates - p.steps, second_evaluations)
+    };
+    let (on, formed_again, second_on) = run(true);
+    let (off, formed_again_off, second_off) = run(false);
+    assert_eq!(on.states(), off.states());
+    assert_eq!(formed_again, formed_again_off);
+    // One matrix at the start of each step; the others follow a change of status or a stall.
+    assert!(
+        formed_again > 200,
+        "the pile must change statuses: {formed_again} matrices formed again"
+    );
+    assert!(
+        second_on < second_off,
+        "{second_on} second evaluations with the derivatives after a change, {second_off} without"
+    );
+}

@@ -82,3 +82,39 @@ pub fn thrown_steel_block(
         .unwrap();
     world
 }
+
+/// Fills `world` (whose material 0 the stones use) with a box of three fixed walls, 0.5 m wide
+/// and 0.6 m high, and 40 irregular stones of 4 to 9 vertices (every third with a dent at every
+/// other vertex: non-convex) in a loose grid, thrown in at 1.5 m/s with some spin: a pile that
+/// comes into contact, bounces and settles, its contacts opening, closing and sliding.
+pub fn throw_pile(world: &mut ballast_integrate::World) {
+    let wall = rectangle;
+    for w in [
+        wall(-0.05, -0.05, 0.55, 0.0),
+        wall(-0.05, 0.0, 0.0, 0.6),
+        wall(0.5, 0.0, 0.55, 0.6),
+    ] {
+        world.add_body(body(w, BodyKind::Fixed, Vec2::ZERO)).unwrap();
+    }
+    for k in 0..40u32 {
+        let (col, row) = (k % 8, k / 8);
+        let n = 4 + (k % 6) as usize;
+        let centre = Vec2::new(0.04 + 0.06 * col as f64, 0.05 + 0.07 * row as f64);
+        let vertices = (0..n)
+            .map(|i| {
+                let angle = std::f64::consts::TAU * (i as f64 + 0.3 * ((k + i as u32) % 3) as f64) / n as f64;
+                let dent = if k % 3 == 0 && i % 2 == 1 && n >= 6 {
+                    0.55
+                } else {
+                    1.0
+                };
+                let radius = dent * (0.022 + 0.004 * (((k * 7 + i as u32) % 5) as f64 / 4.0));
+                centre + radius * Vec2::from_angle(angle + 0.1 * k as f64)
+            })
+            .collect();
+        let velocity = Vec2::new(0.3 * ((k % 3) as f64 - 1.0), -1.5);
+        let mut def = body(Polygon::try_new(vertices).unwrap(), BodyKind::Dynamic, velocity);
+        def.angular_velocity = 2.0 * ((k % 4) as f64 - 1.5);
+        world.add_body(def).unwrap();
+    }
+}
