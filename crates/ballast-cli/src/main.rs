@@ -156,7 +156,8 @@ struct RunLimits {
     #[arg(long, allow_negative_numbers = true)]
     max_fill_time: Option<f64>,
     /// Write a checkpoint (DIR/checkpoint.bin, atomically) every this many seconds of
-    /// simulated time; `ballast resume DIR` continues from it.
+    /// simulated time; `ballast resume DIR` continues from it (a study resumes its runs from
+    /// theirs; for a study this overrides the study file's `checkpoint_every`).
     #[arg(long, allow_negative_numbers = true)]
     checkpoint_every: Option<f64>,
     /// Most bytes of output a run may be expected to write (default: the scene's

@@ -308,15 +308,15 @@ impl Integrator {
         report: &mut StepReport,
     ) -> Result<(), StepError> {
         let profile = &mut self.profile;
-        // Bodies are only ever appended, so the history of the existing dynamic bodies stays
-        // valid; Park restarts by itself when the number of DOFs changes.
+        // The degrees of freedom changed (a body added, a kind or a guidance changed, the
+        // density scaling set): the DOF tables are built again and Park's history restarts.
         if self
             .dofs
             .as_ref()
             .is_none_or(|d| d.revision != world.dof_revision())
         {
-            // A guidance set on an existing body changes which DOFs move without changing
-            // their number: the history must start again.
+            // Even where their number stays (a guidance set, a body frozen and another
+            // released) the DOFs may be others: the history must start again.
             if self.dofs.is_some() {
                 self.park.restart();
             }

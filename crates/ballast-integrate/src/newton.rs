@@ -73,10 +73,10 @@ pub struct NewtonSettings {
     /// while iterating, check it after convergence and solve again where it changed (the
     /// frozen active set; docs/dynamics.md). Used with the full and Krylov Jacobians only.
     pub active_set: bool,
-    /// With `reuse_jacobian`: after an iterate at which a contact changed status (so the matrix
-    /// had to be formed again), evaluate the next iterate's derivatives with its forces, in one
-    /// pass, instead of the forces alone and the derivatives in a second pass if a status
-    /// changes again. The iterates are the same either way; only the number of evaluations
+    /// With `reuse_jacobian`: after an iterate at which a contact's change of status made the
+    /// matrix be formed again (not one at which it was due anyway), evaluate the next iterate's
+    /// derivatives with its forces, in one pass, instead of the forces alone and the
+    /// derivatives in a second pass if a status changes again. The iterates are the same either way; only the number of evaluations
     /// differs (fewer on large beds, where some contact changes at nearly every iterate).
     pub derivatives_after_a_change: bool,
 }

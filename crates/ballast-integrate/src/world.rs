@@ -342,8 +342,8 @@ pub struct World {
     #[serde(skip)]
     spare_keys: Vec<ElementKey>,
     elements: ContactElements,
-    /// Changes whenever the degrees of freedom change (a body added, a guidance set, the density
-    /// scaling set), so that integrators know when to rebuild their DOF tables.
+    /// Changes whenever the degrees of freedom change (a body added, a kind changed, a guidance
+    /// set, the density scaling set), so that integrators know when to rebuild their DOF tables.
     #[serde(default)]
     dof_revision: u64,
     /// Factor on the inertia (mass and moment of inertia) of every dynamic body in Newton's law,
@@ -476,8 +476,9 @@ impl World {
     /// - to [`BodyKind::Driven`]: the motion's base pose is chosen so that the motion puts the
     ///   body where it is now at the world's time (`base = pose - motion's displacement by
     ///   then`), and its velocities become the motion's (a velocity jump, no position jump);
-    /// - to [`BodyKind::Dynamic`]: it keeps its velocities and gains its three DOFs (a guidance
-    ///   it had is kept).
+    /// - to [`BodyKind::Dynamic`]: it keeps its velocities and gains its DOFs; a guidance it
+    ///   had holds again, as [`World::set_guidance`] sets it (held DOFs at rest, a rotational
+    ///   spring's rest angle the body's angle now).
     ///
     /// The dashpots of its elements are sized again (the effective mass of a pair with a
     /// non-dynamic body is the dynamic one's mass), the degrees of freedom change
@@ -511,7 +512,13 @@ impl World {
             }
             _ => {}
         }
+        let made_dynamic = matches!(kind, BodyKind::Dynamic) && !self.bodies[id].is_dynamic();
         self.bodies[id].kind = kind;
+        if made_dynamic {
+            // Its guidance holds again: the held DOFs at rest, a spring's rest angle from now.
+            let guidance = self.bodies[id].guidance;
+            self.set_guidance(id, guidance);
+        }
         self.dof_revision += 1;
         let mut elements = std::mem::take(&mut self.elements);
         elements.set_laws(|key| self.describe(key).1);

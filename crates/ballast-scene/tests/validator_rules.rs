@@ -425,3 +425,44 @@ fixed = true
     let message = parsed(&scene).expect_err("sunk 20 mm");
     assert!(message.contains("body 0 starts overlapping body 1"), "{message}");
 }
+
+#[test]
+fn a_depth_of_exactly_a_quarter_of_the_wall_is_not_warned_about() {
+    // The walls, 40 mm thick, are the smallest bodies of the stone; 10 mm is a quarter of them.
+    let warned = |depth: f64| {
+        parsed(&with_depth_of(
+            depth,
+            &scene(
+                "",
+                "[container]\nwidth = 0.5\nheight = 0.5\nwall_thickness = 0.04\n",
+            ),
+        ))
+        .unwrap()
+        .warnings
+        .iter()
+        .any(|w| w.contains("more than a quarter"))
+    };
+    assert!(!warned(0.01));
+    assert!(warned(0.0101));
+}
+
+#[test]
+fn a_body_placed_exactly_the_depth_deep_is_accepted() {
+    // A free square whose bottom is 10 mm (= d) inside a fixed slab, and one 11 mm inside.
+    let sunk = |bottom: f64| {
+        with_depth_of(
+            0.01,
+            &with_bodies(&format!(
+                "[[body]]\nvertices = [[-0.5, 0.0], [0.5, 0.0], [0.5, 0.1], [-0.5, 0.1]]\nfixed = true\n\n\
+                 [[body]]\nvertices = [[0.0, {bottom}], [0.1, {bottom}], [0.1, {top}], [0.0, {top}]]\n",
+                top = bottom + 0.1
+            )),
+        )
+    };
+    parsed(&sunk(0.09)).expect("exactly d deep");
+    let message = parsed(&sunk(0.089)).expect_err("deeper than d");
+    assert!(
+        message.contains("body 1 starts overlapping body 0 deeper"),
+        "{message}"
+    );
+}
