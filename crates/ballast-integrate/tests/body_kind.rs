@@ -82,7 +82,28 @@ fn a_floor_that_starts_to_vibrate_stays_where_it_is_and_keeps_its_contacts() {
 
     // Stepped on, the floor follows its base plus the vibration's displacement since then.
     let base = before.position - vibration().kinematics(t).displacement;
-    for _ in 0..100 {
+    // One step on, detected again: the same contacts, each spring carried on from its value
+    // (a new element would start from zero and hold one step's slip, about 2e-7 m).
+    integrator.step(&mut world, h).unwrap();
+    for old in elements.iter().filter(|e| e.spring.abs() > 1e-6) {
+        let now = world
+            .elements()
+            .as_slice()
+            .iter()
+            .find(|e| e.key == old.key)
+            .expect("kept");
+        assert!(
+            (now.spring - old.spring).abs() < 0.5 * old.spring.abs(),
+            "spring {} -> {}",
+            old.spring,
+            now.spring
+        );
+    }
+    assert!(
+        elements.iter().any(|e| e.spring.abs() > 1e-6),
+        "no spring to carry"
+    );
+    for _ in 0..99 {
         integrator.step(&mut world, h).unwrap();
     }
     let later = world.time();
@@ -162,5 +183,73 @@ fn a_stone_made_fixed_changes_the_dashpots_of_its_contacts() {
     assert!(
         (one_fixed / both_dynamic - 2f64.sqrt()).abs() < 1e-12,
         "dashpot {both_dynamic} -> {one_fixed}"
+    );
+}
+
+#[test]
+fn a_body_made_driven_keeps_its_angle_and_turns_from_it() {
+    // A lone body in zero gravity, turned and moving; then driven at 0.2 m/s and 3 rad/s.
+    let mut world = World::new(vec![material()], Vec2::ZERO, DetectionSettings::default()).unwrap();
+    world
+        .add_body(body(
+            rectangle(0.0, 0.0, 0.1, 0.05),
+            BodyKind::Dynamic,
+            Vec2::new(0.5, 0.0),
+        ))
+        .unwrap();
+    world.states_mut()[0].angular_velocity = -1.0;
+    let mut integrator = Integrator::new(Method::Explicit, NewtonSettings::default());
+    let h = 1e-3;
+    for _ in 0..100 {
+        integrator.step(&mut world, h).unwrap();
+    }
+    let before = world.states()[0];
+    let motion = PrescribedMotion {
+        base: ballast_geom::Pose::default(),
+        velocity: Vec2::new(0.2, 0.0),
+        angular_velocity: 3.0,
+        vibration: None,
+    };
+    world.set_kind(0, BodyKind::Driven(Box::new(motion)));
+    let now = world.states()[0];
+    assert_eq!((now.position, now.angle), (before.position, before.angle));
+    assert_eq!((now.velocity, now.angular_velocity), (Vec2::new(0.2, 0.0), 3.0));
+    for _ in 0..100 {
+        integrator.step(&mut world, h).unwrap();
+    }
+    let after = world.states()[0];
+    let elapsed = 100.0 * h;
+    assert!((after.position - (before.position + Vec2::new(0.2 * elapsed, 0.0))).length() < 1e-12);
+    assert!(
+        (after.angle - (before.angle + 3.0 * elapsed)).abs() < 1e-12,
+        "angle {} from {}",
+        after.angle,
+        before.angle
+    );
+}
+
+#[test]
+fn a_guided_body_made_dynamic_again_is_held_by_its_guide() {
+    let (mut world, _, _) = bed();
+    world.set_guidance(
+        1,
+        Guidance::RotationalSpring {
+            stiffness: 10.0,
+            rest_angle: 0.0,
+        },
+    );
+    world.set_kind(1, BodyKind::Fixed);
+    // Moved and turned while fixed, then released: held in x from now on, the spring at rest
+    // at its angle now.
+    world.states_mut()[1].angle = 0.1;
+    world.states_mut()[1].velocity = Vec2::new(0.3, 0.0);
+    world.set_kind(1, BodyKind::Dynamic);
+    assert_eq!(world.states()[1].velocity.x, 0.0);
+    assert_eq!(
+        world.bodies()[1].guidance,
+        Guidance::RotationalSpring {
+            stiffness: 10.0,
+            rest_angle: 0.1
+        }
     );
 }

@@ -137,7 +137,7 @@ fn a_matrix_formed_every_iteration_gives_the_same_answer() {
 /// iterates, bitwise, with fewer evaluations than evaluating the derivatives only on demand.
 #[test]
 fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
-    let run = |derivatives_after_a_change: bool| {
+    let run = |mode: JacobianMode, steps: usize, derivatives_after_a_change: bool| {
         let mut world = World::new(
             vec![common::stone(
                 2700.0,
@@ -147,7 +147,7 @@ fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
                 0.004,
             )],
             Vec2::new(0.0, -9.81),
-            DetectionSettings::for_method(Method::Park(JacobianMode::Block)),
+            DetectionSettings::for_method(Method::Park(mode)),
         )
         .unwrap();
         common::throw_pile(&mut world);
@@ -155,8 +155,8 @@ fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
             derivatives_after_a_change,
             ..NewtonSettings::default()
         };
-        let mut integrator = Integrator::new(Method::Park(JacobianMode::Block), settings);
-        for _ in 0..500 {
+        let mut integrator = Integrator::new(Method::Park(mode), settings);
+        for _ in 0..steps {
             integrator.step(&mut world, 3e-4).unwrap();
         }
         let p = integrator.profile();
@@ -165,8 +165,15 @@ fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
         let second_evaluations = p.force_evaluations - p.newton_iterations - p.steps;
         (world, p.jacobian_updates - p.steps, second_evaluations)
     };
-    let (on, formed_again, second_on) = run(true);
-    let (off, formed_again_off, second_off) = run(false);
+    // The coupled Jacobians hold the contacts' statuses while iterating and check them after
+    // (the frozen active set): the evaluation of a check has no derivatives either way.
+    for mode in [JacobianMode::Full, JacobianMode::Krylov] {
+        let (on, _, _) = run(mode, 200, true);
+        let (off, _, _) = run(mode, 200, false);
+        assert_eq!(on.states(), off.states(), "{mode:?}");
+    }
+    let (on, formed_again, second_on) = run(JacobianMode::Block, 500, true);
+    let (off, formed_again_off, second_off) = run(JacobianMode::Block, 500, false);
     assert_eq!(on.states(), off.states());
     assert_eq!(formed_again, formed_again_off);
     // One matrix at the start of each step; the others follow a change of status or a stall.
