@@ -101,31 +101,8 @@ enum Command {
         /// and submit it with sbatch, instead of running here.
         #[arg(long)]
         slurm: bool,
-        /// With --slurm: only write the script.
-        #[arg(long, requires = "slurm")]
-        dry_run: bool,
-        /// With --slurm: most array tasks at once.
-        #[arg(long, requires = "slurm")]
-        array_throttle: Option<usize>,
-        /// With --slurm: time limit per task (Slurm's --time, e.g. 00:30:00).
-        #[arg(long, requires = "slurm")]
-        time: Option<String>,
-        /// With --slurm: memory per task (Slurm's --mem, e.g. 2G).
-        #[arg(long, requires = "slurm")]
-        mem: Option<String>,
-        /// With --slurm: the partition.
-        #[arg(long, requires = "slurm")]
-        partition: Option<String>,
-        /// With --slurm: the account.
-        #[arg(long, requires = "slurm")]
-        account: Option<String>,
-        /// With --slurm: cores (threads) per task (default 1).
-        #[arg(long, requires = "slurm")]
-        cpus_per_task: Option<usize>,
-        /// With --slurm: seconds before the time limit at which Slurm sends SIGTERM, so that
-        /// the run checkpoints and the task is requeued (default 120).
-        #[arg(long, requires = "slurm")]
-        signal_lead: Option<u32>,
+        #[command(flatten)]
+        slurm_options: Box<study::SlurmOptions>,
     },
 }
 
@@ -312,14 +289,7 @@ fn main() -> ExitCode {
             max_study_output,
             retry_failed,
             slurm,
-            dry_run,
-            array_throttle,
-            time,
-            mem,
-            partition,
-            account,
-            cpus_per_task,
-            signal_lead,
+            slurm_options,
         } => {
             if let Err(code) = limits
                 .check()
@@ -340,17 +310,7 @@ fn main() -> ExitCode {
                 program: None,
             };
             if slurm {
-                let slurm = study::SlurmOptions {
-                    dry_run,
-                    array_throttle,
-                    time,
-                    mem,
-                    partition,
-                    account,
-                    cpus_per_task,
-                    signal_lead_s: signal_lead,
-                };
-                return slurm_command(study.as_deref(), &options, &slurm);
+                return slurm_command(study.as_deref(), &options, &slurm_options);
             }
             study_command(action, study, &options)
         }

@@ -17,24 +17,34 @@ use std::path::{Path, PathBuf};
 /// File name of the batch script in the study's output directory.
 pub const BATCH_SCRIPT: &str = "slurm.sh";
 
-/// The Slurm options of `ballast study --slurm`.
-#[derive(Debug, Clone, Default)]
+/// The Slurm options of `ballast study --slurm` (also its command-line flags, each requiring
+/// `--slurm`).
+#[derive(Debug, Clone, Default, clap::Args)]
 pub struct SlurmOptions {
-    /// Only write the script, do not call `sbatch`.
+    /// With --slurm: only write the script, do not call sbatch.
+    #[arg(long, requires = "slurm")]
     pub dry_run: bool,
-    /// Most array tasks running at once (`--array=...%N`).
+    /// With --slurm: most array tasks at once (`--array=...%N`).
+    #[arg(long, requires = "slurm")]
     pub array_throttle: Option<usize>,
-    /// Time limit per task (`--time`, Slurm's `[D-]HH:MM:SS` or minutes).
+    /// With --slurm: time limit per task (Slurm's --time, e.g. 00:30:00).
+    #[arg(long, requires = "slurm")]
     pub time: Option<String>,
-    /// Memory per task (`--mem`, e.g. `2G`).
+    /// With --slurm: memory per task (Slurm's --mem, e.g. 2G).
+    #[arg(long, requires = "slurm")]
     pub mem: Option<String>,
-    /// Partition (`--partition`).
+    /// With --slurm: the partition.
+    #[arg(long, requires = "slurm")]
     pub partition: Option<String>,
-    /// Account (`--account`).
+    /// With --slurm: the account.
+    #[arg(long, requires = "slurm")]
     pub account: Option<String>,
-    /// Cores (threads) per task (`--cpus-per-task`, default 1).
+    /// With --slurm: cores (threads) per task (default 1).
+    #[arg(long, requires = "slurm")]
     pub cpus_per_task: Option<usize>,
-    /// Seconds before the time limit at which Slurm sends SIGTERM (default 120).
+    /// With --slurm: seconds before the time limit at which Slurm sends SIGTERM, so that the
+    /// run checkpoints and the task is requeued (default 120).
+    #[arg(long = "signal-lead", requires = "slurm", value_name = "SIGNAL_LEAD")]
     pub signal_lead_s: Option<u32>,
 }
 
