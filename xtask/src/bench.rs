@@ -184,6 +184,9 @@ struct Memory {
     explicit: f64,
     /// Peak added by three Park-block steps.
     park: f64,
+    /// Allocations per step over the steps after those three, explicit and Park-block (the
+    /// steady state: a step that allocates nothing there shows 0).
+    allocations_per_step: [f64; 2],
 }
 
 impl Memory {
@@ -270,6 +273,8 @@ struct ClaimOutcome {
 }
 
 const EXPLICIT: &str = "explicit";
+/// Steps after the first three over which the allocations of a step are counted.
+const STEADY_STEPS: usize = 10;
 /// Rapier's step in the comparison, s.
 const RAPIER_DT: f64 = 1.0 / 900.0;
 const PARK_BLOCK: &str = "park-block";
@@ -470,6 +475,7 @@ fn memory(world: &World, h_e: f64, h_p: f64, stones: usize) -> anyhow::Result<Me
     let detected = alloc::live_bytes();
     let detection = detected.saturating_sub(base + bodies);
     let mut peaks = [0usize; 2];
+    let mut allocations = [0.0; 2];
     for (k, (method, h)) in [(Method::Explicit, h_e), (Method::Park(JacobianMode::Block), h_p)]
         .into_iter()
         .enumerate()
@@ -482,12 +488,18 @@ fn memory(world: &World, h_e: f64, h_p: f64, stones: usize) -> anyhow::Result<Me
             integrator.step(&mut world, h)?;
         }
         peaks[k] = alloc::peak_bytes().saturating_sub(cloned);
+        let before = alloc::allocations();
+        for _ in 0..STEADY_STEPS {
+            integrator.step(&mut world, h)?;
+        }
+        allocations[k] = (alloc::allocations() - before) as f64 / STEADY_STEPS as f64;
     }
     Ok(Memory {
         bodies: per(bodies),
         detection: per(detection),
         explicit: per(peaks[0]),
         park: per(peaks[1]),
+        allocations_per_step: allocations,
     })
 }
 
@@ -961,7 +973,7 @@ fn scaling_tables(results: &Results, context: &str) -> String {
     ));
     let _ = writeln!(
         out,
-        "\n**Beds and memory.** Contacts per stone at the start and the end of the timed steps; heap bytes per stone counted by the allocator: the bodies, what the first contact detection adds, and the peak three steps of each method add on top.\n"
+        "\n**Beds and memory.** Contacts per stone at the start and the end of the timed steps; heap bytes per stone counted by the allocator: the bodies, what the first contact detection adds, and the peak three steps of each method add on top; allocations per step (calls to the allocator, every thread) over the ten steps after those three: 0 means a step that allocates nothing once warmed up.\n"
     );
     let rows: Vec<Vec<String>> = results
         .scaling
@@ -983,6 +995,8 @@ fn scaling_tables(results: &Results, context: &str) -> String {
                 format!("{:.0}", m.park),
                 format!("{:.0}", m.total(false)),
                 format!("{:.0}", m.total(true)),
+                format!("{:.1}", m.allocations_per_step[0]),
+                format!("{:.1}", m.allocations_per_step[1]),
             ]
         })
         .collect();
@@ -998,6 +1012,8 @@ fn scaling_tables(results: &Results, context: &str) -> String {
             "B park-block steps",
             "B/stone explicit",
             "B/stone park-block",
+            "allocations/step explicit",
+            "allocations/step park-block",
         ],
         &rows,
     ));

@@ -14,12 +14,19 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 static LIVE: AtomicUsize = AtomicUsize::new(0);
 /// Largest value of [`LIVE`] since the last [`reset_peak`].
 static PEAK: AtomicUsize = AtomicUsize::new(0);
+/// Allocations (and reallocations) made so far.
+static COUNT: AtomicUsize = AtomicUsize::new(0);
 
 /// The system allocator with live/peak byte counters.
 pub struct CountingAllocator;
 
 #[global_allocator]
 static GLOBAL: CountingAllocator = CountingAllocator;
+
+#[inline]
+fn counted() {
+    COUNT.fetch_add(1, Ordering::Relaxed);
+}
 
 #[inline]
 fn grow(bytes: usize) {
@@ -39,6 +46,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         // SAFETY: forwarded with the caller's (non-zero-size) layout.
         let ptr = unsafe { System.alloc(layout) };
         if !ptr.is_null() {
+            counted();
             grow(layout.size());
         }
         ptr
@@ -48,6 +56,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         // SAFETY: as `alloc`.
         let ptr = unsafe { System.alloc_zeroed(layout) };
         if !ptr.is_null() {
+            counted();
             grow(layout.size());
         }
         ptr
@@ -63,6 +72,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         // SAFETY: `ptr`/`layout` come from this allocator; `new_size` is the caller's.
         let new = unsafe { System.realloc(ptr, layout, new_size) };
         if !new.is_null() {
+            counted();
             if new_size >= layout.size() {
                 grow(new_size - layout.size());
             } else {
@@ -81,6 +91,11 @@ pub fn live_bytes() -> usize {
 /// Largest heap size since the last [`reset_peak`], bytes.
 pub fn peak_bytes() -> usize {
     PEAK.load(Ordering::Relaxed)
+}
+
+/// Allocations and reallocations made by the whole process so far (every thread).
+pub fn allocations() -> usize {
+    COUNT.load(Ordering::Relaxed)
 }
 
 /// Starts a new peak measurement from the current heap size.
