@@ -76,8 +76,9 @@ pub struct NewtonSettings {
     /// With `reuse_jacobian`: after an iterate at which a contact's change of status made the
     /// matrix be formed again (not one at which it was due anyway), evaluate the next iterate's
     /// derivatives with its forces, in one pass, instead of the forces alone and the
-    /// derivatives in a second pass if a status changes again. The iterates are the same either way; only the number of evaluations
-    /// differs (fewer on large beds, where some contact changes at nearly every iterate).
+    /// derivatives in a second pass if a status changes again. The iterates are the same
+    /// either way; only the number of evaluations differs (fewer on large beds, where some
+    /// contact changes at nearly every iterate).
     pub derivatives_after_a_change: bool,
 }
 
@@ -482,10 +483,7 @@ impl NewtonSolver {
             self.settings.active_set && matches!(self.mode, JacobianMode::Full | JacobianMode::Krylov);
         let mut checking = false;
         // Whether this iteration's evaluation also computes the derivatives although no matrix
-        // is due: when a contact status changed at the last iterate (its matrix had to be formed
-        // again), one will likely change at this one too, and one pass then gives the forces
-        // and the derivatives instead of two. The matrix is formed by the same rule either way,
-        // from the same derivatives, so the iterates do not change; only the work does.
+        // is due (`NewtonSettings::derivatives_after_a_change`).
         let mut derivatives_likely = false;
         let mut passes = 0usize;
         self.held.clear();
