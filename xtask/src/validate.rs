@@ -548,8 +548,9 @@ pub fn impact(
     let probe = scenes::corner_drop(&contact, 0.05, 0.0, speed)?;
     let h = contact_duration(zeta, DASHPOT_CAP) / probe.omega0 / steps_per_contact;
     let mut scene = scenes::corner_drop(&contact, 0.05, (2.0 + phase) * speed * h, speed)?;
+    fit_dashpots_as_the_cli_does(&mut scene.world, method, h);
     let k = contact.normal_stiffness;
-    let c = match damping {
+    let mut c = match damping {
         NormalDamping::Coefficient(c) => c,
         NormalDamping::Restitution(_) => 2.0 * zeta * (k * scene.mass).sqrt(),
     };
@@ -565,6 +566,10 @@ pub fn impact(
             return Ok(Err(e));
         }
         elements = elements.max(scene.world.elements().len());
+        if let Some(element) = scene.world.elements().as_slice().first() {
+            // The dashpot the element has (fitted to the explicit step, `ballast run`'s).
+            c = element.law.normal_damping;
+        }
         let s = scene.world.states()[stone];
         let t = n as f64 * h;
         let depth = r - s.position.y;
@@ -593,6 +598,12 @@ pub fn impact(
     }))
 }
 
+/// The dashpots fitted to the step as `ballast run` fits them (`ballast_scene::build::
+/// dashpot_step_for`): to `h` under the explicit method, to the continuous law under Park.
+fn fit_dashpots_as_the_cli_does(world: &mut World, method: Method, h: f64) {
+    world.fit_dashpots_to_step(ballast_scene::build::dashpot_step_for(method, h));
+}
+
 /// Crossing phases of [`impact`] tried for every damping: the figure reported is the worst.
 pub const IMPACT_PHASES: [f64; 4] = [0.02, 0.27, 0.52, 0.77];
 
@@ -601,6 +612,10 @@ pub const IMPACT_PHASES: [f64; 4] = [0.02, 0.27, 0.52, 0.77];
 /// `ballast_integrate::IMPLICIT_MARGIN_FRACTION`); without the margin its error was first order
 /// in `h`, 0.023 at 50 (docs/validation.md).
 pub const IMPACT_STEPS_PER_CONTACT: f64 = 50.0;
+
+/// Steps per contact duration of case 3's explicit impacts at a large step, whose dashpots
+/// are fitted to it (`ballast_contact::step_fitted_damping`).
+pub const EXPLICIT_FITTED_STEPS_PER_CONTACT: f64 = 10.0;
 
 /// One damping of case 3.
 struct ImpactDamping {
@@ -698,6 +713,7 @@ pub fn flat_impact(method: Method, e: f64, steps_per_contact: f64) -> anyhow::Re
     let gap = 2.5 * IMPACT_SPEED * h;
     let shape = scenes::rectangle_at(Vec2::new(0.0, gap + 0.5 * hgt), w, hgt)?;
     let block = world.add_body(scenes::dynamic(shape, Vec2::new(0.0, -IMPACT_SPEED)))? as usize;
+    fit_dashpots_as_the_cli_does(&mut world, method, h);
     let mut integrator = integrator(method);
     let (mut touched, mut separated) = (false, 0);
     for _ in 0..(4.0 * steps_per_contact) as usize + 100 {
@@ -752,6 +768,28 @@ pub fn restitution(mode: Mode) -> anyhow::Result<CaseReport> {
                 outcome.elements as f64,
                 Tolerance::AtMost(1.0),
             );
+        }
+    }
+    // The explicit method at a fifth of the steps, its dashpots fitted to the step
+    // (docs/dynamics.md, section 7): the requested restitution within 0.01 from 10 steps per
+    // contact.
+    for run in runs
+        .iter()
+        .filter(|run| matches!(run.damping, NormalDamping::Restitution(_)))
+    {
+        let steps = EXPLICIT_FITTED_STEPS_PER_CONTACT;
+        let name = format!(
+            "impact explicit {}, {steps} steps/contact, dashpot fitted to the step",
+            run.label
+        );
+        match worst_impact(Method::Explicit, run.damping, run.zeta, run.e_ref, steps)? {
+            Ok(outcome) => report.check(
+                format!("{name}: e"),
+                run.e_ref,
+                outcome.restitution,
+                Tolerance::Absolute(0.01),
+            ),
+            Err(e) => report.failed(name, &e),
         }
     }
     // Flat impact: two simultaneous contacts, each damped for the whole mass (docs/dynamics.md).

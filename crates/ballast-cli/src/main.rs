@@ -551,6 +551,11 @@ fn print_check(path: &Path, scene: &Scene) {
     if let Some(why) = scene::auto_step_explanation(scene) {
         println!("    {why}");
     }
+    if let Some(c) = scene::stiffest_contact(scene)
+        && scene.simulation.integrator == scene::Integrator::Explicit
+    {
+        print_dashpot_fit(&c, scene.simulation.dt);
+    }
     let halvings = scene.simulation.max_halvings;
     let shortest = scene.simulation.dt / f64::from(1u32 << halvings);
     match scene.simulation.step_control {
@@ -598,6 +603,26 @@ fn print_check(path: &Path, scene: &Scene) {
             String::new()
         }
     );
+}
+
+/// The explicit step's refit of the stiffest contact's dashpot (`World::fit_dashpots_to_step`),
+/// and a warning when the step is too large for the restitution asked.
+fn print_dashpot_fit(contact: &scene::ContactFrequency, dt: f64) {
+    let Some(fit) = scene::explicit_dashpot_fit(contact, dt) else {
+        return;
+    };
+    println!(
+        "  dashpots: fitted to the explicit step (docs/dynamics.md, section 7): the stiffest pair's \
+         restitution {} at h omega = {:.3} of its dashpot's mass takes zeta = {:.4} (the continuous law's {:.4})",
+        fit.restitution, fit.h_omega, fit.fitted_damping_ratio, fit.continuous_damping_ratio
+    );
+    if !fit.reached {
+        println!(
+            "  warning: at this step the explicit method cannot damp an impact to restitution {}: it \
+             rebounds with {:.3} whatever the dashpot; a smaller dt (or dt = \"auto\") gives the restitution asked",
+            fit.restitution, fit.achieved_restitution
+        );
+    }
 }
 
 /// "Explicit integrator", or "Park integrator, Block Jacobian" (the Jacobian only where it is

@@ -160,20 +160,20 @@ fn a_study_over_its_total_output_limit_is_refused_and_the_flag_or_key_raises_it(
 
 #[test]
 fn the_default_total_limit_is_20_gb() {
-    // Frames of every step: about 2.1 GB per run, under a per-run limit raised to 1 TB; ten
-    // seeds make 21 GB, over the default 20 GB.
+    // Frames of every step: about 0.84 GB per run, under a per-run limit raised to 1 TB;
+    // thirty seeds make 25 GB, over the default 20 GB.
     let (temp, file) = study_dir(
         "max_bytes = 1e12\nframes = true\n",
-        "base = \"base.toml\"\nseeds = 10\n[[axis]]\nkey = \"output.every\"\nvalues = [1e-6]\n",
+        "base = \"base.toml\"\nseeds = 30\n[[axis]]\nkey = \"output.every\"\nvalues = [1e-6]\n",
     );
     let out = temp.path().join("out");
     // With --slurm --dry-run (the same validation), so that a broken check writes a script, not
-    // 21 GB.
+    // 25 GB.
     assert_refused(
         &study(&file, &out, &["--slurm", "--dry-run"]),
         &out,
         &[
-            "the 10 runs would write about ",
+            "the 30 runs would write about ",
             "more than the study's limit of 20.0 GB (the default)",
         ],
     );

@@ -15,6 +15,8 @@
 //! - [`force_law`]: the linear visco-elastic normal force and two-mode dry friction of one
 //!   element, with its analytic Jacobian.
 //! - [`material`]: contact materials, pair laws and the restitution-to-damping relation.
+//! - [`step_fitted_damping`]: the explicit method's own restitution at its step, and a dashpot
+//!   fitted to it.
 
 pub mod elements;
 pub mod far_level;
@@ -23,6 +25,7 @@ pub mod material;
 pub mod near_level;
 pub mod near_pass;
 pub mod neighbour_list;
+pub mod step_fitted_damping;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
 pub use force_law::{
@@ -36,3 +39,4 @@ pub use near_level::{
 };
 pub use near_pass::{NearPass, NearPassOutcome};
 pub use neighbour_list::{ListInputs, NeighbourList, NeighbourStats};
+pub use step_fitted_damping::StepFittedDamping;

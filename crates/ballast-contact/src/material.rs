@@ -108,6 +108,9 @@ pub struct RestitutionOutOfRange(pub f64);
 pub struct PairLaw {
     base: ContactLaw,
     damping_ratio: Option<f64>,
+    /// The restitution the damping ratio is fitted to (`None`: the dashpot is a coefficient).
+    #[serde(default)]
+    restitution: Option<f64>,
 }
 
 impl PairLaw {
@@ -121,13 +124,14 @@ impl PairLaw {
         let series = |x: f64, y: f64| {
             if x + y > 0.0 { 2.0 * x * y / (x + y) } else { 0.0 }
         };
-        let (normal_damping, damping_ratio) = match (a.normal_damping, b.normal_damping) {
-            (NormalDamping::Coefficient(x), NormalDamping::Coefficient(y)) => (series(x, y), None),
+        let (normal_damping, damping_ratio, restitution) = match (a.normal_damping, b.normal_damping) {
+            (NormalDamping::Coefficient(x), NormalDamping::Coefficient(y)) => (series(x, y), None, None),
             (NormalDamping::Restitution(x), NormalDamping::Restitution(y)) => {
-                (0.0, Some(damping_ratio_for_restitution(x.min(y), DASHPOT_CAP)?))
+                let e = x.min(y);
+                (0.0, Some(damping_ratio_for_restitution(e, DASHPOT_CAP)?), Some(e))
             }
             (NormalDamping::Restitution(e), _) | (_, NormalDamping::Restitution(e)) => {
-                (0.0, Some(damping_ratio_for_restitution(e, DASHPOT_CAP)?))
+                (0.0, Some(damping_ratio_for_restitution(e, DASHPOT_CAP)?), Some(e))
             }
         };
         Ok(Self {
@@ -140,20 +144,34 @@ impl PairLaw {
                 dashpot_cap: DASHPOT_CAP,
             },
             damping_ratio,
+            restitution,
         })
+    }
+
+    /// The restitution the pair's dashpot is fitted to, if it is given as one.
+    pub fn restitution(&self) -> Option<f64> {
+        self.restitution
+    }
+
+    /// The law of one contact of this pair with effective mass `effective_mass` (kg) and the
+    /// dashpot of damping ratio `zeta` instead of the pair's own (for a restitution refitted to
+    /// the explicit step, [`crate::step_fitted_damping`]); a pair whose dashpot is a coefficient
+    /// keeps it.
+    pub fn law_with_damping_ratio(&self, effective_mass: f64, zeta: f64) -> ContactLaw {
+        match self.damping_ratio {
+            None => self.base,
+            Some(_) => ContactLaw {
+                normal_damping: 2.0 * zeta * (self.base.normal_stiffness * effective_mass).sqrt(),
+                ..self.base
+            },
+        }
     }
 
     /// The law of one contact of this pair with effective mass `effective_mass`, kg
     /// (`m1 m2 / (m1 + m2)`, or the moving body's mass against a fixed or driven one).
     #[inline]
     pub fn law(&self, effective_mass: f64) -> ContactLaw {
-        match self.damping_ratio {
-            None => self.base,
-            Some(zeta) => ContactLaw {
-                normal_damping: 2.0 * zeta * (self.base.normal_stiffness * effective_mass).sqrt(),
-                ..self.base
-            },
-        }
+        self.law_with_damping_ratio(effective_mass, self.damping_ratio.unwrap_or(0.0))
     }
 }
 

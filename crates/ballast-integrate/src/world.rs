@@ -24,7 +24,8 @@ use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
     ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey, ListInputs,
-    NearPass, NeighbourList, NeighbourStats, PairLaw, contact_force, contact_force_and_stiffness,
+    NearPass, NeighbourList, NeighbourStats, PairLaw, StepFittedDamping, contact_force,
+    contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -350,6 +351,14 @@ pub struct World {
     /// `>= 1` (1: none); weights and loads keep the real mass ([`World::set_density_scaling`]).
     #[serde(default = "no_scaling")]
     density_scaling: f64,
+    /// The explicit step the dashpots given by a restitution are fitted to
+    /// ([`World::fit_dashpots_to_step`]); `None`: the continuous law's fit.
+    #[serde(default)]
+    dashpot_step: Option<f64>,
+    /// Per pair of materials (as `pair_laws`), the damping ratio over the scaled step for a
+    /// pair given by a restitution; empty until the first fit.
+    #[serde(default)]
+    step_fits: Vec<Option<StepFittedDamping>>,
     /// Whether the states changed (bodies added, states set from outside, a checkpoint
     /// restored) since contacts were last detected for them.
     #[serde(skip, default = "stale")]
@@ -406,6 +415,8 @@ impl World {
             elements: ContactElements::new(),
             dof_revision: 0,
             density_scaling: 1.0,
+            dashpot_step: None,
+            step_fits: Vec::new(),
             contacts_stale: true,
         })
     }
@@ -582,6 +593,44 @@ impl World {
     /// The density scaling (1: none).
     pub fn density_scaling(&self) -> f64 {
         self.density_scaling
+    }
+
+    /// Fits the dashpots given by a restitution to the explicit method's step `step` (s), so that
+    /// an impact integrated by it rebounds with the requested restitution, or back to the
+    /// continuous law's fit (`None`, for Park, whose impacts follow the continuous law).
+    ///
+    /// The explicit map removes less energy than the law it integrates, the more so the larger
+    /// `h omega` (`ballast_contact::step_fitted_damping`): each element's damping ratio is taken
+    /// at its own `h sqrt(k_n / m_eff)` from a table per pair, built on the first call. A step
+    /// retried as halves keeps the fit of `step` (its impacts come out a little more damped).
+    /// May be called at any time: the live elements' dashpots are sized again.
+    pub fn fit_dashpots_to_step(&mut self, step: Option<f64>) {
+        if step.is_some() && self.step_fits.is_empty() {
+            let mut fitted: Vec<(f64, StepFittedDamping)> = Vec::new();
+            self.step_fits = self
+                .pair_laws
+                .iter()
+                .map(|pair| {
+                    let e = pair.restitution()?;
+                    if let Some((_, fit)) = fitted.iter().find(|(x, _)| *x == e) {
+                        return Some(fit.clone());
+                    }
+                    // The pair law fitted the same restitution already, so this cannot fail.
+                    let fit = StepFittedDamping::fit(e, ballast_contact::DASHPOT_CAP).ok()?;
+                    fitted.push((e, fit.clone()));
+                    Some(fit)
+                })
+                .collect();
+        }
+        self.dashpot_step = step;
+        let mut elements = std::mem::take(&mut self.elements);
+        elements.set_laws(|key| self.describe(key).1);
+        self.elements = elements;
+    }
+
+    /// The explicit step the dashpots are fitted to ([`World::fit_dashpots_to_step`]).
+    pub fn dashpot_step(&self) -> Option<f64> {
+        self.dashpot_step
     }
 
     /// A number that changes whenever the degrees of freedom change (bodies added, a kind
@@ -837,8 +886,19 @@ impl World {
         };
         // The pair law is symmetric in its materials; index it lower body first as before.
         let (a, b) = (vb.min(eb), vb.max(eb));
-        let law = self.pair_laws[self.bodies[a].material * self.materials.len() + self.bodies[b].material]
-            .law(self.effective_mass(a, b));
+        let pair = self.bodies[a].material * self.materials.len() + self.bodies[b].material;
+        let effective_mass = self.effective_mass(a, b);
+        let law = match (
+            self.dashpot_step,
+            self.step_fits.get(pair).and_then(Option::as_ref),
+        ) {
+            (Some(h), Some(fit)) if effective_mass > 0.0 => {
+                let pair_law = &self.pair_laws[pair];
+                let omega = (pair_law.law(effective_mass).normal_stiffness / effective_mass).sqrt();
+                pair_law.law_with_damping_ratio(effective_mass, fit.damping_ratio(h * omega))
+            }
+            _ => self.pair_laws[pair].law(effective_mass),
+        };
         (geometry, law)
     }
 

@@ -152,12 +152,28 @@ pub fn fill_density_scaling_of(scene: &Scene) -> f64 {
         .map_or(scene.simulation.density_scaling, |fill| fill.density_scaling)
 }
 
+/// The step of a scene's fill (`[fill] dt`; the main phase's without a fill), s.
+pub fn fill_step_of(scene: &Scene) -> f64 {
+    scene.fill.as_ref().map_or(scene.simulation.dt, |fill| fill.dt)
+}
+
+/// The step the dashpots are fitted to under `method` stepping at `dt`
+/// (`World::fit_dashpots_to_step`): `dt` for the explicit method, whose impacts depend on it,
+/// none for Park.
+pub fn dashpot_step_for(method: Method, dt: f64) -> Option<f64> {
+    (method == Method::Explicit).then_some(dt)
+}
+
 /// Switches `world` from the fill's settings to the main phase's (detection margin of the
-/// main method, density scaling) when the fill had its own; returns the main phase's
-/// integrator when its method differs from the fill's.
+/// main method, density scaling, dashpots fitted to its step) when the fill had its own;
+/// returns the main phase's integrator when its method differs from the fill's.
 pub fn main_phase_settings(world: &mut ballast_integrate::World, scene: &Scene) -> Option<Integrator> {
     if world.density_scaling() != scene.simulation.density_scaling {
         world.set_density_scaling(scene.simulation.density_scaling);
+    }
+    let dashpot_step = dashpot_step_for(method_of(scene), scene.simulation.dt);
+    if world.dashpot_step() != dashpot_step {
+        world.fit_dashpots_to_step(dashpot_step);
     }
     (fill_method_of(scene) != method_of(scene)).then(|| {
         detect_for(world, method_of(scene));
@@ -221,6 +237,8 @@ pub fn build(scene: &Scene) -> Result<Built, BuildError> {
     // ... and with the fill's inertia (`[fill] density_scaling`, the main phase's is set when it
     // starts: `main_phase_settings`).
     world.set_density_scaling(fill_density_scaling_of(scene));
+    // ... and with dashpots fitted to the fill's explicit step.
+    world.fit_dashpots_to_step(dashpot_step_for(fill_method_of(scene), fill_step_of(scene)));
     let mut ids = BodyIds::default();
     let mut floor = None;
     let mut box_origin = Vec2::ZERO;

@@ -516,7 +516,7 @@ fn the_stiffest_contact_is_two_small_stones_and_sets_the_limits() {
     // Explicit: "auto" is a fraction of the limit; a dt just below passes, just above fails.
     let explicit = FULL.replace("seed = 7", "seed = 7\nintegrator = \"explicit\"");
     let auto = parse(&explicit);
-    assert!((auto.simulation.dt - 0.2 * limit).abs() < 1e-15);
+    assert!((auto.simulation.dt - 0.5 * limit).abs() < 1e-15);
     assert_eq!(explicit_stability_limit(&auto), limit);
     let below = explicit.replace("seed = 7", &format!("seed = 7\ndt = {}", 0.999 * limit));
     assert_eq!(parse(&below).simulation.dt, 0.999 * limit);

@@ -167,7 +167,7 @@ fn a_depth_of_sensitivity_over_a_quarter_of_the_smallest_body_is_warned_about() 
 #[test]
 fn an_explicit_fill_shares_the_scenes_automatic_step_even_where_the_vibration_limits_it() {
     // Soft contacts: the vibration's 20 steps per period (1.1 ms at 45 Hz) are shorter than
-    // 0.2 h_crit, so the scene's automatic step is the vibration's, and the fill, with the same
+    // 0.5 h_crit, so the scene's automatic step is the vibration's, and the fill, with the same
     // method, takes it as it is.
     let vibrated = filled_box(
         "",

@@ -34,11 +34,12 @@ pub use model::{
 pub use stability::{
     AUTO_EXPLICIT_FRACTION, AUTO_PARK_STEP_TIMES_OMEGA, AUTO_STEPS_PER_LOAD_PERIOD,
     AUTO_STEPS_PER_VIBRATION_PERIOD, AUTO_STEPS_WITHOUT_CONTACT, AutoStepLimit, ContactFrequency,
-    ImmovableBody, MODEL_STONE_LEVER_FACTOR, MovingBody, SMALLEST_STONE_AREA_FACTOR, StepRegime,
-    auto_park_h_omega, auto_step_explanation, auto_time_step, auto_time_step_limited_by, auto_time_step_of,
-    auto_time_step_of_scene, auto_time_step_with, contact_frequency, critical_step, explicit_stability_limit,
-    highest_frequency, highest_load_frequency, quasi_static_park_h_omega, step_regime, stiffest_contact,
-    stiffest_contact_among, stiffest_contact_with_scaling,
+    ExplicitDashpotFit, ImmovableBody, MODEL_STONE_LEVER_FACTOR, MovingBody, RestitutionDashpot,
+    SMALLEST_STONE_AREA_FACTOR, StepRegime, auto_park_h_omega, auto_step_explanation, auto_time_step,
+    auto_time_step_limited_by, auto_time_step_of, auto_time_step_of_scene, auto_time_step_with,
+    contact_frequency, critical_step, explicit_dashpot_fit, explicit_stability_limit, highest_frequency,
+    highest_load_frequency, quasi_static_park_h_omega, step_regime, stiffest_contact, stiffest_contact_among,
+    stiffest_contact_with_scaling,
 };
 pub use validate::{
     BED_AREA_FRACTION, DEFAULT_DEPTH, DEFAULT_DEPTH_FRACTION, DEFAULT_SETTLE_MAX_TIME, MAX_HALVINGS,

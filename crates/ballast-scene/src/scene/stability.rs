@@ -21,8 +21,8 @@
 //! `h_crit` over the candidates is the limit. It is the limit of one contact: a stone held by
 //! several contacts at once has a higher frequency, hence the safety factor of the automatic step.
 
-use ballast_contact::ContactLaw;
 use ballast_contact::material::PairLaw;
+use ballast_contact::{ContactLaw, DASHPOT_CAP};
 
 use super::model::{Drive, FillTarget, Integrator, Jacobian, Material, Scene, SleeperDrive};
 
@@ -34,9 +34,16 @@ pub const SMALLEST_STONE_AREA_FACTOR: f64 = 0.6;
 /// `r^2 = (a^2 + b^2) / 4`).
 pub const MODEL_STONE_LEVER_FACTOR: f64 = 3.0;
 
-/// `dt = "auto"` with the explicit integrator: this fraction of the stability limit (about
-/// `0.2 sqrt(m / k)` for a stone against a wall, the usual DEM choice).
-pub const AUTO_EXPLICIT_FRACTION: f64 = 0.2;
+/// `dt = "auto"` with the explicit integrator: this fraction of the stability limit.
+///
+/// The usual DEM choice is 0.1-0.2; it was 0.2 here until the dashpots were fitted to the
+/// explicit step (`ballast_integrate::World::fit_dashpots_to_step`), because at 0.5 the lagged
+/// dashpot no longer gave the requested restitution: the README's main example (three seeds)
+/// ended 0.0007-0.0067 off the 0.2 runs' porosities, one seed outside their 0.0053 spread. With
+/// the fit all three end within it (docs/performance.md, "Explicit restitution at the step").
+/// The limit is that of one contact with rotation; the measured limits of a stack and a bed
+/// (`cargo xtask stability`) are 2-3.5 times this step.
+pub const AUTO_EXPLICIT_FRACTION: f64 = 0.5;
 
 /// `dt = "auto"` with Park's method: `h omega` of the stiffest contact. Chosen so that an impact
 /// is resolved: validation case 8 (a stiff, overdamped steel block dropped flat on its two
@@ -87,6 +94,57 @@ pub struct ContactFrequency {
     pub critical_step: f64,
     /// Which bodies, in words (for `ballast check`).
     pub description: String,
+    /// Its dashpot, when it is fitted to a restitution (for the explicit step's refit,
+    /// [`explicit_dashpot_fit`]).
+    pub restitution_dashpot: Option<RestitutionDashpot>,
+}
+
+/// A contact's dashpot fitted to a restitution, as the world sizes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestitutionDashpot {
+    /// The restitution requested.
+    pub restitution: f64,
+    /// `k_n`, N/m.
+    pub normal_stiffness: f64,
+    /// The effective mass the dashpot is sized with (translational, `m1 m2 / (m1 + m2)`), kg.
+    pub mass: f64,
+}
+
+/// How the explicit method's dashpot of a contact is fitted to its step
+/// (`ballast_integrate::World::fit_dashpots_to_step`), for `ballast check`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExplicitDashpotFit {
+    /// The restitution requested.
+    pub restitution: f64,
+    /// `h sqrt(k_n / m)` of the dashpot's mass.
+    pub h_omega: f64,
+    /// The continuous law's damping ratio for the restitution.
+    pub continuous_damping_ratio: f64,
+    /// The damping ratio fitted to the step.
+    pub fitted_damping_ratio: f64,
+    /// Whether the explicit map reaches the restitution at this step (false: it rebounds
+    /// livelier whatever the dashpot).
+    pub reached: bool,
+    /// The map's restitution with the fitted damping ratio.
+    pub achieved_restitution: f64,
+}
+
+/// The fit of `contact`'s dashpot to the explicit step `dt` (`None` when its dashpot is a
+/// coefficient, which is not refitted).
+pub fn explicit_dashpot_fit(contact: &ContactFrequency, dt: f64) -> Option<ExplicitDashpotFit> {
+    use ballast_contact::step_fitted_damping::explicit_map_restitution;
+    let dashpot = contact.restitution_dashpot?;
+    let fit = ballast_contact::StepFittedDamping::fit(dashpot.restitution, DASHPOT_CAP).ok()?;
+    let h_omega = dt * (dashpot.normal_stiffness / dashpot.mass).sqrt();
+    let fitted = fit.damping_ratio(h_omega);
+    Some(ExplicitDashpotFit {
+        restitution: dashpot.restitution,
+        h_omega,
+        continuous_damping_ratio: fit.damping_ratio(0.0),
+        fitted_damping_ratio: fitted,
+        reached: fit.reached(h_omega),
+        achieved_restitution: explicit_map_restitution(fitted, DASHPOT_CAP, h_omega),
+    })
 }
 
 /// A body that moves under forces, reduced to what its contact frequency needs.
@@ -263,7 +321,12 @@ pub fn stiffest_contact_among(
         // (m1 m2 / (m1 + m2)); the mode that limits the step also rotates the bodies, so its
         // damping ratio is that dashpot measured against the smaller rotational effective mass.
         let law = pair.law(1.0 / inverse_translational_mass);
-        let frequency = contact_frequency(&law, 1.0 / inverse_mass, description);
+        let mut frequency = contact_frequency(&law, 1.0 / inverse_mass, description);
+        frequency.restitution_dashpot = pair.restitution().map(|restitution| RestitutionDashpot {
+            restitution,
+            normal_stiffness: law.normal_stiffness,
+            mass: 1.0 / inverse_translational_mass,
+        });
         if best
             .as_ref()
             .is_none_or(|b| frequency.critical_step < b.critical_step)
@@ -326,6 +389,7 @@ pub fn contact_frequency(law: &ContactLaw, effective_mass: f64, description: Str
             critical_step(omega, zeta)
         },
         description,
+        restitution_dashpot: None,
     }
 }
 
@@ -532,7 +596,7 @@ pub fn auto_step_explanation(scene: &Scene) -> Option<String> {
     Some(match (limit, scene.simulation.integrator, regime) {
         (AutoStepLimit::Contact, Integrator::Explicit, _) => format!(
             "why: {AUTO_EXPLICIT_FRACTION} of the explicit stability limit of the stiffest contact, \
-             the usual DEM margin"
+             with the dashpots fitted to the step (docs/dynamics.md, section 7)"
         ),
         (AutoStepLimit::Contact, Integrator::Park, StepRegime::Impacts(reason)) => format!(
             "why: {reason}, so impacts must be resolved: h omega = {AUTO_PARK_STEP_TIMES_OMEGA} of the \
