@@ -356,7 +356,8 @@ impl Integrator {
         if detection.is_faulty() {
             let found = detection.report;
             let (vertex_body, edge_body) = found.deep_pair.unwrap_or((u32::MAX, u32::MAX));
-            self.give_back(detection.into_states());
+            let states = world.reject(detection);
+            self.give_back(states);
             return Err(StepError::DeepPenetration {
                 time: t_new,
                 count: found.deep_vertices,
@@ -369,7 +370,8 @@ impl Integrator {
             let late = world.late_arrivals(&detection);
             if late.count > 0 {
                 if self.retry_late_arrivals && can_retry {
-                    self.give_back(detection.into_states());
+                    let states = world.reject(detection);
+                    self.give_back(states);
                     return Err(StepError::LateArrival {
                         time: t_new,
                         count: late.count,

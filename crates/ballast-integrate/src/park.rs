@@ -119,8 +119,14 @@ impl Park {
             self.change_step(h);
         }
         if self.steps_in_history == 0 {
-            // Fresh history from the current state; a_n from the forces now.
+            // Fresh history from the current state; a_n from the forces now. Every slot of the
+            // history gets its capacity now, so that the steps that fill it allocate nothing.
             self.h = h;
+            for slot in self.q_hist.iter_mut().chain(self.v_hist.iter_mut()) {
+                // (Emptied first: `reserve` counts from the length, and the slots are refilled.)
+                slot.clear();
+                slot.reserve(n);
+            }
             gather(world.states(), dofs, true, &mut self.q_hist[0]);
             gather(world.states(), dofs, false, &mut self.v_hist[0]);
             let clock = profile.start();

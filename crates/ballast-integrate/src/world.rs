@@ -226,11 +226,6 @@ impl Detection {
     pub fn is_faulty(&self) -> bool {
         self.report.deep_vertices > 0
     }
-
-    /// Gives the states back (after rejecting the step).
-    pub fn into_states(self) -> Vec<BodyState> {
-        self.states
-    }
 }
 
 /// Which derivatives an evaluation computes besides the forces.
@@ -1058,6 +1053,18 @@ impl World {
             w[1] -= f.force.y;
             w[2] += f.torque_edge;
         }
+    }
+
+    /// Rejects a detection (its step is retried or failed): its pose and key buffers go back to
+    /// the world for the next detection, so that a retry allocates nothing, and its states are
+    /// given back for the caller's next proposal.
+    pub fn reject(&mut self, detection: Detection) -> Vec<BodyState> {
+        let Detection {
+            states, poses, keys, ..
+        } = detection;
+        self.spare_keys = keys;
+        self.spare_poses = poses;
+        states
     }
 
     /// Accepts a step: commits the friction state of its final force evaluation (`forces`, in
