@@ -7,7 +7,7 @@
 //!   against the reference run: the final porosity (absolute difference, the CLI's measure) and
 //!   the bed height (RMS over the samples, in mean stone sizes).
 //! * **(e) stiff sleeper**: `examples/sleeper-cyclic.toml` on the same kind of bed: the guided
-//!   sleeper placed on the filled bed and loaded 5-50 kN at 3 Hz. Errors: the residual settlement
+//!   sleeper placed on the filled bed and loaded 2-12 kN at 3 Hz. Errors: the residual settlement
 //!   after the last cycle and the settlement's RMS over the samples, both relative to the
 //!   reference's residual settlement.
 //!
@@ -439,7 +439,7 @@ pub(super) fn run(
             StiffKind::Sleeper => (
                 "(e) stiff sleeper",
                 format!(
-                    "`examples/sleeper-cyclic.toml` on {} stones in a {} m box, filled for {} s, then {:.3} s of the 5-50 kN, 3 Hz load",
+                    "`examples/sleeper-cyclic.toml` on {} stones in a {} m box, filled for {} s, then {:.3} s of the 2-12 kN, 3 Hz load",
                     scene.stones(),
                     sleeper_size.width,
                     sleeper_size.fill_time,

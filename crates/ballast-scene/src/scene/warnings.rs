@@ -335,14 +335,23 @@ mod tests {
         assert!((q2 / q - 2.0).abs() < 1e-12);
     }
 
-    /// The cyclic sleeper example's 50 kN on 0.25 m (200 kPa) is above the 68 kPa its bed
-    /// carries; its 5 kN preload alone is not.
+    /// The cyclic sleeper example's 12 kN on 0.25 m (53 kPa with its weight) is below the
+    /// 68 kPa its bed carries; the 50 kN it had before (200 kPa) is above it.
     #[test]
     fn a_sleeper_loaded_past_the_beds_capacity_gets_a_note() {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/sleeper-cyclic.toml");
         let text = std::fs::read_to_string(path).unwrap();
         let scene = crate::scene::parse_scene(&text, "sleeper-cyclic.toml").unwrap();
+        assert!(
+            bearing_failures(&scene).is_empty(),
+            "{:?}",
+            bearing_failures(&scene)
+        );
+        assert!(scene_notes(&scene).iter().all(|n| !n.contains("punch")));
+        let heavy = text.replace("max = 12000.0", "max = 50000.0");
+        assert_ne!(heavy, text);
+        let scene = crate::scene::parse_scene(&heavy, "sleeper-cyclic.toml").unwrap();
         let notes = bearing_failures(&scene);
         assert_eq!(notes.len(), 1, "{notes:?}");
         assert!(
@@ -351,9 +360,5 @@ mod tests {
             notes[0]
         );
         assert!(notes[0].contains("above the 68.47"), "{}", notes[0]);
-        let light = text.replace("max = 50000.0", "max = 5000.0");
-        let scene = crate::scene::parse_scene(&light, "sleeper-cyclic.toml").unwrap();
-        assert!(bearing_failures(&scene).is_empty());
-        assert!(scene_notes(&scene).iter().all(|n| !n.contains("punch")));
     }
 }
