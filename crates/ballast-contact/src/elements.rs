@@ -101,7 +101,14 @@ pub struct ContactElements {
     elements: Vec<ContactElement>,
     #[serde(skip)]
     previous: Vec<ContactElement>,
+    /// Which set of keys this is ([`ContactElements::revision`]).
+    #[serde(skip)]
+    revision: u64,
 }
+
+/// Source of [`ContactElements::revision`]: unique in the process, so that two sets that differ
+/// never share one.
+static NEXT_REVISION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl ContactElements {
     /// An empty set.
@@ -112,6 +119,13 @@ impl ContactElements {
     /// The live elements, sorted by key.
     pub fn as_slice(&self) -> &[ContactElement] {
         &self.elements
+    }
+
+    /// A number that names this set of keys: it changes at every synchronisation, and sets with
+    /// the same nonzero revision (a set and its clones) hold the same keys in the same order. 0
+    /// means unknown (a new or deserialised set): a cache keyed by it must be rebuilt.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Number of live elements.
@@ -158,6 +172,7 @@ impl ContactElements {
                 destroyed: 0,
             });
         changes.destroyed = old.len() - changes.kept;
+        self.revision = NEXT_REVISION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         changes
     }
 

@@ -14,6 +14,7 @@
 //!   friction history while the contact lasts, destroyed when it breaks.
 //! - [`force_law`]: the linear visco-elastic normal force and two-mode dry friction of one
 //!   element, with its analytic Jacobian.
+//! - [`incidence`]: which elements act on each body, for the per-body sums of forces.
 //! - [`material`]: contact materials, pair laws and the restitution-to-damping relation.
 //! - [`step_fitted_damping`]: the explicit method's own restitution at its step, and a dashpot
 //!   fitted to it.
@@ -21,6 +22,7 @@
 pub mod elements;
 pub mod far_level;
 pub mod force_law;
+pub mod incidence;
 pub mod material;
 pub mod near_level;
 pub mod near_pass;
@@ -28,6 +30,7 @@ pub mod neighbour_list;
 pub mod step_fitted_damping;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
+pub use incidence::{BodyIncidence, Side};
 pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,
     FrictionMode, OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_stiffness,

@@ -24,7 +24,7 @@ use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
     ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey, ListInputs,
-    NearPass, NeighbourList, NeighbourStats, PairLaw, StepFittedDamping, contact_force,
+    BodyIncidence, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping, contact_force,
     contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
@@ -254,6 +254,10 @@ pub struct Evaluation {
     pub body_forces: Vec<[f64; 3]>,
     /// Unit rotation of every body at the evaluated states (scratch).
     rotations: Vec<Vec2>,
+    /// The elements acting on each body, for the per-body sums.
+    incidence: BodyIncidence,
+    /// The elements' revision the incidence was built for (0: none).
+    incidence_revision: u64,
 }
 
 /// The external force on a body (`World::external_force`).
@@ -1032,27 +1036,43 @@ impl World {
                     });
             }
         }
+        // The per-body lists change only when the elements do: once per step, however many
+        // times Newton evaluates within it.
+        let revision = self.elements.revision();
+        if revision == 0 || revision != out.incidence_revision || out.incidence.bodies() != self.bodies.len() {
+            out.incidence.rebuild(elements, self.bodies.len());
+            out.incidence_revision = revision;
+        }
+        // Each body sums its external force and then its elements' forces in element order, the
+        // order of a serial scatter: bitwise the same sums whatever the thread count.
         let gravity = self.gravity;
+        let (incidence, forces) = (&out.incidence, &out.contact_forces);
         self.bodies
             .par_iter()
             .zip(states.par_iter())
+            .enumerate()
             .with_min_len(1024)
-            .map(|(b, s)| {
+            .map(|(id, (b, s))| {
                 let w = external_force_on(b, gravity, t);
-                [w.x, w.y, b.guidance.spring_torque(s.angle)]
+                let mut sum = [w.x, w.y, b.guidance.spring_torque(s.angle)];
+                for (element, side) in incidence.of(id) {
+                    let f = &forces[element];
+                    match side {
+                        Side::Vertex => {
+                            sum[0] += f.force.x;
+                            sum[1] += f.force.y;
+                            sum[2] += f.torque_vertex;
+                        }
+                        Side::Edge => {
+                            sum[0] -= f.force.x;
+                            sum[1] -= f.force.y;
+                            sum[2] += f.torque_edge;
+                        }
+                    }
+                }
+                sum
             })
             .collect_into_vec(&mut out.body_forces);
-        // Serial scatter in element order: deterministic whatever the thread count.
-        for (e, f) in elements.iter().zip(&out.contact_forces) {
-            let v = &mut out.body_forces[e.key.vertex_body as usize];
-            v[0] += f.force.x;
-            v[1] += f.force.y;
-            v[2] += f.torque_vertex;
-            let w = &mut out.body_forces[e.key.edge_body as usize];
-            w[0] -= f.force.x;
-            w[1] -= f.force.y;
-            w[2] += f.torque_edge;
-        }
     }
 
     /// Rejects a detection (its step is retried or failed): its pose and key buffers go back to
