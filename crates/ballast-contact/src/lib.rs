@@ -30,11 +30,11 @@ pub mod neighbour_list;
 pub mod step_fitted_damping;
 
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
-pub use incidence::{BodyIncidence, Side};
 pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,
     FrictionMode, OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_stiffness,
 };
+pub use incidence::{BodyIncidence, Side};
 pub use material::{ContactLaw, ContactMaterial, DASHPOT_CAP, NormalDamping, PairLaw};
 pub use near_level::{
     CandidateVertex, CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_candidates,

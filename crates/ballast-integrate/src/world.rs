@@ -22,9 +22,9 @@ use crate::error::StepError;
 use crate::motion::Vibration;
 use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
-    BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry, ContactInput,
-    ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey, ListInputs,
-    BodyIncidence, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping, contact_force,
+    BodyIncidence, BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry,
+    ContactInput, ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey,
+    ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping, contact_force,
     contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
@@ -1039,7 +1039,8 @@ impl World {
         // The per-body lists change only when the elements do: once per step, however many
         // times Newton evaluates within it.
         let revision = self.elements.revision();
-        if revision == 0 || revision != out.incidence_revision || out.incidence.bodies() != self.bodies.len() {
+        if revision == 0 || revision != out.incidence_revision || out.incidence.bodies() != self.bodies.len()
+        {
             out.incidence.rebuild(elements, self.bodies.len());
             out.incidence_revision = revision;
         }
