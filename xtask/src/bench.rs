@@ -132,6 +132,10 @@ struct Results {
     scaling: Vec<SizeResult>,
     vibrated: Option<VibratedResult>,
     claim: Option<ClaimResult>,
+    /// `(stones, LAMMPS CPU / ballast CPU)` of the LAMMPS peer, when it ran.
+    lammps: Option<Vec<(usize, f64)>>,
+    /// Wall time of the whole bench, s (set before the targets table).
+    seconds: f64,
 }
 
 /// One bed.
@@ -324,6 +328,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         results.vibrated = Some(vibrated);
         results.claim = Some(claim);
     }
+    // The peer before the tables, so that the targets table has its figures.
+    if !(args.no_peer || args.quick) {
+        let write = !(args.no_write || args.scaling_only);
+        results.lammps = crate::perf::lammps::append_to_bench(args.seed, write.then_some(args.doc.as_path()));
+    }
+    results.seconds = started.elapsed().as_secs_f64();
     let load_after = sys::load_average();
     let command = if args.quick {
         "cargo xtask bench --quick".to_string()
@@ -345,10 +355,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     ];
     for (name, text) in &sections {
         println!("<!-- {name} -->\n{text}");
-    }
-    if !(args.no_peer || args.quick) {
-        let write = !(args.no_write || args.scaling_only);
-        crate::perf::lammps::append_to_bench(args.seed, write.then_some(args.doc.as_path()));
     }
     if !(args.quick || args.no_write || args.scaling_only) {
         for (name, text) in &sections {
@@ -1214,17 +1220,40 @@ fn target_table(results: &Results) -> String {
     let deposits: Vec<&SizeResult> = results.scaling.iter().filter(|s| s.kind == "deposit").collect();
     let size = |n: usize| deposits.iter().copied().find(|s| s.stones == n);
     let cpu_per_body = |s: &SizeResult, label: &str| s.run(label, 1).map(|r| r.cpu / s.stones as f64);
-    if let Some(us) = size(16_000)
-        .and_then(|s| cpu_per_body(s, EXPLICIT))
-        .map(|x| x * 1e6)
-    {
-        rows.push(vec![
-            "explicit step, 16k bed, 1 thread".into(),
-            "<= 0.3 us/body-step".into(),
-            format!("{us:.3} us"),
-            verdict(us <= 0.3),
-        ]);
+    for (stones, goal) in [(16_000, 0.15), (1_000, 0.12)] {
+        if let Some(us) = size(stones)
+            .and_then(|s| cpu_per_body(s, EXPLICIT))
+            .map(|x| x * 1e6)
+        {
+            rows.push(vec![
+                format!("explicit step, {}k bed, 1 thread", stones / 1000),
+                format!("<= {goal} us/body-step"),
+                format!("{us:.3} us"),
+                verdict(us <= goal),
+            ]);
+        }
     }
+    rows.push(match &results.lammps {
+        Some(ratios) if !ratios.is_empty() => {
+            let worst = ratios.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+            vec![
+                "body-steps/s, explicit / LAMMPS body/rounded/polygon".into(),
+                ">= 10x at 1k, 4k, 16k".into(),
+                ratios
+                    .iter()
+                    .map(|(n, r)| format!("{r:.1}x ({n})"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                verdict(worst >= 10.0 && ratios.len() >= 3),
+            ]
+        }
+        _ => vec![
+            "body-steps/s, explicit / LAMMPS body/rounded/polygon".into(),
+            ">= 10x at 1k, 4k, 16k".into(),
+            "the peer did not run (`--no-peer`, `--quick`, or no Python)".into(),
+            "-".into(),
+        ],
+    });
     let ratios: Vec<(String, f64)> = results
         .scaling
         .iter()
@@ -1312,10 +1341,10 @@ fn target_table(results: &Results) -> String {
         .iter()
         .filter(|s| s.0.parse::<usize>().is_ok_and(|n| n >= 16_000))
         .collect();
-    let all_large_meet = !large.is_empty() && large.iter().all(|s| s.1.min(s.2) >= 1.7);
+    let all_large_meet = !large.is_empty() && large.iter().all(|s| s.1.min(s.2) >= 1.8);
     rows.push(vec![
         "speed-up on 2 threads (explicit / park-block), every bed >= 16k".into(),
-        ">= 1.7x".into(),
+        ">= 1.8x".into(),
         speedups
             .iter()
             .map(|(n, e, p)| format!("{e:.2}/{p:.2} ({n})"))
@@ -1336,5 +1365,26 @@ fn target_table(results: &Results) -> String {
             verdict(largest <= 2048.0),
         ]);
     }
+    rows.push(vec![
+        "the README's main job (1000 stones, 1 s at 7 mm, 45 Hz), wall".into(),
+        "<= 20 s".into(),
+        "not run by the bench: measured by hand with `/usr/bin/time` (the section \"Explicit restitution at the step\")".into(),
+        "-".into(),
+    ]);
+    let with_peer = results.lammps.as_ref().is_some_and(|r| !r.is_empty());
+    rows.push(vec![
+        "`cargo xtask bench` with the peer, wall".into(),
+        "<= 10 min".into(),
+        format!(
+            "{:.0} s{}",
+            results.seconds,
+            if with_peer { "" } else { " (without the peer)" }
+        ),
+        if with_peer {
+            verdict(results.seconds <= 600.0)
+        } else {
+            "-".into()
+        },
+    ]);
     table(&["target", "goal", "measured", "verdict"], &rows)
 }

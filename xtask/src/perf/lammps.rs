@@ -144,7 +144,7 @@ impl Args {
 /// `cargo xtask bench-peer`: runs the comparison, prints the tables and writes them into the
 /// doc. A missing Python or a failed install prints one line and succeeds.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let Some(text) = measure(&args)? else {
+    let Some(PeerOutcome { text, .. }) = measure(&args)? else {
         return Ok(());
     };
     println!("<!-- {SECTION} -->\n{text}");
@@ -155,21 +155,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What the comparison measured: its tables, and per bed (stones) LAMMPS's CPU time over
+/// ballast's for the same body-steps.
+pub struct PeerOutcome {
+    /// The Markdown tables.
+    pub text: String,
+    /// `(stones, LAMMPS CPU / ballast CPU)` per bed.
+    pub speed_ratios: Vec<(usize, f64)>,
+}
+
 /// The peer's tables for `cargo xtask bench`: measured with the defaults, printed, and written
-/// into `doc` if given. Any failure is one line on stderr, never an error of the bench.
-pub fn append_to_bench(seed: u64, doc: Option<&Path>) {
+/// into `doc` if given; returns the speed ratios for the targets table. Any failure is one line
+/// on stderr, never an error of the bench.
+pub fn append_to_bench(seed: u64, doc: Option<&Path>) -> Option<Vec<(usize, f64)>> {
     let args = Args::with_seed(seed);
     match measure(&args) {
-        Ok(Some(text)) => {
-            println!("<!-- {SECTION} -->\n{text}");
+        Ok(Some(outcome)) => {
+            println!("<!-- {SECTION} -->\n{}", outcome.text);
             if let Some(doc) = doc
-                && let Err(e) = replace_section(doc, SECTION, &text)
+                && let Err(e) = replace_section(doc, SECTION, &outcome.text)
             {
                 eprintln!("bench: LAMMPS peer: {e:#}");
             }
+            Some(outcome.speed_ratios)
         }
-        Ok(None) => {}
-        Err(e) => eprintln!("bench: LAMMPS peer failed: {e:#}"),
+        Ok(None) => None,
+        Err(e) => {
+            eprintln!("bench: LAMMPS peer failed: {e:#}");
+            None
+        }
     }
 }
 
@@ -195,7 +209,7 @@ struct SizeResult {
 }
 
 /// Runs the comparison; `None` if LAMMPS is not available (the reason printed).
-fn measure(args: &Args) -> anyhow::Result<Option<String>> {
+fn measure(args: &Args) -> anyhow::Result<Option<PeerOutcome>> {
     ensure!(
         args.chunks > 0 && args.steps >= args.chunks,
         "need at least one step per chunk"
@@ -236,7 +250,13 @@ fn measure(args: &Args) -> anyhow::Result<Option<String>> {
         load_before.map_or("?".into(), |l| format!("{l:.2}")),
         sys::load_average().map_or("?".into(), |l| format!("{l:.2}")),
     );
-    Ok(Some(tables(&results, &context)))
+    Ok(Some(PeerOutcome {
+        text: tables(&results, &context),
+        speed_ratios: results
+            .iter()
+            .map(|r| (r.stones, r.lammps_cpu / r.ballast_cpu.max(f64::MIN_POSITIVE)))
+            .collect(),
+    }))
 }
 
 /// The target folder: `CARGO_TARGET_DIR`, else the workspace's `target`.
