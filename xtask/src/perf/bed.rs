@@ -131,7 +131,7 @@ pub const FIRST_STONE: usize = 3;
 /// The automatic time steps of the CLI for the bed's scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AutoSteps {
-    /// `0.2 h_crit`, s.
+    /// The CLI's automatic explicit step (`AUTO_EXPLICIT_FRACTION` of `h_crit`), s.
     pub explicit: f64,
     /// Park's automatic step, s: `h omega = 0.25` in a vibrating box (impacts), that of the
     /// block Jacobian in a quasi-static scene in a fixed one (3).

@@ -824,8 +824,8 @@ fn short(e: &str) -> String {
 /// accuracy". On the vibrated bed the errors of all methods are of the order of the chaos
 /// floor, so "equal accuracy" is a threshold rather than a curve crossing: a run is accurate
 /// when both its period-mean errors (bed height, kinetic energy) are within the larger of twice
-/// the chaos floor and the explicit method's errors at its automatic step (0.2 h_crit, the
-/// default). The time to solution of a method is its cheapest accurate run.
+/// the chaos floor and the explicit method's errors at 0.2 h_crit (its automatic step until
+/// its dashpots were fitted to the step; 0.5 since). The time to solution of a method is its cheapest accurate run.
 fn equal_accuracy(curves: &[(usize, Point)], floor: Option<&[f64]>) -> Option<String> {
     let auto = curves.iter().find(|(s, p)| {
         *s == 2 && p.variant == Variant::plain(Method::Explicit) && (p.step - 0.2).abs() < 1e-9

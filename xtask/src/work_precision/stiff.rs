@@ -198,7 +198,7 @@ impl StiffScene {
                 (park(JacobianMode::Krylov), 7.0),
             ]
         } else {
-            let mut j = vec![(explicit, 0.1), (explicit, 0.2), (explicit, 0.4)];
+            let mut j = vec![(explicit, 0.1), (explicit, 0.2), (explicit, 0.4), (explicit, 0.5)];
             j.extend([10.0, 100.0].map(|s| (scaled(s), 0.2)));
             j.extend([0.25, 1.0].map(|s| (park(JacobianMode::None), s)));
             j.extend([1.0, 3.0, 7.0].map(|s| (park(JacobianMode::Block), s)));
@@ -501,6 +501,9 @@ fn verdict(scene: &StiffScene, curves: &[(usize, super::Point)], k: usize, floor
     let Some((auto, _)) = find(explicit, 0.2) else {
         return "No explicit run at 0.2 h_crit: no verdict.".into();
     };
+    // Explicit at its automatic step since its dashpots are fitted to the step (0.5 h_crit),
+    // a second reference for the speed-ups beside the 0.2 h_crit.
+    let automatic = find(explicit, 0.5).map(|(o, _)| o.cpu);
     let Some(auto_value) = scene.final_value(&auto.samples) else {
         return "The explicit run at 0.2 h_crit has no samples: no verdict.".into();
     };
@@ -529,8 +532,12 @@ fn verdict(scene: &StiffScene, curves: &[(usize, super::Point)], k: usize, floor
                 .min_by(|a, b| a.0.total_cmp(&b.0));
             match best {
                 Some((cpu, step, off)) => format!(
-                    "{variant} at {step}: {cpu:.1} CPU s, {:.2}x, off by {off:.2e}",
-                    auto.cpu / cpu
+                    "{variant} at {step}: {cpu:.1} CPU s, {:.2}x{}, off by {off:.2e}",
+                    auto.cpu / cpu,
+                    automatic.map_or(String::new(), |a| format!(
+                        " ({:.2}x against explicit at 0.5 h_crit)",
+                        a / cpu
+                    ))
                 ),
                 None => format!("{variant}: no run within the bound"),
             }
