@@ -263,3 +263,21 @@ fn check_names_the_jacobian_only_for_park() {
     );
     assert!(line("fill step:").ends_with("Explicit integrator"), "{stdout}");
 }
+
+/// `ballast check` of an explicit scene says how the dashpots are fitted to its step.
+#[test]
+fn check_prints_the_explicit_dashpot_fit() {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/vibro-vertical.toml");
+    let output = ballast(&["check".as_ref(), example.as_os_str()]);
+    assert!(output.status.success());
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = stdout
+        .lines()
+        .find(|l| {
+            l.trim_start()
+                .starts_with("dashpots: fitted to the explicit step")
+        })
+        .unwrap_or_else(|| panic!("no dashpot line in {stdout}"));
+    assert!(line.contains("restitution 0.3 at h omega = "), "{line}");
+    assert!(!stdout.contains("cannot damp an impact"), "{stdout}");
+}

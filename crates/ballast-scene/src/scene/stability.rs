@@ -873,4 +873,30 @@ passing_percent = [0.0, 37.5, 95.0, 100.0]
         let heavy = contact_frequency(&law(200.0), 4.0, String::new());
         assert_eq!(heavy.critical_step, critical_step(50.0, 0.5));
     }
+
+    /// The explicit step's refit of the stiffest contact's dashpot: at the example's automatic
+    /// step the restitution is reached with a slightly heavier dashpot; at a step the map cannot
+    /// damp enough (`h omega = 0.7` for `e = 0.3`, below its floor) it is not, and the map's
+    /// restitution is reported; a dashpot given as a coefficient is not refitted.
+    #[test]
+    fn the_explicit_dashpot_fit_says_when_the_step_cannot_give_the_restitution() {
+        let scene =
+            super::super::parse_scene(&example("vibro-vertical.toml"), "vibro-vertical.toml").unwrap();
+        let stiffest = stiffest_contact(&scene).unwrap();
+        let fit = explicit_dashpot_fit(&stiffest, scene.simulation.dt).unwrap();
+        assert_eq!(fit.restitution, 0.3);
+        assert!(fit.reached);
+        assert!(fit.fitted_damping_ratio > fit.continuous_damping_ratio, "{fit:?}");
+        assert!((fit.achieved_restitution - 0.3).abs() < 1e-3, "{fit:?}");
+        let dashpot = stiffest.restitution_dashpot.unwrap();
+        let omega = (dashpot.normal_stiffness / dashpot.mass).sqrt();
+        let coarse = explicit_dashpot_fit(&stiffest, 0.7 / omega).unwrap();
+        assert!(!coarse.reached, "{coarse:?}");
+        assert!(coarse.achieved_restitution > 0.4, "{coarse:?}");
+        let coefficient = ContactFrequency {
+            restitution_dashpot: None,
+            ..stiffest
+        };
+        assert_eq!(explicit_dashpot_fit(&coefficient, scene.simulation.dt), None);
+    }
 }
