@@ -1233,26 +1233,37 @@ fn target_table(results: &Results) -> String {
             ]);
         }
     }
-    rows.push(match &results.lammps {
-        Some(ratios) if !ratios.is_empty() => {
-            let worst = ratios.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
-            vec![
-                "body-steps/s, explicit / LAMMPS body/rounded/polygon".into(),
-                ">= 10x at 1k, 4k, 16k".into(),
-                ratios
-                    .iter()
-                    .map(|(n, r)| format!("{r:.1}x ({n})"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                verdict(worst >= 10.0 && ratios.len() >= 3),
-            ]
-        }
-        _ => vec![
-            "body-steps/s, explicit / LAMMPS body/rounded/polygon".into(),
-            ">= 10x at 1k, 4k, 16k".into(),
+    // "3.6x (1000), 4.5x (4000)": a speed ratio per bed.
+    let listed = |ratios: &[(String, f64)]| {
+        ratios
+            .iter()
+            .map(|(n, r)| format!("{r:.1}x ({n})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let lammps: Vec<(String, f64)> = results
+        .lammps
+        .iter()
+        .flatten()
+        .map(|&(n, r)| (n.to_string(), r))
+        .collect();
+    let lammps_name = "body-steps/s, explicit / LAMMPS body/rounded/polygon";
+    let lammps_goal = ">= 10x at 1k, 4k, 16k";
+    rows.push(if lammps.is_empty() {
+        vec![
+            lammps_name.into(),
+            lammps_goal.into(),
             "the peer did not run (`--no-peer`, `--quick`, or no Python)".into(),
             "-".into(),
-        ],
+        ]
+    } else {
+        let worst = lammps.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
+        vec![
+            lammps_name.into(),
+            lammps_goal.into(),
+            listed(&lammps),
+            verdict(worst >= 10.0 && lammps.len() >= 3),
+        ]
     });
     let ratios: Vec<(String, f64)> = results
         .scaling
@@ -1263,11 +1274,7 @@ fn target_table(results: &Results) -> String {
         rows.push(vec![
             "body-steps/s, explicit / Rapier".into(),
             ">= 10x".into(),
-            ratios
-                .iter()
-                .map(|(n, r)| format!("{r:.1}x ({n})"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            listed(&ratios),
             verdict(worst >= 10.0),
         ]);
     }
