@@ -223,6 +223,8 @@ pub fn trial(setup: &Setup, method: Method, h: f64) -> Trial {
         circle_filter: world.detection_settings().circle_filter,
         ..DetectionSettings::for_method(method)
     });
+    // ... and with the dashpots `ballast run` gives it (fitted to the explicit step).
+    world.fit_dashpots_to_step(ballast_scene::build::dashpot_step_for(method, h));
     let mut integrator = Integrator::new(method, NewtonSettings::default());
     let steps = ((setup.duration / h).ceil() as usize).max(MIN_STEPS);
     let check_every = (steps / 200).clamp(1, 10);
