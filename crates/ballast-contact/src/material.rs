@@ -148,6 +148,11 @@ impl PairLaw {
         })
     }
 
+    /// `k_n` of the pair, N/m.
+    pub fn normal_stiffness(&self) -> f64 {
+        self.base.normal_stiffness
+    }
+
     /// The restitution the pair's dashpot is fitted to, if it is given as one.
     pub fn restitution(&self) -> Option<f64> {
         self.restitution

@@ -130,6 +130,12 @@ impl StepFittedDamping {
         (1.0 - w) * self.damping_ratios[i] + w * self.damping_ratios[i + 1]
     }
 
+    /// The scaled step `H = h sqrt(k_n / m)` of a contact of stiffness `normal_stiffness` (N/m)
+    /// whose dashpot is sized with `mass` (kg), stepped at `step` (s).
+    pub fn scaled_step(step: f64, normal_stiffness: f64, mass: f64) -> f64 {
+        step * (normal_stiffness / mass).sqrt()
+    }
+
     /// Whether the map reaches the restitution at `h_omega` (at both neighbouring nodes).
     pub fn reached(&self, h_omega: f64) -> bool {
         let s = (h_omega / H_OMEGA_SPACING).max(0.0);

@@ -893,8 +893,8 @@ impl World {
         ) {
             (Some(h), Some(fit)) if effective_mass > 0.0 => {
                 let pair_law = &self.pair_laws[pair];
-                let omega = (pair_law.law(effective_mass).normal_stiffness / effective_mass).sqrt();
-                pair_law.law_with_damping_ratio(effective_mass, fit.damping_ratio(h * omega))
+                let h_omega = StepFittedDamping::scaled_step(h, pair_law.normal_stiffness(), effective_mass);
+                pair_law.law_with_damping_ratio(effective_mass, fit.damping_ratio(h_omega))
             }
             _ => self.pair_laws[pair].law(effective_mass),
         };

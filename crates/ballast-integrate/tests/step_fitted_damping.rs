@@ -82,6 +82,7 @@ fn fitted_to_the_continuous_law_a_heavily_damped_rebound_is_livelier() {
 
 #[test]
 fn the_fit_follows_the_step_and_can_be_undone() {
+    // A live element's dashpot is sized again when the fit is set and when it is undone.
     let material = stone(2600.0, K, NormalDamping::Restitution(0.3), 0.0, 0.005);
     let mut world = World::new(
         vec![material],
@@ -89,9 +90,31 @@ fn the_fit_follows_the_step_and_can_be_undone() {
         DetectionSettings::for_method(Method::Explicit),
     )
     .unwrap();
+    world
+        .add_body(body(rectangle(-1.0, -0.1, 1.0, 0.0), BodyKind::Fixed, Vec2::ZERO))
+        .unwrap();
+    // A block resting 0.1 mm deep on the floor: two live elements.
+    world
+        .add_body(body(
+            rectangle(-0.05, -1e-4, 0.05, 0.05),
+            BodyKind::Dynamic,
+            Vec2::ZERO,
+        ))
+        .unwrap();
+    world.detect_contacts();
+    let dashpot = |world: &World| world.elements().as_slice()[0].law.normal_damping;
+    let continuous = dashpot(&world);
+    assert!(continuous > 0.0 && world.elements().len() == 2);
     assert_eq!(world.dashpot_step(), None);
-    world.fit_dashpots_to_step(Some(1e-4));
-    assert_eq!(world.dashpot_step(), Some(1e-4));
+    let h = 0.4 / (K / (2600.0 * 0.1 * 0.05)).sqrt();
+    world.fit_dashpots_to_step(Some(h));
+    assert_eq!(world.dashpot_step(), Some(h));
+    assert!(
+        dashpot(&world) > 1.01 * continuous,
+        "{} against {continuous}",
+        dashpot(&world)
+    );
     world.fit_dashpots_to_step(None);
     assert_eq!(world.dashpot_step(), None);
+    assert_eq!(dashpot(&world), continuous);
 }

@@ -41,8 +41,9 @@ pub const MODEL_STONE_LEVER_FACTOR: f64 = 3.0;
 /// dashpot no longer gave the requested restitution: the README's main example (three seeds)
 /// ended 0.0007-0.0067 off the 0.2 runs' porosities, one seed outside their 0.0053 spread. With
 /// the fit all three end within it (docs/performance.md, "Explicit restitution at the step").
-/// The limit is that of one contact with rotation; the measured limits of a stack and a bed
-/// (`cargo xtask stability`) are 2-3.5 times this step.
+/// The limit is that of one contact with rotation, and a body held by several contacts has a
+/// higher frequency: the factor 2 is the margin for that (the measured scene limits of `cargo
+/// xtask stability` are in `docs/validation.md`; their ratio to this step was not computed).
 pub const AUTO_EXPLICIT_FRACTION: f64 = 0.5;
 
 /// `dt = "auto"` with Park's method: `h omega` of the stiffest contact. Chosen so that an impact
@@ -135,7 +136,7 @@ pub fn explicit_dashpot_fit(contact: &ContactFrequency, dt: f64) -> Option<Expli
     use ballast_contact::step_fitted_damping::explicit_map_restitution;
     let dashpot = contact.restitution_dashpot?;
     let fit = ballast_contact::StepFittedDamping::fit(dashpot.restitution, DASHPOT_CAP).ok()?;
-    let h_omega = dt * (dashpot.normal_stiffness / dashpot.mass).sqrt();
+    let h_omega = ballast_contact::StepFittedDamping::scaled_step(dt, dashpot.normal_stiffness, dashpot.mass);
     let fitted = fit.damping_ratio(h_omega);
     Some(ExplicitDashpotFit {
         restitution: dashpot.restitution,
