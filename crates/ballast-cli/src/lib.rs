@@ -26,6 +26,7 @@ pub mod rows;
 pub mod run;
 pub mod settings;
 pub mod settlement;
+pub mod step_profile;
 pub mod study;
 pub mod timeseries_plot;
 pub mod vtk;

@@ -295,6 +295,9 @@ pub struct Summary {
     pub fill_method: Option<String>,
     /// The fill's time step, s (`null` without a fill).
     pub fill_dt: Option<f64>,
+    /// The main phase's step profile in this process: time per stage of the paper's loop and
+    /// the work counts (`step_profile::MainProfile`; `null` when no main-phase step ran).
+    pub main_profile: Option<crate::step_profile::MainProfile>,
     /// Worker threads.
     pub threads: usize,
     /// Seed.
@@ -366,6 +369,10 @@ struct RunState {
     fill_wall_time_s: Option<f64>,
     /// Wall time of the main phase's steps in this process, s.
     main_wall_time_s: f64,
+    /// The main phase's step profile in this process (not checkpointed: a resumed run reports
+    /// its own steps).
+    #[serde(skip)]
+    main_profile: Option<crate::step_profile::MainProfile>,
 }
 
 impl RunState {
@@ -560,6 +567,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         warnings: Vec::new(),
         fill_wall_time_s: None,
         main_wall_time_s: 0.0,
+        main_profile: None,
     };
     state.tracker.initial_energy = mechanical_energy(&state.built);
     if let Phase::Main { .. } = state.phase {
@@ -844,6 +852,9 @@ fn drive_to_the_end(
     let started = Instant::now();
     let out = &options.out_dir;
     let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
+    // The step profile measures the main phase only (`summary.json`'s `main_profile`).
+    let main_from_start = !matches!(state.phase, Phase::Fill(_));
+    integrator.set_profiling(main_from_start);
     // Wall time of the fill (when this process ran it to its end) and of the main phase.
     let mut fill_ended = None;
     let ending = loop {
@@ -859,6 +870,8 @@ fn drive_to_the_end(
             if let Some(main) = build::main_phase_settings(&mut state.built.world, scene) {
                 integrator = main;
             }
+            integrator.reset_profile();
+            integrator.set_profiling(true);
         }
         if let Err(fault) = stepped? {
             break Ending::Fault(fault);
@@ -882,6 +895,8 @@ fn drive_to_the_end(
     let stepping = started.elapsed();
     state.fill_wall_time_s = fill_ended.map(|t| t.as_secs_f64());
     state.main_wall_time_s = (stepping - fill_ended.unwrap_or_default()).as_secs_f64();
+    state.main_profile = (main_from_start || fill_ended.is_some())
+        .then(|| crate::step_profile::MainProfile::of(integrator.profile()));
     // Writing the frames and encoding the animation can take longer than a short run: say so,
     // in one line that also reaches a log file (the bar is drawn only on a terminal).
     if !options.quiet {
@@ -1123,6 +1138,7 @@ fn finish(
         scene_path,
         fill_wall_time_s,
         main_wall_time_s,
+        main_profile,
         ..
     } = state;
     let outputs_started = Instant::now();
@@ -1192,6 +1208,7 @@ fn finish(
             .as_ref()
             .map(|_| build::fill_method_of(scene).to_string()),
         fill_dt: scene.fill.as_ref().map(|f| f.dt),
+        main_profile,
         threads: rayon::current_num_threads(),
         seed: scene.simulation.seed,
         status,

@@ -34,10 +34,11 @@ const MAX_INNER: usize = 200;
 struct ContactBlock {
     /// `dF/dq + alpha dF/dv` over `(x_V, y_V, theta_V, x_E, y_E, theta_E)`.
     k: ContactStiffness,
-    /// Which of the six coordinates take part (not held by a guide, and of a body with DOFs).
-    free: [bool; 6],
-    /// DOF slot of the vertex body and the edge body (`u32::MAX`: no DOFs).
-    slots: [u32; 2],
+    /// Where each of the six coordinates sits in the solver's vectors: its DOF index, or the
+    /// sink (index `n`, past the DOFs) for a coordinate held by a guide or of a body without
+    /// DOFs. The sink reads 0 and what is written to it is dropped, so a held coordinate
+    /// neither moves the others nor is moved, without a branch per coordinate.
+    index: [u32; 6],
 }
 
 /// The matrix-free Newton matrix, its block-diagonal preconditioner and the vectors of the
@@ -48,7 +49,8 @@ pub(crate) struct KrylovSolver {
     /// `alpha^2 (m, m, I)` per DOF.
     diagonal: Vec<f64>,
     preconditioner: BlockDiagonal,
-    /// r, r~, p, v, y, s, z, t.
+    /// r, r~, p, v, y, s, z, t: `n + 1` entries each, the last the sink of
+    /// [`ContactBlock::index`] (0 between products).
     work: [Vec<f64>; 8],
     /// Inner iterations of the last solve.
     pub inner_iterations: usize,
@@ -59,33 +61,35 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl KrylovSolver {
-    /// `out = J x`.
+    /// `out = J x`, with `x` and `out` of `n + 1` entries: `x[n]` is the sink and must be 0;
+    /// `out[n]` is left 0.
     fn apply(&self, x: &[f64], out: &mut [f64]) {
+        let n = self.diagonal.len();
+        debug_assert!(x.len() == n + 1 && out.len() == n + 1 && x[n] == 0.0);
         for ((o, d), x) in out.iter_mut().zip(&self.diagonal).zip(x) {
             *o = d * x;
         }
         for c in &self.contacts {
-            // A held coordinate's row and column are the identity's: it neither moves the
-            // others nor is moved.
-            let local: [f64; 6] = std::array::from_fn(|i| {
-                if c.free[i] {
-                    x[3 * c.slots[i / 3] as usize + i % 3]
-                } else {
-                    0.0
-                }
-            });
+            let mut local = [0.0; 6];
+            for (l, &i) in local.iter_mut().zip(&c.index) {
+                *l = x[i as usize];
+            }
             let y = c.k.apply(&local);
-            for (i, y) in y.iter().enumerate() {
-                if c.free[i] {
-                    out[3 * c.slots[i / 3] as usize + i % 3] -= y;
-                }
+            for (y, &i) in y.iter().zip(&c.index) {
+                out[i as usize] -= y;
             }
         }
+        out[n] = 0.0;
     }
 
     /// `out = B^{-1} x`.
     fn precondition(&self, x: &[f64], out: &mut [f64]) {
-        for (k, (o, x)) in out.chunks_mut(3).zip(x.chunks(3)).enumerate() {
+        let n = self.diagonal.len();
+        for (k, (o, x)) in out[..n]
+            .chunks_exact_mut(3)
+            .zip(x[..n].chunks_exact(3))
+            .enumerate()
+        {
             o.copy_from_slice(&self.preconditioner.apply_inverse(k, [x[0], x[1], x[2]]));
         }
     }
@@ -104,20 +108,15 @@ impl KrylovSolver {
                     .as_slice()
                     .iter()
                     .zip(&evaluation.stiffness)
-                    .map(|(e, &stiffness)| {
-                        let slots = [
-                            dofs.slot[e.key.vertex_body as usize],
-                            dofs.slot[e.key.edge_body as usize],
-                        ];
-                        let free = std::array::from_fn(|i| {
-                            let slot = slots[i / 3];
-                            slot != u32::MAX && !held[3 * slot as usize + i % 3]
-                        });
-                        ContactBlock {
-                            k: stiffness,
-                            slots,
-                            free,
-                        }
+                    .map(|(e, &stiffness)| ContactBlock {
+                        k: stiffness,
+                        index: coordinate_indices(
+                            [
+                                dofs.slot[e.key.vertex_body as usize],
+                                dofs.slot[e.key.edge_body as usize],
+                            ],
+                            held,
+                        ),
                     }),
             );
         dofs.newton_diagonal(alpha, &mut self.diagonal);
@@ -129,10 +128,18 @@ impl KrylovSolver {
         self.preconditioner.assemble_from(
             &self.diagonal,
             held,
-            self.contacts.iter().flat_map(|c| {
-                let own = c.k.own_blocks();
-                [(c.slots[0], own.vertex), (c.slots[1], own.edge)]
-            }),
+            world
+                .elements()
+                .as_slice()
+                .iter()
+                .zip(&evaluation.stiffness)
+                .flat_map(|(e, stiffness)| {
+                    let own = stiffness.own_blocks();
+                    [
+                        (dofs.slot[e.key.vertex_body as usize], own.vertex),
+                        (dofs.slot[e.key.edge_body as usize], own.edge),
+                    ]
+                }),
         );
     }
 
@@ -141,10 +148,11 @@ impl KrylovSolver {
     /// (the preconditioned residual if none): the outer iteration's contraction test judges it.
     pub fn solve(&mut self, residual: &[f64], increment: &mut [f64]) -> usize {
         let n = residual.len();
+        debug_assert_eq!(n, self.diagonal.len());
         let mut work = std::mem::take(&mut self.work);
         for w in &mut work {
             w.clear();
-            w.resize(n, 0.0);
+            w.resize(n + 1, 0.0);
         }
         let [r, r_hat, p, v, y, s, z, t] = &mut work;
         let x = increment;
@@ -163,8 +171,8 @@ impl KrylovSolver {
                 break;
             }
             let beta = rho_new / rho * (alpha / omega);
-            for i in 0..n {
-                p[i] = r[i] + beta * (p[i] - omega * v[i]);
+            for ((p, r), v) in p[..n].iter_mut().zip(&r[..n]).zip(&v[..n]) {
+                *p = r + beta * (*p - omega * v);
             }
             self.precondition(p, y);
             self.apply(y, v);
@@ -173,9 +181,11 @@ impl KrylovSolver {
                 break;
             }
             alpha = rho_new / denominator;
-            for i in 0..n {
-                s[i] = r[i] - alpha * v[i];
-                x[i] += alpha * y[i];
+            for ((s, r), v) in s[..n].iter_mut().zip(&r[..n]).zip(&v[..n]) {
+                *s = r - alpha * v;
+            }
+            for (x, y) in x[..n].iter_mut().zip(&y[..n]) {
+                *x += alpha * y;
             }
             if dot(s, s).sqrt() <= threshold {
                 break;
@@ -187,9 +197,11 @@ impl KrylovSolver {
                 break;
             }
             omega = dot(t, s) / tt;
-            for i in 0..n {
-                x[i] += omega * z[i];
-                r[i] = s[i] - omega * t[i];
+            for (x, z) in x[..n].iter_mut().zip(&z[..n]) {
+                *x += omega * z;
+            }
+            for ((r, s), t) in r[..n].iter_mut().zip(&s[..n]).zip(&t[..n]) {
+                *r = s - omega * t;
             }
             rho = rho_new;
             if dot(r, r).sqrt() <= threshold {
@@ -204,6 +216,21 @@ impl KrylovSolver {
         self.inner_iterations = iterations;
         iterations
     }
+}
+
+/// [`ContactBlock::index`] for a contact between the bodies of DOF slots `slots`
+/// (`u32::MAX`: no DOFs), with `held` the held flags of all `n` DOFs.
+fn coordinate_indices(slots: [u32; 2], held: &[bool]) -> [u32; 6] {
+    let sink = held.len() as u32;
+    std::array::from_fn(|i| {
+        let slot = slots[i / 3];
+        let dof = 3 * slot as usize + i % 3;
+        if slot == u32::MAX || held[dof] {
+            sink
+        } else {
+            dof as u32
+        }
+    })
 }
 
 #[cfg(test)]
@@ -221,7 +248,7 @@ mod tests {
             &[],
             contacts.iter().flat_map(|c| {
                 let own = c.k.own_blocks();
-                [(c.slots[0], own.vertex), (c.slots[1], own.edge)]
+                [(c.index[0] / 3, own.vertex), (c.index[3] / 3, own.edge)]
             }),
         );
         s.contacts = contacts;
@@ -259,16 +286,17 @@ mod tests {
         };
         let contacts = vec![ContactBlock {
             k,
-            slots: [0, 1],
-            free: [true; 6],
+            index: coordinate_indices([0, 1], &[false; 6]),
         }];
         let mass = [1.0, 1.0, 0.2, 2.0, 2.0, 0.3];
         let mut s = solver(&mass, 10.0, contacts);
         let residual = [1.0, -2.0, 0.5, 0.25, 3.0, -1.0];
         let mut x = [0.0; 6];
         s.solve(&residual, &mut x);
-        let mut jx = [0.0; 6];
-        s.apply(&x, &mut jx);
+        // The product's vectors carry the sink past the six DOFs.
+        let (mut x_sunk, mut jx) = ([0.0; 7], [0.0; 7]);
+        x_sunk[..6].copy_from_slice(&x);
+        s.apply(&x_sunk, &mut jx);
         let error: f64 = jx
             .iter()
             .zip(&residual)
