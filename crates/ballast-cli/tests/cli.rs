@@ -502,7 +502,10 @@ fn assert_deterministic(dir: &Path, label: &str, text: &str) -> Value {
             .get_mut("main_profile")
             .and_then(Value::as_object_mut)
             .expect("summary lacks `main_profile`");
-        assert!(profile.remove("stage_wall_s").is_some(), "main_profile lacks its stage times");
+        assert!(
+            profile.remove("stage_wall_s").is_some(),
+            "main_profile lacks its stage times"
+        );
         v
     };
     assert_eq!(
@@ -538,10 +541,20 @@ fn runs_are_identical_across_thread_counts_and_repeats() {
     );
     // The main phase's step profile: its steps and work are the main phase's share of the run's.
     let profile = &summary["main_profile"];
-    let count = |key: &str| profile[key].as_u64().unwrap_or_else(|| panic!("main_profile.{key}: {profile}"));
-    assert!(count("steps") > 0 && count("steps") < summary["steps"].as_u64().unwrap(), "{summary}");
+    let count = |key: &str| {
+        profile[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("main_profile.{key}: {profile}"))
+    };
+    assert!(
+        count("steps") > 0 && count("steps") < summary["steps"].as_u64().unwrap(),
+        "{summary}"
+    );
     assert!(count("newton_iterations") > 0, "{summary}");
-    assert!(count("newton_iterations") < summary["newton_iterations_total"].as_u64().unwrap(), "{summary}");
+    assert!(
+        count("newton_iterations") < summary["newton_iterations_total"].as_u64().unwrap(),
+        "{summary}"
+    );
     assert!(count("force_evaluations") > count("steps"), "{summary}");
     assert!(count("list_rebuilds") > 0, "{summary}");
 

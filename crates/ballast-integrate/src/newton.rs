@@ -80,6 +80,14 @@ pub struct NewtonSettings {
     /// either way; only the number of evaluations differs (fewer on large beds, where some
     /// contact changes at nearly every iterate).
     pub derivatives_after_a_change: bool,
+    /// With `active_set`: at this many iterates after the first solve, the plain law is
+    /// evaluated instead of the held one and its statuses are held from there (an active-set
+    /// update before convergence; docs/dynamics.md, "The frozen active set"). Most contacts
+    /// that change status in a step do so within the first increment, so choosing again there
+    /// saves the solve to convergence on the predictor's statuses that a check would then
+    /// discard. Where the law chooses the held statuses the plain and the held forces are the
+    /// same, so the update costs no evaluation.
+    pub early_status_updates: usize,
 }
 
 impl Default for NewtonSettings {
@@ -91,6 +99,7 @@ impl Default for NewtonSettings {
             reuse_jacobian: true,
             active_set: true,
             derivatives_after_a_change: true,
+            early_status_updates: 1,
         }
     }
 }
@@ -482,6 +491,7 @@ impl NewtonSolver {
         let mut holding =
             self.settings.active_set && matches!(self.mode, JacobianMode::Full | JacobianMode::Krylov);
         let mut checking = false;
+        let mut early_updates = self.settings.early_status_updates;
         // Whether this iteration's evaluation also computes the derivatives although no matrix
         // is due (`NewtonSettings::derivatives_after_a_change`).
         let mut derivatives_likely = false;
@@ -519,7 +529,9 @@ impl NewtonSolver {
             } else {
                 Jacobians::ForcesOnly
             };
-            let held = holding && !checking && !self.held.is_empty();
+            // An early active-set update evaluates the plain law (module docs of the setting).
+            let early = holding && !checking && !self.held.is_empty() && solves > 0 && early_updates > 0;
+            let held = holding && !checking && !self.held.is_empty() && !early;
             self.evaluate(world, t_new, h, jacobians, held);
             profile.stop(Stage::Forces, clock);
             let clock = profile.start();
@@ -529,6 +541,21 @@ impl NewtonSolver {
             if holding && self.held.is_empty() {
                 // The first evaluation chooses the statuses held from now on (identical forces).
                 self.held.extend(statuses_of(&self.evaluation.contact_forces));
+            }
+            // Whether an early update changed the held statuses, and whether it checked them.
+            let mut early_changed = false;
+            if early {
+                early_updates -= 1;
+                for (held, chosen) in self
+                    .held
+                    .iter_mut()
+                    .zip(statuses_of(&self.evaluation.contact_forces))
+                {
+                    // Exactly the law's choice (no reversal rule), so that this evaluation is
+                    // also the held law's at the new statuses.
+                    early_changed |= *held != chosen;
+                    *held = chosen;
+                }
             }
             // G = M a - F, a = alpha v + b_a; judged per body against its load.
             residual_norm = 0.0;
@@ -564,7 +591,11 @@ impl NewtonSolver {
                 iterations: solves,
                 extra_evaluations: forced_evaluations,
             };
-            let mut checked_and_changed = false;
+            let mut checked_and_changed = early_changed;
+            if early_changed {
+                last_increment = f64::INFINITY;
+                predicted_error = f64::INFINITY;
+            }
             if checking {
                 checking = false;
                 // The plain law at an iterate that converged with the held statuses: where it
@@ -593,7 +624,8 @@ impl NewtonSolver {
             }
             let residual_converged = residual_norm <= self.settings.residual_tolerance;
             if residual_converged && predicted_error <= self.settings.increment_tolerance {
-                if holding {
+                // An early update that changed nothing was this iterate's check.
+                if holding && !early {
                     checking = true;
                     continue;
                 }

@@ -81,3 +81,54 @@ fn without_the_active_set_the_same_step_cycles() {
         "expected Newton to fail without the active set, got {outcome:?}"
     );
 }
+
+/// Runs the thrown pile of `common::throw_pile` for `steps` Park-Krylov steps of 3e-4 s with
+/// `early` early active-set updates: the states and the Newton iterations and retries.
+fn thrown_pile(early: usize, steps: usize, residual_tolerance: f64) -> (World, usize, usize) {
+    let material = common::stone(2700.0, 2e6, NormalDamping::Restitution(0.5), 0.6, 0.004);
+    let method = Method::Park(JacobianMode::Krylov);
+    let mut world = World::new(
+        vec![material],
+        Vec2::new(0.0, -G),
+        DetectionSettings::for_method(method),
+    )
+    .unwrap();
+    common::throw_pile(&mut world);
+    let settings = NewtonSettings {
+        early_status_updates: early,
+        residual_tolerance,
+        ..NewtonSettings::default()
+    };
+    let mut integrator = Integrator::new(method, settings);
+    for _ in 0..steps {
+        integrator.step(&mut world, 3e-4).unwrap();
+    }
+    let p = integrator.profile();
+    (world, p.newton_iterations, p.retries)
+}
+
+/// Choosing the statuses again after the first increment (`early_status_updates`) saves the
+/// solve to convergence on the predictor's statuses that the check would discard: fewer Newton
+/// iterations on a pile whose contacts open, close and slide, and the same solution (both
+/// iterations are converged tightly, so their states agree far below a stone's motion).
+#[test]
+fn an_early_status_update_saves_iterations_and_finds_the_same_solution() {
+    let (with, iterations_with, retries_with) = thrown_pile(1, 150, 1e-7);
+    let (without, iterations_without, retries_without) = thrown_pile(0, 150, 1e-7);
+
+    assert_eq!((retries_with, retries_without), (0, 0));
+    assert!(
+        (iterations_with as f64) < 0.95 * iterations_without as f64,
+        "{iterations_with} Newton iterations with the early update, {iterations_without} without"
+    );
+    let largest_difference = with
+        .states()
+        .iter()
+        .zip(without.states())
+        .map(|(a, b)| (a.position - b.position).length())
+        .fold(0.0, f64::max);
+    assert!(
+        largest_difference < 1e-9,
+        "states differ by {largest_difference} m"
+    );
+}
