@@ -119,13 +119,14 @@ fn table(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (header, rows)
 }
 
-/// The summary's fields that do not depend on the machine (wall times, threads, the path).
+/// The summary's fields that do not depend on the machine or the process (wall times, threads,
+/// the step profile: `report::MACHINE_KEYS`; and the path).
 fn reproducible(summary: &Value) -> Vec<(String, Value)> {
     summary
         .as_object()
         .unwrap()
         .iter()
-        .filter(|(k, _)| !k.contains("wall_time") && *k != "threads" && *k != "scene")
+        .filter(|(k, _)| !ballast_cli::report::MACHINE_KEYS.contains(&k.as_str()) && *k != "scene")
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect()
 }

@@ -44,14 +44,20 @@ pub fn succeeds<S: AsRef<OsStr> + std::fmt::Debug>(args: &[S]) {
     );
 }
 
-/// `summary.json` of `dir` without its wall times.
+/// `summary.json` of `dir` without what depends on the clock or on the process that ran it (the
+/// wall times and the main phase's step profile: `report::MACHINE_KEYS` but the thread count),
+/// pretty-printed.
 pub fn summary_without_wall_time(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains("wall_time_s"))
-        .collect::<Vec<_>>()
-        .join("\n")
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let mut summary: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let map = summary.as_object_mut().expect("summary.json is an object");
+    for key in ballast_cli::report::MACHINE_KEYS
+        .iter()
+        .filter(|k| **k != "threads")
+    {
+        map.remove(*key);
+    }
+    serde_json::to_string_pretty(&summary).unwrap()
 }
 
 /// The outputs of `resumed` that must equal the uninterrupted run's in `reference` byte for
