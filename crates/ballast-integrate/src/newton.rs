@@ -80,13 +80,15 @@ pub struct NewtonSettings {
     /// either way; only the number of evaluations differs (fewer on large beds, where some
     /// contact changes at nearly every iterate).
     pub derivatives_after_a_change: bool,
-    /// With `active_set`: at this many iterates after the first solve, the plain law is
-    /// evaluated instead of the held one and its statuses are held from there (an active-set
-    /// update before convergence; docs/dynamics.md, "The frozen active set"). Most contacts
-    /// that change status in a step do so within the first increment, so choosing again there
-    /// saves the solve to convergence on the predictor's statuses that a check would then
-    /// discard. Where the law chooses the held statuses the plain and the held forces are the
-    /// same, so the update costs no evaluation.
+    /// With `active_set`: at the first this many iterates after the first solve, the plain law
+    /// is evaluated instead of the held one and the statuses it chooses (with the reversal rule
+    /// of the checks) are held from there: active-set updates before convergence
+    /// (docs/dynamics.md, "The frozen active set"). Most contacts that change status in a step
+    /// do so within the first increments, so choosing again there saves the solves to
+    /// convergence on the predictor's statuses that a check would then discard; after them the
+    /// statuses are frozen, since updating at every iterate cycles. Where the law chooses the
+    /// held statuses the plain and the held forces are the same, so an update costs no
+    /// evaluation.
     pub early_status_updates: usize,
 }
 
@@ -99,7 +101,7 @@ impl Default for NewtonSettings {
             reuse_jacobian: true,
             active_set: true,
             derivatives_after_a_change: true,
-            early_status_updates: 1,
+            early_status_updates: 5,
         }
     }
 }
@@ -534,16 +536,9 @@ impl NewtonSolver {
             let held = holding && !checking && !self.held.is_empty() && !early;
             self.evaluate(world, t_new, h, jacobians, held);
             profile.stop(Stage::Forces, clock);
-            let clock = profile.start();
-            if iteration == 0 {
-                self.compute_loads(world, dofs, t_new);
-            }
-            if holding && self.held.is_empty() {
-                // The first evaluation chooses the statuses held from now on (identical forces).
-                self.held.extend(statuses_of(&self.evaluation.contact_forces));
-            }
             // Whether an early update changed the held statuses, and whether it checked them.
             let mut early_changed = false;
+            let mut reversed = false;
             if early {
                 early_updates -= 1;
                 for (held, chosen) in self
@@ -551,11 +546,30 @@ impl NewtonSolver {
                     .iter_mut()
                     .zip(statuses_of(&self.evaluation.contact_forces))
                 {
-                    // Exactly the law's choice (no reversal rule), so that this evaluation is
-                    // also the held law's at the new statuses.
                     early_changed |= *held != chosen;
-                    *held = chosen;
+                    // With the reversal rule: taken exactly, an update makes a sliding contact
+                    // whose velocity crossed zero flip its force from one iterate to the next
+                    // (measured: twice the iterations and five times the retried steps at
+                    // `h omega = 14`; docs/dynamics.md).
+                    *held = next_held_status(*held, chosen);
+                    reversed |= *held != chosen;
                 }
+                // Where the law chose the held statuses this evaluation is the held law's;
+                // a contact held sticking against the law's choice needs the held forces.
+                if reversed {
+                    let clock = profile.start();
+                    self.evaluate(world, t_new, h, jacobians, true);
+                    profile.stop(Stage::Forces, clock);
+                    forced_evaluations += 1;
+                }
+            }
+            let clock = profile.start();
+            if iteration == 0 {
+                self.compute_loads(world, dofs, t_new);
+            }
+            if holding && self.held.is_empty() {
+                // The first evaluation chooses the statuses held from now on (identical forces).
+                self.held.extend(statuses_of(&self.evaluation.contact_forces));
             }
             // G = M a - F, a = alpha v + b_a; judged per body against its load.
             residual_norm = 0.0;

@@ -107,18 +107,19 @@ fn thrown_pile(early: usize, steps: usize, residual_tolerance: f64) -> (World, u
     (world, p.newton_iterations, p.retries)
 }
 
-/// Choosing the statuses again after the first increment (`early_status_updates`) saves the
-/// solve to convergence on the predictor's statuses that the check would discard: fewer Newton
+/// Choosing the statuses again at the first iterates (`early_status_updates`) saves the solves
+/// to convergence on the predictor's statuses that the check would discard: fewer Newton
 /// iterations on a pile whose contacts open, close and slide, and the same solution (both
 /// iterations are converged tightly, so their states agree far below a stone's motion).
 #[test]
 fn an_early_status_update_saves_iterations_and_finds_the_same_solution() {
-    let (with, iterations_with, retries_with) = thrown_pile(1, 150, 1e-7);
+    let early = NewtonSettings::default().early_status_updates;
+    assert!(early > 0);
+    let (with, iterations_with, retries_with) = thrown_pile(early, 150, 1e-7);
     let (without, iterations_without, retries_without) = thrown_pile(0, 150, 1e-7);
-
     assert_eq!((retries_with, retries_without), (0, 0));
     assert!(
-        (iterations_with as f64) < 0.95 * iterations_without as f64,
+        (iterations_with as f64) < 0.9 * iterations_without as f64,
         "{iterations_with} Newton iterations with the early update, {iterations_without} without"
     );
     let largest_difference = with
