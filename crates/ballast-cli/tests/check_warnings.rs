@@ -239,11 +239,8 @@ fn check_notes_that_density_scaling_is_on() {
 fn check_names_the_jacobian_only_for_park() {
     let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/sleeper-cyclic.toml");
     let text = std::fs::read_to_string(example).expect("example");
-    let park = text.replacen(
-        "integrator = \"explicit\"",
-        "integrator = \"park\"\njacobian = \"block\"",
-        1,
-    );
+    // The example's main phase is Park-Krylov: the Block Jacobian must be named as such.
+    let park = text.replacen("jacobian = \"krylov\"", "jacobian = \"block\"", 1);
     assert_ne!(park, text);
     let dir = tempfile::tempdir().expect("tempdir");
     let scene = dir.path().join("scene.toml");
