@@ -445,10 +445,14 @@ fn study_command(
 }
 
 fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary, run::RunError>) -> ExitCode {
+    use std::io::Write;
+    // The run is over and its outputs are written: a closed stdout or stderr (`| head`) must not
+    // turn it into a panic, so write errors are ignored here.
     match result {
         Ok(summary) => {
             if !quiet {
-                println!(
+                let _ = writeln!(
+                    std::io::stdout().lock(),
                     "{}: {} bodies, {} steps, {:.3} s simulated in {:.1} s; porosity {:.4} -> {:.4}; outputs in {}",
                     path.display(),
                     summary.bodies,
@@ -464,11 +468,11 @@ fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary,
         }
         Err(e @ run::RunError::Interrupted { signal, .. }) => {
             // Not an error: the line says where the outputs are and how to continue.
-            eprintln!("{e}");
+            let _ = writeln!(std::io::stderr().lock(), "{e}");
             ExitCode::from(signal.exit_code())
         }
         Err(e) => {
-            eprintln!("error: {}: {e}", path.display());
+            let _ = writeln!(std::io::stderr().lock(), "error: {}: {e}", path.display());
             ExitCode::from(1)
         }
     }

@@ -307,6 +307,13 @@ pub struct Summary {
     pub status: String,
 }
 
+/// One line on stderr. A closed stderr (`ballast run ... 2>&1 | head`) is no reason to stop a
+/// run: `eprintln!` panics when the write fails, which lost the whole run.
+fn say(line: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
 /// Everything the loop tracks between samples.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Tracker {
@@ -780,7 +787,7 @@ impl Progress {
     /// once it has ended, so that it ends at t = 0).
     /// Prints `warning` (one line on stderr, also when quiet) and keeps it for the summary.
     fn warn(&self, warnings: &mut Vec<String>, warning: String) {
-        self.bar.suspend(|| eprintln!("warning: {warning}"));
+        self.bar.suspend(|| say(format_args!("warning: {warning}")));
         warnings.push(warning);
     }
 
@@ -882,10 +889,10 @@ fn drive_to_the_end(
             // Between two steps: the state is whole, and a checkpoint of it resumes bitwise.
             let time = state.built.world.time();
             progress.bar.suspend(|| {
-                eprintln!(
+                say(format_args!(
                     "{} at t = {time:.6} s: writing a checkpoint and the outputs (a second signal stops at once)",
                     signal.name()
-                )
+                ))
             });
             write_checkpoint(&mut state, &integrator, out)?;
             pause_if_test_hook_says_so();
@@ -901,11 +908,11 @@ fn drive_to_the_end(
     // in one line that also reaches a log file (the bar is drawn only on a terminal).
     if !options.quiet {
         progress.bar.suspend(|| {
-            eprintln!(
+            say(format_args!(
                 "t = {:.6} s reached after {:.1} s of stepping; writing the final outputs (frames, animation, report)",
                 state.built.world.time().max(0.0),
                 stepping.as_secs_f64()
-            )
+            ))
         });
     }
     let finished = finish(scene, state, ending, started, out);

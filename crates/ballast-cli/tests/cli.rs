@@ -1493,3 +1493,39 @@ fn a_checkpoint_of_another_format_or_damaged_gets_one_line_and_exit_2() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A run whose stdout and stderr are closed pipes (`ballast run ... 2>&1 | head -0`) completes
+/// and writes its outputs: its warning in the fill, its progress lines and its closing line
+/// fail to be written, and that is no reason to stop (`eprintln!` panicked there, which lost
+/// the whole run).
+#[test]
+fn a_run_with_closed_output_streams_completes() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ballast"))
+        .args(["run".as_ref(), scene_path("determinism.toml").as_os_str()])
+        .args(["--out".as_ref(), out.as_os_str()])
+        // The fill is cut while the stones still move: a warning is printed mid-run.
+        .args(["--max-fill-time", "0.01", "--duration", "0.02"])
+        .current_dir(tmp.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the ballast binary runs");
+    // Close the reading ends before the run writes anything.
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let status = child.wait().expect("waited for");
+    assert!(status.success(), "{status}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary.json"))
+            .expect("json");
+    assert_eq!(summary["status"], "completed", "{summary}");
+    let warnings = summary["warnings"].as_array().expect("warnings");
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap_or("").contains("fill was cut")),
+        "the run must have tried to print a warning: {summary}"
+    );
+}

@@ -827,8 +827,11 @@ passing_percent = [0.0, 37.5, 95.0, 100.0]
             AUTO_EXPLICIT_FRACTION * stiffest.critical_step
         );
 
-        let sleeper =
-            example("sleeper-cyclic.toml").replace("integrator = \"explicit\"", "integrator = \"park\"");
+        // The example with Park (the default, block, Jacobian) for its main phase and its fill.
+        let sleeper = example("sleeper-cyclic.toml")
+            .replacen("jacobian = \"krylov\"\n", "", 1)
+            .replace("integrator = \"explicit\"", "integrator = \"park\"");
+        assert!(!sleeper.contains("explicit\"") && !sleeper.contains("krylov"));
         let scene = parsed(&sleeper);
         let fill = scene.fill.as_ref().unwrap();
         assert_eq!(scene.simulation.dt, 3.0 / omega(&scene));
