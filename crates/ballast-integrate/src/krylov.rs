@@ -125,22 +125,8 @@ impl KrylovSolver {
                 *d = 1.0;
             }
         }
-        self.preconditioner.assemble_from(
-            &self.diagonal,
-            held,
-            world
-                .elements()
-                .as_slice()
-                .iter()
-                .zip(&evaluation.stiffness)
-                .flat_map(|(e, stiffness)| {
-                    let own = stiffness.own_blocks();
-                    [
-                        (dofs.slot[e.key.vertex_body as usize], own.vertex),
-                        (dofs.slot[e.key.edge_body as usize], own.edge),
-                    ]
-                }),
-        );
+        self.preconditioner
+            .assemble(world, evaluation, &self.diagonal, held, &dofs.slot);
     }
 
     /// `increment = -J^{-1} residual`, to the forcing tolerance (preconditioned BiCGSTAB, module
