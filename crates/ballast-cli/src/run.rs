@@ -877,7 +877,7 @@ fn drive_to_the_end(
             if let Some(main) = build::main_phase_settings(&mut state.built.world, scene) {
                 integrator = main;
             }
-            integrator.reset_profile();
+            // Zeroes the fill's counts, which the profile kept with its clock off.
             integrator.set_profiling(true);
         }
         if let Err(fault) = stepped? {

@@ -536,7 +536,8 @@ impl NewtonSolver {
             let held = holding && !checking && !self.held.is_empty() && !early;
             self.evaluate(world, t_new, h, jacobians, held);
             profile.stop(Stage::Forces, clock);
-            // Whether an early update changed the held statuses, and whether it checked them.
+            // Whether an early update changed the held statuses, and whether the reversal rule
+            // held a contact against the law's choice (then its forces are evaluated again).
             let mut early_changed = false;
             let mut reversed = false;
             if early {
