@@ -56,8 +56,32 @@ pub(crate) struct KrylovSolver {
     pub inner_iterations: usize,
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// `K` sums of `term(i)` over `i` in `0..n`, each in four interleaved partial sums: a fixed order
+/// (the same bits whatever the thread count), without one long chain of dependent additions
+/// (a dot product of a 1000-stone bed's 3000 DOFs summed in one chain waits on 3000 additions
+/// one after the other). `term` may also write the vectors it reads, so that an update and the
+/// norm of its result are one pass.
+#[inline(always)]
+fn sums<const K: usize>(n: usize, mut term: impl FnMut(usize) -> [f64; K]) -> [f64; K] {
+    let mut lanes = [[0.0; K]; 4];
+    let whole = n - n % 4;
+    let mut i = 0;
+    while i < whole {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            let t = term(i + l);
+            for (a, t) in lane.iter_mut().zip(t) {
+                *a += t;
+            }
+        }
+        i += 4;
+    }
+    let mut rest = [0.0; K];
+    for j in whole..n {
+        for (a, t) in rest.iter_mut().zip(term(j)) {
+            *a += t;
+        }
+    }
+    std::array::from_fn(|k| (lanes[0][k] + lanes[1][k]) + (lanes[2][k] + lanes[3][k]) + rest[k])
 }
 
 impl KrylovSolver {
@@ -147,12 +171,14 @@ impl KrylovSolver {
             *r = -g;
         }
         r_hat.copy_from_slice(r);
-        let threshold = FORCING * dot(r, r).sqrt();
+        let [r_norm2] = sums(n, |i| [r[i] * r[i]]);
+        let threshold = FORCING * r_norm2.sqrt();
         let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+        // `(r~, r)`, carried from the pass that updates `r`.
+        let mut rho_new = r_norm2;
         let mut iterations = 0;
         while iterations < MAX_INNER && threshold > 0.0 {
             iterations += 1;
-            let rho_new = dot(r_hat, r);
             if rho_new == 0.0 || omega == 0.0 {
                 break;
             }
@@ -162,35 +188,36 @@ impl KrylovSolver {
             }
             self.precondition(p, y);
             self.apply(y, v);
-            let denominator = dot(r_hat, v);
+            let [denominator] = sums(n, |i| [r_hat[i] * v[i]]);
             if denominator == 0.0 {
                 break;
             }
             alpha = rho_new / denominator;
-            for ((s, r), v) in s[..n].iter_mut().zip(&r[..n]).zip(&v[..n]) {
-                *s = r - alpha * v;
-            }
-            for (x, y) in x[..n].iter_mut().zip(&y[..n]) {
-                *x += alpha * y;
-            }
-            if dot(s, s).sqrt() <= threshold {
+            // s = r - alpha v and x += alpha y, with |s|^2, in one pass.
+            let [s_norm2] = sums(n, |i| {
+                s[i] = r[i] - alpha * v[i];
+                x[i] += alpha * y[i];
+                [s[i] * s[i]]
+            });
+            if s_norm2.sqrt() <= threshold {
                 break;
             }
             self.precondition(s, z);
             self.apply(z, t);
-            let tt = dot(t, t);
+            let [tt, ts] = sums(n, |i| [t[i] * t[i], t[i] * s[i]]);
             if tt == 0.0 {
                 break;
             }
-            omega = dot(t, s) / tt;
-            for (x, z) in x[..n].iter_mut().zip(&z[..n]) {
-                *x += omega * z;
-            }
-            for ((r, s), t) in r[..n].iter_mut().zip(&s[..n]).zip(&t[..n]) {
-                *r = s - omega * t;
-            }
+            omega = ts / tt;
+            // x += omega z and r = s - omega t, with |r|^2 and the next (r~, r), in one pass.
+            let [r_norm2, next_rho] = sums(n, |i| {
+                x[i] += omega * z[i];
+                r[i] = s[i] - omega * t[i];
+                [r[i] * r[i], r_hat[i] * r[i]]
+            });
             rho = rho_new;
-            if dot(r, r).sqrt() <= threshold {
+            rho_new = next_rho;
+            if r_norm2.sqrt() <= threshold {
                 break;
             }
         }

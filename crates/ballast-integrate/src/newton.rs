@@ -207,8 +207,10 @@ pub(crate) struct NewtonSolver {
     q: Vec<f64>,
     residual: Vec<f64>,
     increment: Vec<f64>,
-    /// Per dynamic body, the load its residual is judged against (N), from the predictor.
-    loads: Vec<f64>,
+    /// Per DOF, the weight of its residual: `1 / (length scale x load)`, with the load of its
+    /// body the residual is judged against (N; `NewtonSolver::compute_weights`), 0 for a held
+    /// DOF.
+    weights: Vec<f64>,
     /// The statuses held while iterating (frozen active set), in element order.
     held: Vec<ContactStatus>,
     /// The Newton matrix's diagonal without contacts (`DofData::newton_diagonal`).
@@ -432,7 +434,7 @@ impl NewtonSolver {
             q: Vec::new(),
             residual: Vec::new(),
             increment: Vec::new(),
-            loads: Vec::new(),
+            weights: Vec::new(),
             held: Vec::new(),
             diagonal: Vec::new(),
             blocks: BlockDiagonal::default(),
@@ -566,7 +568,7 @@ impl NewtonSolver {
             }
             let clock = profile.start();
             if iteration == 0 {
-                self.compute_loads(world, dofs, t_new);
+                self.compute_weights(world, dofs, t_new);
             }
             if holding && self.held.is_empty() {
                 // The first evaluation chooses the statuses held from now on (identical forces).
@@ -574,11 +576,11 @@ impl NewtonSolver {
             }
             // G = M a - F, a = alpha v + b_a; judged per body against its load.
             residual_norm = 0.0;
+            let mut finite = true;
             for (k, &b) in dofs.bodies.iter().enumerate() {
                 let s = &self.trial[b as usize];
                 let f = self.evaluation.body_forces[b as usize];
                 let v = [s.velocity.x, s.velocity.y, s.angular_velocity];
-                let load = self.loads[k];
                 for c in 0..3 {
                     let i = 3 * k + c;
                     if dofs.held[i] {
@@ -589,14 +591,15 @@ impl NewtonSolver {
                         continue;
                     }
                     let a = alpha * v[c] + form.b_a[i];
-                    self.residual[i] = dofs.mass[i] * a - f[c];
-                    let force = self.residual[i] / dofs.length_scale[i];
-                    residual_norm = f64::max(residual_norm, force.abs() / load);
+                    let r = dofs.mass[i] * a - f[c];
+                    self.residual[i] = r;
+                    finite &= r.is_finite();
+                    residual_norm = f64::max(residual_norm, r.abs() * self.weights[i]);
                 }
             }
             profile.stop(Stage::Update, clock);
-            // `f64::max` drops NaN, so look at the residuals themselves.
-            if !residual_norm.is_finite() || self.residual.iter().any(|r| !r.is_finite()) {
+            // (`f64::max` drops NaN, hence the flag.)
+            if !finite || !residual_norm.is_finite() {
                 return Err(StepError::NonFinite {
                     time: t_new,
                     body: first_non_finite(&self.residual, dofs),
@@ -703,11 +706,14 @@ impl NewtonSolver {
             solves += 1;
             let clock = profile.start();
             let mut increment = 0.0;
+            let mut finite = true;
             for i in 0..n {
-                self.q[i] += self.increment[i];
-                increment = f64::max(increment, self.increment[i].abs() * dofs.length_scale[i]);
+                let d = self.increment[i];
+                self.q[i] += d;
+                finite &= d.is_finite();
+                increment = f64::max(increment, d.abs() * dofs.length_scale[i]);
             }
-            if self.increment.iter().any(|d| !d.is_finite()) {
+            if !finite {
                 return Err(StepError::NonFinite {
                     time: t_new,
                     body: first_non_finite(&self.increment, dofs),
@@ -775,17 +781,26 @@ impl NewtonSolver {
         }
     }
 
-    /// Each dynamic body's load scale: its external force (weight, applied load, exciter), never
-    /// below its weight in 1 m/s^2 (a free body in zero gravity). The contact forces a body
-    /// carries are deliberately not part of it (module docs: judged against them, a settling
-    /// bed kept its kinetic energy up).
-    fn compute_loads(&mut self, world: &World, dofs: &DofData, t: f64) {
-        self.loads.clear();
-        self.loads.extend(dofs.bodies.iter().map(|&b| {
+    /// Each DOF's residual weight (`NewtonSolver::weights`), from its body's load scale: its
+    /// external force (weight, applied load, exciter), never below its weight in 1 m/s^2 (a free
+    /// body in zero gravity). The contact forces a body carries are deliberately not part of it
+    /// (module docs: judged against them, a settling bed kept its kinetic energy up). Formed once
+    /// a step, so that an iteration multiplies instead of dividing twice per DOF.
+    fn compute_weights(&mut self, world: &World, dofs: &DofData, t: f64) {
+        self.weights.clear();
+        for (k, &b) in dofs.bodies.iter().enumerate() {
             let external = world.external_force(b as usize, t).length();
             // The real mass: density scaling changes inertia, not the loads.
-            external.max(world.bodies()[b as usize].mass)
-        }));
+            let load = external.max(world.bodies()[b as usize].mass);
+            self.weights.extend((0..3).map(|c| {
+                let i = 3 * k + c;
+                if dofs.held[i] {
+                    0.0
+                } else {
+                    1.0 / (dofs.length_scale[i] * load)
+                }
+            }));
+        }
     }
 
     /// Forms (and factors) the Newton matrix from the current evaluation's derivatives.
