@@ -23,6 +23,7 @@ use thiserror::Error;
 use tiny_skia::{FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
 
 use crate::atomic::write_atomic;
+use rayon::prelude::*;
 
 /// One stone as drawn: world vertices (m) and the scalar it is coloured by.
 #[derive(Debug, Clone, PartialEq)]
@@ -1147,6 +1148,10 @@ pub struct GifOptions {
     pub delay_ms: u32,
 }
 
+/// Frames of an animation decoded, indexed and encoded in parallel at a time (their index
+/// buffers are kept until the batch is written).
+const GIF_BATCH: usize = 16;
+
 /// Samples of the NeuQuant palette training: 1 is best and slowest, 30 fastest.
 const PALETTE_SAMPLE_FACTOR: i32 = 10;
 
@@ -1209,40 +1214,36 @@ pub fn write_animation<P: AsRef<Path>>(
             "{w} x {h} px is too large for a GIF"
         )));
     };
-    let mut encoded = Vec::new();
-    {
-        let mut encoder =
-            gif::Encoder::new(&mut encoded, gif_width, gif_height, &palette).map_err(gif_error)?;
-        encoder.set_repeat(gif::Repeat::Infinite).map_err(gif_error)?;
-        let mut previous: Vec<u8> = Vec::new();
+    // Each frame's palette indices, its changed rectangle and its LZW code depend on itself and
+    // the frame before only, so they are made in parallel, a batch at a time (memory bounded),
+    // and written in order: the same file as one frame after the other.
+    let index_frame = |index: usize, image: RgbaImage| -> Result<Vec<u8>, RenderError> {
+        if image.dimensions() != (w, h) {
+            return Err(RenderError::FrameSizeMismatch {
+                index,
+                expected: (w, h),
+                found: image.dimensions(),
+            });
+        }
         let mut cache = std::collections::HashMap::<[u8; 4], u8>::new();
-        for (index, frame_path) in kept.iter().enumerate() {
-            let image = if index == 0 {
-                first.clone()
-            } else {
-                load(frame_path)?
-            };
-            if image.dimensions() != (w, h) {
-                return Err(RenderError::FrameSizeMismatch {
-                    index,
-                    expected: (w, h),
-                    found: image.dimensions(),
-                });
-            }
-            let indices: Vec<u8> = image
-                .pixels()
-                .map(|p| *cache.entry(p.0).or_insert_with(|| quantiser.index_of(&p.0) as u8))
-                .collect();
-            let mut frame = gif::Frame {
-                delay,
-                dispose: gif::DisposalMethod::Keep,
-                ..gif::Frame::default()
-            };
-            if previous.is_empty() {
+        Ok(image
+            .pixels()
+            .map(|p| *cache.entry(p.0).or_insert_with(|| quantiser.index_of(&p.0) as u8))
+            .collect())
+    };
+    let encode_frame = |indices: &[u8], previous: Option<&[u8]>| -> gif::Frame<'static> {
+        let mut frame = gif::Frame {
+            delay,
+            dispose: gif::DisposalMethod::Keep,
+            ..gif::Frame::default()
+        };
+        match previous {
+            None => {
                 frame.width = gif_width;
                 frame.height = gif_height;
-                frame.buffer = std::borrow::Cow::Owned(indices.clone());
-            } else {
+                frame.buffer = std::borrow::Cow::Owned(indices.to_vec());
+            }
+            Some(previous) => {
                 // The rectangle of changed pixels (one transparent pixel when none changed).
                 let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
                 for y in 0..h {
@@ -1275,8 +1276,47 @@ pub fn write_animation<P: AsRef<Path>>(
                 frame.transparent = Some(transparent);
                 frame.buffer = std::borrow::Cow::Owned(buffer);
             }
-            encoder.write_frame(&frame).map_err(gif_error)?;
-            previous = indices;
+        }
+        frame.make_lzw_pre_encoded();
+        frame
+    };
+    let mut encoded = Vec::new();
+    {
+        let mut encoder =
+            gif::Encoder::new(&mut encoded, gif_width, gif_height, &palette).map_err(gif_error)?;
+        encoder.set_repeat(gif::Repeat::Infinite).map_err(gif_error)?;
+        let mut first = Some(first);
+        let mut previous: Option<Vec<u8>> = None;
+        for (batch_index, batch) in kept.chunks(GIF_BATCH).enumerate() {
+            let base = batch_index * GIF_BATCH;
+            let indices: Vec<Result<Vec<u8>, RenderError>> = batch
+                .par_iter()
+                .enumerate()
+                .map(|(j, frame_path)| {
+                    let image = match (base + j, &first) {
+                        (0, Some(image)) => image.clone(),
+                        _ => load(frame_path)?,
+                    };
+                    index_frame(base + j, image)
+                })
+                .collect();
+            first = None;
+            let indices = indices.into_iter().collect::<Result<Vec<_>, _>>()?;
+            let frames: Vec<gif::Frame<'static>> = (0..indices.len())
+                .into_par_iter()
+                .map(|j| {
+                    let before = if j == 0 {
+                        previous.as_deref()
+                    } else {
+                        Some(indices[j - 1].as_slice())
+                    };
+                    encode_frame(&indices[j], before)
+                })
+                .collect();
+            for frame in &frames {
+                encoder.write_lzw_pre_encoded_frame(frame).map_err(gif_error)?;
+            }
+            previous = indices.into_iter().last();
         }
     }
     write_atomic(path, &encoded).map_err(|source| io_error(path, source))?;

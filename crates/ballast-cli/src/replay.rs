@@ -10,6 +10,7 @@ use crate::render::{self, DrawnBody, FrameView};
 use crate::rows::{self, BodyRef, ContactRow, ShapeRow, StateRow, TableError};
 use crate::run::{RunError, output_error};
 use ballast_geom::Vec2;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -97,9 +98,12 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
         .collect();
     states.sort();
+    // Read (and below drawn) in parallel; an error is the first file's in order.
     let loaded: Vec<SavedState> = states
-        .iter()
+        .par_iter()
         .map(|p| SavedState::read(p, &shapes))
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect::<Result<_, _>>()?;
     let final_path = dir.join("final_state.csv");
     let final_state = if final_path.exists() {
@@ -159,24 +163,30 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
             })
             .collect()
     };
-    let mut view = None;
-    let mut paths = Vec::new();
     let color = if by_force {
         render::ColorBy::Force
     } else {
         render::ColorBy::Velocity
     };
-    for (k, state) in loaded.iter().enumerate() {
-        let bodies = draw(&state.rows);
-        if view.is_none() {
-            view = FrameView::fit(&bodies, 0.03, 800);
-        }
-        let Some(v) = view else { break };
-        let path = frames_dir.join(format!("{k:05}.png"));
-        render::render_frame(&bodies, None, &v, color, (0.0, high), state.t, &path)
-            .map_err(|e| output_error(&path, e))?;
-        paths.push(path);
-    }
+    // One view for all frames, fitted to the first; each frame is drawn and written on its own.
+    let view = loaded
+        .first()
+        .and_then(|state| FrameView::fit(&draw(&state.rows), 0.03, 800));
+    let paths: Vec<PathBuf> = match view {
+        None => Vec::new(),
+        Some(v) => loaded
+            .par_iter()
+            .enumerate()
+            .map(|(k, state)| {
+                let path = frames_dir.join(format!("{k:05}.png"));
+                render::render_frame(&draw(&state.rows), None, &v, color, (0.0, high), state.t, &path)
+                    .map_err(|e| output_error(&path, e))?;
+                Ok(path)
+            })
+            .collect::<Vec<Result<PathBuf, RunError>>>()
+            .into_iter()
+            .collect::<Result<_, _>>()?,
+    };
     if gif && !paths.is_empty() {
         let path = dir.join("animation.gif");
         let options = settings.map(|s| s.gif).unwrap_or_default().options(80);
