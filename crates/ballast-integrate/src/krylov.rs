@@ -269,6 +269,20 @@ mod tests {
     }
 
     #[test]
+    fn sums_visit_every_index_once_whatever_the_remainder() {
+        for n in [0, 1, 3, 4, 7, 12] {
+            let mut visited = vec![0; n];
+            let [count, squares] = sums(n, |i| {
+                visited[i] += 1;
+                [1.0, (i * i) as f64]
+            });
+            assert!(visited.iter().all(|&v| v == 1), "{n}: {visited:?}");
+            assert_eq!(count, n as f64);
+            assert_eq!(squares, (0..n).map(|i| (i * i) as f64).sum::<f64>());
+        }
+    }
+
+    #[test]
     fn without_contacts_the_solve_is_the_mass_solve() {
         let mass = [2.0, 2.0, 0.5];
         let mut s = solver(&mass, 10.0, Vec::new());
