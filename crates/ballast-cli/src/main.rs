@@ -447,7 +447,7 @@ fn study_command(
 fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary, run::RunError>) -> ExitCode {
     use std::io::Write;
     // The run is over and its outputs are written: a closed stdout or stderr (`| head`) must not
-    // turn it into a panic, so write errors are ignored here.
+    // turn it into a panic, so write errors are ignored here (`run::say` on stderr).
     match result {
         Ok(summary) => {
             if !quiet {
@@ -468,11 +468,11 @@ fn report(path: &Path, out_dir: &Path, quiet: bool, result: Result<run::Summary,
         }
         Err(e @ run::RunError::Interrupted { signal, .. }) => {
             // Not an error: the line says where the outputs are and how to continue.
-            let _ = writeln!(std::io::stderr().lock(), "{e}");
+            run::say(format_args!("{e}"));
             ExitCode::from(signal.exit_code())
         }
         Err(e) => {
-            let _ = writeln!(std::io::stderr().lock(), "error: {}: {e}", path.display());
+            run::say(format_args!("error: {}: {e}", path.display()));
             ExitCode::from(1)
         }
     }

@@ -309,7 +309,7 @@ pub struct Summary {
 
 /// One line on stderr. A closed stderr (`ballast run ... 2>&1 | head`) is no reason to stop a
 /// run: `eprintln!` panics when the write fails, which lost the whole run.
-fn say(line: std::fmt::Arguments<'_>) {
+pub fn say(line: std::fmt::Arguments<'_>) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }

@@ -208,8 +208,7 @@ pub(crate) struct NewtonSolver {
     residual: Vec<f64>,
     increment: Vec<f64>,
     /// Per DOF, the weight of its residual: `1 / (length scale x load)`, with the load of its
-    /// body the residual is judged against (N; `NewtonSolver::compute_weights`), 0 for a held
-    /// DOF.
+    /// body the residual is judged against (N; `NewtonSolver::compute_weights`).
     weights: Vec<f64>,
     /// The statuses held while iterating (frozen active set), in element order.
     held: Vec<ContactStatus>,
@@ -792,14 +791,8 @@ impl NewtonSolver {
             let external = world.external_force(b as usize, t).length();
             // The real mass: density scaling changes inertia, not the loads.
             let load = external.max(world.bodies()[b as usize].mass);
-            self.weights.extend((0..3).map(|c| {
-                let i = 3 * k + c;
-                if dofs.held[i] {
-                    0.0
-                } else {
-                    1.0 / (dofs.length_scale[i] * load)
-                }
-            }));
+            self.weights
+                .extend((0..3).map(|c| 1.0 / (dofs.length_scale[3 * k + c] * load)));
         }
     }
 
