@@ -23,11 +23,57 @@ use crate::world::{Evaluation, World};
 use ballast_contact::ContactStiffness;
 
 /// Relative residual at which the inner solve stops: an inexact Newton forcing term (Eisenstat &
-/// Walker 1996); the outer iteration corrects what is left.
-const FORCING: f64 = 1e-3;
+/// Walker 1996); the outer iteration corrects what is left. With the absolute bound of
+/// [`OuterTolerances`] beside it, 1e-2 cost the least on the 200-stone copies of both stiff
+/// examples (docs/performance.md, "The inner solve stopped by the outer test"): 1e-3 spent a
+/// third more inner iterations for no fewer Newton iterations, 3e-2 more Newton iterations
+/// than the inner ones it saved.
+const FORCING: f64 = 1e-2;
 
 /// Inner iterations after which the inner solve gives its best so far.
 const MAX_INNER: usize = 200;
+
+/// Fraction of the outer iteration's tolerances below which an inner solve is precise enough
+/// whatever its relative residual ([`OuterTolerances`]). At 0.1 the Newton iterations grew by
+/// 15 % on the settling copy (the next iterate's residual too often just above the
+/// tolerance); at 0.01 they did not. (With stiff contacts the residual bound is the one that
+/// binds: at 0.01 and at 1 for the increment the runs were identical.)
+const TOLERANCE_FRACTION: f64 = 0.01;
+
+/// The outer (Newton) iteration's stopping test, which bounds how precise an inner solve needs
+/// to be: once the linear residual left, weighted as the Newton residual is, is below a fraction
+/// of the residual tolerance and its preconditioned image (an estimate of the increment's error,
+/// m) below the same fraction of the increment tolerance, more inner iterations cannot change
+/// whether the next Newton iterate passes (Eisenstat & Walker's forcing term is a relative
+/// bound; near the root this absolute one is the looser and ends the last solves early).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct OuterTolerances<'a> {
+    /// Per DOF, the weight of the Newton residual (`NewtonSolver::weights`).
+    pub residual_weights: &'a [f64],
+    /// Per DOF, the length scale of the increment (`DofData::length_scale`).
+    pub length_scale: &'a [f64],
+    /// The Newton residual tolerance (weighted max norm).
+    pub residual: f64,
+    /// The Newton increment tolerance (m, max norm).
+    pub increment: f64,
+}
+
+impl OuterTolerances<'_> {
+    /// Whether the weighted linear residual `r` is below the fraction of the residual tolerance.
+    fn residual_within(&self, r: &[f64]) -> bool {
+        let limit = TOLERANCE_FRACTION * self.residual;
+        r.iter()
+            .zip(self.residual_weights)
+            .all(|(r, w)| r.abs() * w <= limit)
+    }
+
+    /// Whether the preconditioned residual `z` (a length per DOF, scaled) is below the fraction
+    /// of the increment tolerance.
+    fn increment_within(&self, z: &[f64]) -> bool {
+        let limit = TOLERANCE_FRACTION * self.increment;
+        z.iter().zip(self.length_scale).all(|(z, l)| z.abs() * l <= limit)
+    }
+}
 
 /// One contact's part of the Newton matrix.
 #[derive(Debug, Clone, Copy)]
@@ -153,10 +199,18 @@ impl KrylovSolver {
             .assemble(world, evaluation, &self.diagonal, held, &dofs.slot);
     }
 
-    /// `increment = -J^{-1} residual`, to the forcing tolerance (preconditioned BiCGSTAB, module
-    /// docs); returns the inner iterations. On a breakdown the best iterate so far is returned
-    /// (the preconditioned residual if none): the outer iteration's contraction test judges it.
-    pub fn solve(&mut self, residual: &[f64], increment: &mut [f64]) -> usize {
+    /// `increment = -J^{-1} residual`, to the forcing tolerance or, when `outer` is given, until
+    /// the outer test cannot tell the difference ([`OuterTolerances`]), whichever comes first
+    /// (preconditioned BiCGSTAB, module docs); returns the inner iterations. On a breakdown the
+    /// best iterate so far is returned (the preconditioned residual if none, which is also the
+    /// answer when the residual already meets `outer`): the outer iteration's contraction test
+    /// judges it.
+    pub fn solve(
+        &mut self,
+        residual: &[f64],
+        increment: &mut [f64],
+        outer: Option<OuterTolerances<'_>>,
+    ) -> usize {
         let n = residual.len();
         debug_assert_eq!(n, self.diagonal.len());
         let mut work = std::mem::take(&mut self.work);
@@ -172,7 +226,21 @@ impl KrylovSolver {
         }
         r_hat.copy_from_slice(r);
         let [r_norm2] = sums(n, |i| [r[i] * r[i]]);
-        let threshold = FORCING * r_norm2.sqrt();
+        // Whether the linear residual `r` (with `z` as scratch for its preconditioned image)
+        // meets the outer tolerances.
+        let precise_enough = |solver: &Self, r: &[f64], z: &mut [f64]| {
+            outer.is_some_and(|outer| {
+                outer.residual_within(&r[..n]) && {
+                    solver.precondition(r, z);
+                    outer.increment_within(&z[..n])
+                }
+            })
+        };
+        let threshold = if precise_enough(self, r, z) {
+            0.0
+        } else {
+            FORCING * r_norm2.sqrt()
+        };
         let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
         // `(r~, r)`, carried from the pass that updates `r`.
         let mut rho_new = r_norm2;
@@ -199,7 +267,7 @@ impl KrylovSolver {
                 x[i] += alpha * y[i];
                 [s[i] * s[i]]
             });
-            if s_norm2.sqrt() <= threshold {
+            if s_norm2.sqrt() <= threshold || precise_enough(self, s, z) {
                 break;
             }
             self.precondition(s, z);
@@ -217,7 +285,7 @@ impl KrylovSolver {
             });
             rho = rho_new;
             rho_new = next_rho;
-            if r_norm2.sqrt() <= threshold {
+            if r_norm2.sqrt() <= threshold || precise_enough(self, r, z) {
                 break;
             }
         }
@@ -288,7 +356,7 @@ mod tests {
         let mut s = solver(&mass, 10.0, Vec::new());
         let residual = [1.0, -2.0, 0.25];
         let mut increment = [0.0; 3];
-        s.solve(&residual, &mut increment);
+        s.solve(&residual, &mut increment, None);
         for i in 0..3 {
             assert!(
                 (increment[i] + residual[i] / (100.0 * mass[i])).abs() < 1e-12,
@@ -297,10 +365,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_coupled_unsymmetric_system_is_solved_to_the_forcing_tolerance() {
-        // Two bodies joined by one sliding contact: its coupling of the tangent to the normal
-        // makes the matrix unsymmetric.
+    /// Two bodies joined by one sliding contact: its coupling of the tangent to the normal
+    /// makes the matrix unsymmetric.
+    fn coupled_unsymmetric_solver() -> KrylovSolver {
         let k = ContactStiffness {
             normal: [0.6, -0.8, 0.02, -0.6, 0.8, -0.03],
             tangent: [0.8, 0.6, -0.01, -0.8, -0.6, 0.025],
@@ -315,23 +382,63 @@ mod tests {
             k,
             index: coordinate_indices([0, 1], &[false; 6]),
         }];
-        let mass = [1.0, 1.0, 0.2, 2.0, 2.0, 0.3];
-        let mut s = solver(&mass, 10.0, contacts);
-        let residual = [1.0, -2.0, 0.5, 0.25, 3.0, -1.0];
-        let mut x = [0.0; 6];
-        s.solve(&residual, &mut x);
+        solver(&[1.0, 1.0, 0.2, 2.0, 2.0, 0.3], 10.0, contacts)
+    }
+
+    /// `|J x + g| / |g|`.
+    fn relative_linear_residual(s: &KrylovSolver, x: &[f64; 6], residual: &[f64; 6]) -> f64 {
         // The product's vectors carry the sink past the six DOFs.
         let (mut x_sunk, mut jx) = ([0.0; 7], [0.0; 7]);
-        x_sunk[..6].copy_from_slice(&x);
+        x_sunk[..6].copy_from_slice(x);
         s.apply(&x_sunk, &mut jx);
         let error: f64 = jx
             .iter()
-            .zip(&residual)
+            .zip(residual)
             .map(|(a, g)| (a + g).powi(2))
             .sum::<f64>()
             .sqrt();
-        let norm: f64 = residual.iter().map(|g| g * g).sum::<f64>().sqrt();
-        assert!(error <= FORCING * norm, "{error} against {norm}");
+        error / residual.iter().map(|g| g * g).sum::<f64>().sqrt()
+    }
+
+    const COUPLED_RESIDUAL: [f64; 6] = [1.0, -2.0, 0.5, 0.25, 3.0, -1.0];
+
+    #[test]
+    fn a_coupled_unsymmetric_system_is_solved_to_the_forcing_tolerance() {
+        let mut s = coupled_unsymmetric_solver();
+        let mut x = [0.0; 6];
+        s.solve(&COUPLED_RESIDUAL, &mut x, None);
+        let relative = relative_linear_residual(&s, &x, &COUPLED_RESIDUAL);
+        assert!(relative <= FORCING, "{relative}");
+    }
+
+    #[test]
+    fn the_outer_tolerances_end_the_solve_only_once_it_cannot_matter() {
+        let mut s = coupled_unsymmetric_solver();
+        let length_scale = [1.0; 6];
+        let outer = |weight: &'static [f64; 6]| OuterTolerances {
+            residual_weights: weight,
+            length_scale: &length_scale,
+            residual: 1.0,
+            // The block-diagonal increment is about 0.03 here.
+            increment: 10.0,
+        };
+        // A residual far below what the outer test resolves: no inner iteration, and the
+        // answer is the block-diagonal one.
+        let mut x = [0.0; 6];
+        let inner = s.solve(&COUPLED_RESIDUAL, &mut x, Some(outer(&[1e-6; 6])));
+        assert_eq!(inner, 0);
+        let (mut minus, mut block) = ([0.0; 7], [0.0; 7]);
+        for (m, g) in minus.iter_mut().zip(COUPLED_RESIDUAL) {
+            *m = -g;
+        }
+        s.precondition(&minus, &mut block);
+        assert_eq!(x[..], block[..6]);
+        // One the outer test does resolve: solved as without it, to the forcing tolerance.
+        let mut y = [0.0; 6];
+        let inner = s.solve(&COUPLED_RESIDUAL, &mut y, Some(outer(&[1.0; 6])));
+        assert!(inner > 0);
+        let relative = relative_linear_residual(&s, &y, &COUPLED_RESIDUAL);
+        assert!(relative <= FORCING, "{relative}");
     }
 
     /// Known: faer 0.24.4's BiCGSTAB fails on a diagonal system (module docs). If this starts to

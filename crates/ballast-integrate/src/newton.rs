@@ -32,7 +32,7 @@
 //! a matrix a few iterations old costs almost nothing in rate and saves the derivatives.
 
 use crate::error::StepError;
-use crate::krylov::KrylovSolver;
+use crate::krylov::{KrylovSolver, OuterTolerances};
 use crate::profile::{Stage, StepProfile};
 use crate::world::{Evaluation, Jacobians, World};
 use ballast_contact::{BodyState, ContactForce, ContactStatus, FrictionMode};
@@ -856,7 +856,15 @@ impl NewtonSolver {
                 }
             }
             JacobianMode::Krylov => {
-                let inner = self.krylov.solve(&self.residual, &mut self.increment);
+                let outer = OuterTolerances {
+                    residual_weights: &self.weights,
+                    length_scale: &dofs.length_scale,
+                    residual: self.settings.residual_tolerance,
+                    increment: self.settings.increment_tolerance,
+                };
+                let inner = self
+                    .krylov
+                    .solve(&self.residual, &mut self.increment, Some(outer));
                 profile.inner_iterations += inner;
             }
         }
