@@ -75,28 +75,27 @@ impl OuterTolerances<'_> {
     }
 }
 
-/// One contact's part of the Newton matrix.
-#[derive(Debug, Clone, Copy)]
-struct ContactBlock {
-    /// `dF/dq + alpha dF/dv` over `(x_V, y_V, theta_V, x_E, y_E, theta_E)`.
-    k: ContactStiffness,
-    /// Where each of the six coordinates sits in the solver's vectors: its DOF index, or the
-    /// sink (index `n`, past the DOFs) for a coordinate held by a guide or of a body without
-    /// DOFs. The sink reads 0 and what is written to it is dropped, so a held coordinate
-    /// neither moves the others nor is moved, without a branch per coordinate.
-    index: [u32; 6],
-}
-
 /// The matrix-free Newton matrix, its block-diagonal preconditioner and the vectors of the
 /// iteration (kept from step to step).
 #[derive(Debug, Default)]
 pub(crate) struct KrylovSolver {
-    contacts: Vec<ContactBlock>,
+    /// Per contact, in element order, its part of the Newton matrix: `dF/dq + alpha dF/dv` over
+    /// `(x_V, y_V, theta_V, x_E, y_E, theta_E)`. Taken from the evaluation the matrix is formed
+    /// from by swapping buffers, not copied.
+    stiffness: Vec<ContactStiffness>,
+    /// Per contact, where each of its six coordinates sits in the solver's vectors: its DOF
+    /// index, or the sink (index `n`, past the DOFs) for a coordinate held by a guide or of a
+    /// body without DOFs. The sink reads 0 and what is written to it is dropped, so a held
+    /// coordinate neither moves the others nor is moved, without a branch per coordinate.
+    index: Vec<[u32; 6]>,
+    /// The elements' and the DOFs' revisions `index` was built for: it changes once a step at
+    /// most, not at every matrix ((0, _): rebuild).
+    index_revision: (u64, u64),
     /// `alpha^2 (m, m, I)` per DOF.
     diagonal: Vec<f64>,
     preconditioner: BlockDiagonal,
     /// r, r~, p, v, y, s, z, t: `n + 1` entries each, the last the sink of
-    /// [`ContactBlock::index`] (0 between products).
+    /// [`KrylovSolver::index`] (0 between products).
     work: [Vec<f64>; 8],
     /// Inner iterations of the last solve.
     pub inner_iterations: usize,
@@ -139,13 +138,13 @@ impl KrylovSolver {
         for ((o, d), x) in out.iter_mut().zip(&self.diagonal).zip(x) {
             *o = d * x;
         }
-        for c in &self.contacts {
+        for (k, index) in self.stiffness.iter().zip(&self.index) {
             let mut local = [0.0; 6];
-            for (l, &i) in local.iter_mut().zip(&c.index) {
+            for (l, &i) in local.iter_mut().zip(index) {
                 *l = x[i as usize];
             }
-            let y = c.k.apply(&local);
-            for (y, &i) in y.iter().zip(&c.index) {
+            let y = k.apply(&local);
+            for (y, &i) in y.iter().zip(index) {
                 out[i as usize] -= y;
             }
         }
@@ -167,28 +166,11 @@ impl KrylovSolver {
     /// Forms the matrix from an evaluation with every contact's stiffness
     /// (`Jacobians::Stiffness`) at `alpha`, and its block-diagonal preconditioner. Held DOFs get
     /// identity rows and columns (no increment; the free DOFs solve the reduced system), in the
-    /// contact blocks, the diagonal and the preconditioner.
-    pub fn form(&mut self, world: &World, evaluation: &Evaluation, dofs: &DofData, alpha: f64) {
+    /// contact blocks, the diagonal and the preconditioner. The evaluation's stiffness is moved
+    /// into the matrix (its buffer is left with the matrix's last one, to be overwritten by the
+    /// next evaluation with derivatives).
+    pub fn form(&mut self, world: &World, evaluation: &mut Evaluation, dofs: &DofData, alpha: f64) {
         let held = &dofs.held;
-        self.contacts.clear();
-        self.contacts
-            .extend(
-                world
-                    .elements()
-                    .as_slice()
-                    .iter()
-                    .zip(&evaluation.stiffness)
-                    .map(|(e, &stiffness)| ContactBlock {
-                        k: stiffness,
-                        index: coordinate_indices(
-                            [
-                                dofs.slot[e.key.vertex_body as usize],
-                                dofs.slot[e.key.edge_body as usize],
-                            ],
-                            held,
-                        ),
-                    }),
-            );
         dofs.newton_diagonal(alpha, &mut self.diagonal);
         for (d, &h) in self.diagonal.iter_mut().zip(held) {
             if h {
@@ -197,6 +179,21 @@ impl KrylovSolver {
         }
         self.preconditioner
             .assemble(world, evaluation, &self.diagonal, held, &dofs.slot);
+        std::mem::swap(&mut self.stiffness, &mut evaluation.stiffness);
+        let revision = (world.elements().revision(), dofs.revision);
+        if revision.0 == 0 || revision != self.index_revision || self.index.len() != self.stiffness.len() {
+            self.index.clear();
+            self.index.extend(world.elements().as_slice().iter().map(|e| {
+                coordinate_indices(
+                    [
+                        dofs.slot[e.key.vertex_body as usize],
+                        dofs.slot[e.key.edge_body as usize],
+                    ],
+                    held,
+                )
+            }));
+            self.index_revision = revision;
+        }
     }
 
     /// `increment = -J^{-1} residual`, to the forcing tolerance or, when `outer` is given, until
@@ -299,7 +296,7 @@ impl KrylovSolver {
     }
 }
 
-/// [`ContactBlock::index`] for a contact between the bodies of DOF slots `slots`
+/// [`KrylovSolver::index`] for a contact between the bodies of DOF slots `slots`
 /// (`u32::MAX`: no DOFs), with `held` the held flags of all `n` DOFs.
 fn coordinate_indices(slots: [u32; 2], held: &[bool]) -> [u32; 6] {
     let sink = held.len() as u32;
@@ -318,8 +315,9 @@ fn coordinate_indices(slots: [u32; 2], held: &[bool]) -> [u32; 6] {
 mod tests {
     use super::*;
 
-    /// A solver for `dofs` masses and contacts given directly (no world).
-    fn solver(mass: &[f64], alpha: f64, contacts: Vec<ContactBlock>) -> KrylovSolver {
+    /// A solver for `dofs` masses and contacts (stiffness, coordinate indices) given directly
+    /// (no world).
+    fn solver(mass: &[f64], alpha: f64, contacts: Vec<(ContactStiffness, [u32; 6])>) -> KrylovSolver {
         let mut s = KrylovSolver {
             diagonal: mass.iter().map(|m| alpha * alpha * m).collect(),
             ..Default::default()
@@ -327,12 +325,12 @@ mod tests {
         s.preconditioner.assemble_from(
             &s.diagonal.clone(),
             &[],
-            contacts.iter().flat_map(|c| {
-                let own = c.k.own_blocks();
-                [(c.index[0] / 3, own.vertex), (c.index[3] / 3, own.edge)]
+            contacts.iter().flat_map(|(k, index)| {
+                let own = k.own_blocks();
+                [(index[0] / 3, own.vertex), (index[3] / 3, own.edge)]
             }),
         );
-        s.contacts = contacts;
+        (s.stiffness, s.index) = contacts.into_iter().unzip();
         s
     }
 
@@ -378,10 +376,7 @@ mod tests {
             vertex_arm_force: 0.05,
             edge_arm_force: -0.04,
         };
-        let contacts = vec![ContactBlock {
-            k,
-            index: coordinate_indices([0, 1], &[false; 6]),
-        }];
+        let contacts = vec![(k, coordinate_indices([0, 1], &[false; 6]))];
         solver(&[1.0, 1.0, 0.2, 2.0, 2.0, 0.3], 10.0, contacts)
     }
 

@@ -818,7 +818,7 @@ impl NewtonSolver {
                 profile.jacobian_updates += 1;
             }
             JacobianMode::Krylov => {
-                self.krylov.form(world, &self.evaluation, dofs, alpha);
+                self.krylov.form(world, &mut self.evaluation, dofs, alpha);
                 profile.jacobian_updates += 1;
             }
         }

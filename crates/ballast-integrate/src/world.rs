@@ -1008,9 +1008,9 @@ impl World {
                 rotations[b as usize]
             }
         };
-        out.stiffness.clear();
         match jacobians {
             Jacobians::ForcesOnly => {
+                out.stiffness.clear();
                 out.contact_forces
                     .par_iter_mut()
                     .zip(elements.par_iter())
@@ -1021,6 +1021,8 @@ impl World {
                     });
             }
             Jacobians::Stiffness { alpha } => {
+                // Every entry is written below: a buffer of the right length (the Krylov
+                // solver hands its last one back) is not cleared first.
                 out.stiffness.resize(elements.len(), ContactStiffness::default());
                 out.contact_forces
                     .par_iter_mut()
