@@ -464,6 +464,7 @@ fn memory(world: &World, h_e: f64, h_p: f64, stones: usize) -> anyhow::Result<Me
         world.gravity(),
         DetectionSettings::default(),
     )?;
+    copy.reserve_bodies(world.bodies().len());
     for (body, state) in world.bodies().iter().zip(world.states()) {
         let pose = Pose::new(state.position, state.angle);
         copy.add_body(BodyDef {

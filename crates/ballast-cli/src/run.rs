@@ -403,7 +403,7 @@ pub const CHECKPOINT_MAGIC: &[u8; 19] = b"ballast checkpoint\n";
 /// Version of the checkpoint's layout: the postcard encoding of [`RunState`]. Raised whenever
 /// that state changes shape, so that an older or newer checkpoint is refused in one line
 /// instead of decoding into nonsense. (Format 0 was bincode 1.3 without a header.)
-pub const CHECKPOINT_FORMAT: u32 = 5;
+pub const CHECKPOINT_FORMAT: u32 = 6;
 
 /// A checkpoint file: [`CHECKPOINT_MAGIC`], [`CHECKPOINT_FORMAT`] as 4 little-endian bytes, the
 /// writing program's version (one length byte, then UTF-8), then the run state in postcard

@@ -67,6 +67,32 @@ impl PartialOrd for ElementKey {
     }
 }
 
+/// Which force law an element follows: its pair of materials' law, by index, with the normal
+/// dashpot sized for this element's bodies. Only the dashpot depends on the element (on its
+/// effective mass, and for the explicit method on the step); the stiffnesses, the friction and
+/// the cap are the pair's, kept once in the owner's table instead of in every element (an
+/// element is 88 bytes instead of 128).
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
+pub struct ElementLaw {
+    /// Index of the pair's law in the table of the world the element belongs to
+    /// (`ballast_integrate::World`: materials `a <= b` at `a * materials + b`).
+    pub pair: u32,
+    /// `c_n` of this element, N s/m.
+    pub normal_damping: f64,
+}
+
+impl ElementLaw {
+    /// The element's full law: `pair_law` (the law of its pair, the table's entry
+    /// [`ElementLaw::pair`]) with this element's dashpot.
+    #[inline]
+    pub fn resolve(&self, pair_law: &ContactLaw) -> ContactLaw {
+        ContactLaw {
+            normal_damping: self.normal_damping,
+            ..*pair_law
+        }
+    }
+}
+
 /// A live contact force element with its committed state.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct ContactElement {
@@ -74,8 +100,8 @@ pub struct ContactElement {
     pub key: ElementKey,
     /// Where it sits on both bodies.
     pub geometry: ContactGeometry,
-    /// The force law of the pair.
-    pub law: ContactLaw,
+    /// Its force law: the pair's, with its own dashpot.
+    pub law: ElementLaw,
     /// Committed tangential spring displacement `xi`, m.
     pub spring: f64,
     /// Committed friction mode.
@@ -151,7 +177,7 @@ impl ContactElements {
     pub fn synchronize(
         &mut self,
         detected: &[ElementKey],
-        describe: impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw) + Sync,
+        describe: impl Fn(&ElementKey) -> (ContactGeometry, ElementLaw) + Sync,
     ) -> ElementChanges {
         debug_assert!(detected.windows(2).all(|w| w[0] < w[1]));
         std::mem::swap(&mut self.elements, &mut self.previous);
@@ -178,7 +204,7 @@ impl ContactElements {
 
     /// Gives every live element the law `law(key)`, keeping its geometry and history (for a
     /// change of the pair laws, e.g. dashpots sized for new masses).
-    pub fn set_laws(&mut self, law: impl Fn(&ElementKey) -> ContactLaw) {
+    pub fn set_laws(&mut self, law: impl Fn(&ElementKey) -> ElementLaw) {
         for element in &mut self.elements {
             element.law = law(&element.key);
         }
@@ -225,7 +251,7 @@ fn merge_chunk(
     detected: &[ElementKey],
     keys: &[ElementKey],
     out: &mut [ContactElement],
-    describe: &impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw),
+    describe: &impl Fn(&ElementKey) -> (ContactGeometry, ElementLaw),
 ) -> ElementChanges {
     let mut changes = ElementChanges::default();
     let Some(first) = keys.first() else {
@@ -303,8 +329,32 @@ mod tests {
         assert_eq!(ContactElements::new().arrivals(&detected).count(), detected.len());
     }
 
+    #[test]
+    fn an_element_law_is_its_pairs_law_with_its_own_dashpot() {
+        let pair = ContactLaw {
+            normal_stiffness: 1e9,
+            normal_damping: 0.0,
+            tangential_stiffness: 5e8,
+            tangential_damping: 3.0,
+            friction: 0.6,
+            dashpot_cap: 1.0,
+        };
+        let law = ElementLaw {
+            pair: 7,
+            normal_damping: 250.0,
+        }
+        .resolve(&pair);
+        assert_eq!(
+            law,
+            ContactLaw {
+                normal_damping: 250.0,
+                ..pair
+            }
+        );
+    }
+
     /// Gives every new element the edge direction `direction`.
-    fn along(direction: Vec2) -> impl Fn(&ElementKey) -> (ContactGeometry, ContactLaw) + Sync {
+    fn along(direction: Vec2) -> impl Fn(&ElementKey) -> (ContactGeometry, ElementLaw) + Sync {
         move |_| {
             (
                 ContactGeometry {
@@ -312,7 +362,7 @@ mod tests {
                     edge_start_local: Vec2::ZERO,
                     edge_direction_local: direction,
                 },
-                ContactLaw::default(),
+                ElementLaw::default(),
             )
         }
     }

@@ -29,7 +29,7 @@ pub mod near_pass;
 pub mod neighbour_list;
 pub mod step_fitted_damping;
 
-pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey};
+pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey, ElementLaw};
 pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,
     FrictionMode, OwnBlocks, contact_force, contact_force_and_jacobian, contact_force_and_stiffness,

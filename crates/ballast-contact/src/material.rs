@@ -153,6 +153,12 @@ impl PairLaw {
         self.base.normal_stiffness
     }
 
+    /// The pair's law with its own dashpot coefficient (0 where the dashpot is fitted to a
+    /// restitution per contact: [`PairLaw::law`]).
+    pub fn base(&self) -> &ContactLaw {
+        &self.base
+    }
+
     /// The restitution the pair's dashpot is fitted to, if it is given as one.
     pub fn restitution(&self) -> Option<f64> {
         self.restitution

@@ -25,9 +25,11 @@ use ballast_contact::ContactStiffness;
 /// Relative residual at which the inner solve stops: an inexact Newton forcing term (Eisenstat &
 /// Walker 1996); the outer iteration corrects what is left. With the absolute bound of
 /// [`OuterTolerances`] beside it, 1e-2 cost the least on the 200-stone copies of both stiff
-/// examples (docs/performance.md, "The inner solve stopped by the outer test"): 1e-3 spent a
-/// third more inner iterations for no fewer Newton iterations, 3e-2 more Newton iterations
-/// than the inner ones it saved.
+/// examples (docs/performance.md, "The inner solve stopped by the outer test, and three sleeper
+/// seeds"): 1e-3 spent 22-48 % more inner iterations for -6 to +9 % Newton iterations, 3e-2
+/// more Newton iterations than the inner ones it saved. (On these chaotic beds the Newton
+/// iterations of one scene move by tens of percent with any change of the iterates' last
+/// digits; the inner iterations fell on every scene measured.)
 const FORCING: f64 = 1e-2;
 
 /// Inner iterations after which the inner solve gives its best so far.

@@ -24,8 +24,8 @@ use crate::profile::{Stage, StepProfile};
 use ballast_contact::{
     BodyIncidence, BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry,
     ContactInput, ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey,
-    ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping, contact_force,
-    contact_force_and_stiffness,
+    ElementLaw, ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping,
+    contact_force, contact_force_and_stiffness,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -268,16 +268,18 @@ fn external_force_on(body: &Body, gravity: Vec2, t: f64) -> Vec2 {
     body.mass * gravity + body.applied_load(t)
 }
 
-/// The force law's input for element `e` at `states`.
+/// The force law's input for element `e` with its resolved law `law` ([`World::law_of`]) at
+/// `states`.
 #[inline]
 fn element_input<'a>(
     e: &'a ContactElement,
+    law: &'a ContactLaw,
     states: &'a [BodyState],
     h: f64,
     rotation_of: &impl Fn(u32) -> Vec2,
 ) -> ContactInput<'a> {
     ContactInput {
-        law: &e.law,
+        law,
         geometry: &e.geometry,
         spring: e.spring,
         h,
@@ -418,6 +420,15 @@ impl World {
             step_fits: Vec::new(),
             contacts_stale: true,
         })
+    }
+
+    /// Makes room for `additional` more bodies, so that adding a known number of them leaves no
+    /// spare capacity behind (a vector grown by doubling keeps up to a third of its bodies'
+    /// memory unused: 80 bytes per stone on a 100 000-stone bed).
+    pub fn reserve_bodies(&mut self, additional: usize) {
+        self.bodies.reserve_exact(additional);
+        self.states.reserve_exact(additional);
+        self.dof_bodies.reserve_exact(additional);
     }
 
     /// Adds a body; returns its id (ids are consecutive from 0 in insertion order).
@@ -873,9 +884,15 @@ impl World {
         }
     }
 
+    /// Element `e`'s full force law: its pair's with its own dashpot.
+    #[inline]
+    pub fn law_of(&self, e: &ContactElement) -> ContactLaw {
+        e.law.resolve(self.pair_laws[e.law.pair as usize].base())
+    }
+
     /// Where a new contact element sits on its bodies and which force law it follows: both
     /// depend on its key alone.
-    fn describe(&self, key: &ElementKey) -> (ContactGeometry, ContactLaw) {
+    fn describe(&self, key: &ElementKey) -> (ContactGeometry, ElementLaw) {
         let (vb, eb) = (key.vertex_body as usize, key.edge_body as usize);
         let edge_shape = &self.bodies[eb].shape;
         let geometry = ContactGeometry {
@@ -898,6 +915,10 @@ impl World {
             }
             _ => self.pair_laws[pair].law(effective_mass),
         };
+        let law = ElementLaw {
+            pair: pair as u32,
+            normal_damping: law.normal_damping,
+        };
         (geometry, law)
     }
 
@@ -909,6 +930,7 @@ impl World {
         let mut late = LateArrivals::default();
         for key in self.elements.arrivals(&detection.keys) {
             let (geometry, law) = self.describe(key);
+            let law = law.resolve(self.pair_laws[law.pair as usize].base());
             let (vb, eb) = (key.vertex_body as usize, key.edge_body as usize);
             let input = ContactInput::new(&law, &geometry, 0.0, 0.0, &states[vb], &states[eb]);
             let depth = contact_force(&input).depth;
@@ -1017,7 +1039,8 @@ impl World {
                     .enumerate()
                     .with_min_len(256)
                     .for_each(|(i, (f, e))| {
-                        *f = contact_force(&held(element_input(e, states, h, &rotation_of), frozen, i))
+                        let law = self.law_of(e);
+                        *f = contact_force(&held(element_input(e, &law, states, h, &rotation_of), frozen, i))
                     });
             }
             Jacobians::Stiffness { alpha } => {
@@ -1032,7 +1055,11 @@ impl World {
                     .with_min_len(128)
                     .for_each(|(i, ((f, k), e))| {
                         (*f, *k) = contact_force_and_stiffness(
-                            &held(element_input(e, states, h, &rotation_of), frozen, i),
+                            &held(
+                                element_input(e, &self.law_of(e), states, h, &rotation_of),
+                                frozen,
+                                i,
+                            ),
                             alpha,
                         )
                     });
@@ -1147,7 +1174,8 @@ impl World {
             .zip(&evaluation.contact_forces)
             .map(|(e, f)| {
                 let d = f.depth.max(0.0);
-                0.5 * e.law.normal_stiffness * d * d + 0.5 * e.law.tangential_stiffness * f.spring * f.spring
+                let law = self.pair_laws[e.law.pair as usize].base();
+                0.5 * law.normal_stiffness * d * d + 0.5 * law.tangential_stiffness * f.spring * f.spring
             })
             .sum();
         let guides: f64 = self

@@ -394,6 +394,7 @@ pub fn add_stones(scene: &Scene, built: &mut Built, count: usize, above: f64) ->
     let radii: Vec<f64> = stones.iter().map(|s| s.polygon().bounding_radius()).collect();
     let (centres, _) = shelf_pack(&radii, width, gap);
     let first_scene_id = scene.first_stone_id() as u32 + placed as u32;
+    built.world.reserve_bodies(stones.len());
     for (k, (stone, mut centre)) in stones.iter().zip(centres).enumerate() {
         let r = radii[k];
         let angle = rng.random_range(0.0..std::f64::consts::TAU);

@@ -157,7 +157,7 @@ pub fn contact_statistics(world: &World, evaluation: &Evaluation) -> ContactStat
         max_depth = max_depth.max(f.depth);
         if f.normal_force > 0.0 {
             active += 1;
-            if f.mode == FrictionMode::Sliding && e.law.friction > 0.0 {
+            if f.mode == FrictionMode::Sliding && world.law_of(e).friction > 0.0 {
                 sliding += 1;
             }
             let (a, b) = (

@@ -261,6 +261,7 @@ pub fn build(options: &BedOptions) -> anyhow::Result<Bed> {
     // about the sum of their inflations, so each is inflated by half of that.
     let mean_mass = DENSITY * THICKNESS * total_area / shapes.len() as f64;
     let per_row = mean_mass * GRAVITY / (SUPPORTS * NORMAL_STIFFNESS);
+    world.reserve_bodies(deposit.placed.len());
     for placed in &deposit.placed {
         let height = centroid(placed).y;
         let rows_above = ((top - height) / mean_size).max(0.0);
