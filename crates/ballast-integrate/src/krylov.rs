@@ -266,10 +266,14 @@ impl KrylovSolver {
                 x[i] += alpha * y[i];
                 [s[i] * s[i]]
             });
-            if s_norm2.sqrt() <= threshold || precise_enough(self, s, z) {
+            if s_norm2.sqrt() <= threshold {
                 break;
             }
+            // `z = B^{-1} s` is needed below anyway: the outer test reads it as it is.
             self.precondition(s, z);
+            if outer.is_some_and(|outer| outer.residual_within(&s[..n]) && outer.increment_within(&z[..n])) {
+                break;
+            }
             self.apply(z, t);
             let [tt, ts] = sums(n, |i| [t[i] * t[i], t[i] * s[i]]);
             if tt == 0.0 {
