@@ -54,7 +54,7 @@ pub fn shortened(name: &str) -> (f64, f64) {
         .map_or((DURATION, MAX_FILL_TIME), |&(_, d, f)| (d, f))
 }
 /// Keys of `summary.json` that depend on the clock or the machine, not on the simulation.
-pub const UNSTABLE_SUMMARY_KEYS: [&str; 6] = ballast_cli::report::MACHINE_KEYS;
+pub const UNSTABLE_SUMMARY_KEYS: [&str; 7] = ballast_cli::report::MACHINE_KEYS;
 /// The golden file, relative to the workspace root.
 pub const GOLDEN_FILE: &str = "tests/golden/examples.sha256";
 

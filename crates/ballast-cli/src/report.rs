@@ -26,11 +26,12 @@ pub const REPORT_FILE: &str = "report.html";
 pub const PENETRATION_WARNING_SHARE: f64 = 0.5;
 
 /// Keys of `summary.json` the page leaves out: they depend on the machine and the clock.
-pub const MACHINE_KEYS: [&str; 6] = [
+pub const MACHINE_KEYS: [&str; 7] = [
     "wall_time_s",
     "fill_wall_time_s",
     "main_wall_time_s",
     "output_wall_time_s",
+    "fill_profile",
     "main_profile",
     "threads",
 ];

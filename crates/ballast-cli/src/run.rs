@@ -295,9 +295,12 @@ pub struct Summary {
     pub fill_method: Option<String>,
     /// The fill's time step, s (`null` without a fill).
     pub fill_dt: Option<f64>,
-    /// The main phase's step profile in this process: time per stage of the paper's loop and
-    /// the work counts (`step_profile::MainProfile`; `null` when no main-phase step ran).
-    pub main_profile: Option<crate::step_profile::MainProfile>,
+    /// The fill's step profile in this process: time per stage of the paper's loop and the
+    /// work counts, for the fill's steps this process ran (`step_profile::PhaseProfile`; `null`
+    /// without a fill or when resumed after it).
+    pub fill_profile: Option<crate::step_profile::PhaseProfile>,
+    /// The main phase's step profile in this process (`null` when no main-phase step ran).
+    pub main_profile: Option<crate::step_profile::PhaseProfile>,
     /// Worker threads.
     pub threads: usize,
     /// Seed.
@@ -376,10 +379,13 @@ struct RunState {
     fill_wall_time_s: Option<f64>,
     /// Wall time of the main phase's steps in this process, s.
     main_wall_time_s: f64,
-    /// The main phase's step profile in this process (not checkpointed: a resumed run reports
-    /// its own steps).
+    /// The fill's step profile in this process, once it has ended (not checkpointed: a
+    /// resumed run reports its own steps).
     #[serde(skip)]
-    main_profile: Option<crate::step_profile::MainProfile>,
+    fill_profile: Option<crate::step_profile::PhaseProfile>,
+    /// The main phase's step profile in this process (not checkpointed, as the fill's).
+    #[serde(skip)]
+    main_profile: Option<crate::step_profile::PhaseProfile>,
 }
 
 impl RunState {
@@ -574,6 +580,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         warnings: Vec::new(),
         fill_wall_time_s: None,
         main_wall_time_s: 0.0,
+        fill_profile: None,
         main_profile: None,
     };
     state.tracker.initial_energy = mechanical_energy(&state.built);
@@ -859,9 +866,10 @@ fn drive_to_the_end(
     let started = Instant::now();
     let out = &options.out_dir;
     let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
-    // The step profile measures the main phase only (`summary.json`'s `main_profile`).
+    // The step profile measures each phase (`summary.json`'s `fill_profile` and
+    // `main_profile`): its clock costs two clock readings per stage, under 1 % of a step.
     let main_from_start = !matches!(state.phase, Phase::Fill(_));
-    integrator.set_profiling(main_from_start);
+    integrator.set_profiling(true);
     // Wall time of the fill (when this process ran it to its end) and of the main phase.
     let mut fill_ended = None;
     let ending = loop {
@@ -873,11 +881,12 @@ fn drive_to_the_end(
         };
         if filling && !matches!(state.phase, Phase::Fill(_)) {
             fill_ended = Some(started.elapsed());
+            state.fill_profile = Some(crate::step_profile::PhaseProfile::of(integrator.profile()));
             // The main phase's method and inertia from here on (the fill may have had its own).
             if let Some(main) = build::main_phase_settings(&mut state.built.world, scene) {
                 integrator = main;
             }
-            // Zeroes the fill's counts, which the profile kept with its clock off.
+            // The main phase's profile starts from zero.
             integrator.set_profiling(true);
         }
         if let Err(fault) = stepped? {
@@ -902,8 +911,13 @@ fn drive_to_the_end(
     let stepping = started.elapsed();
     state.fill_wall_time_s = fill_ended.map(|t| t.as_secs_f64());
     state.main_wall_time_s = (stepping - fill_ended.unwrap_or_default()).as_secs_f64();
-    state.main_profile = (main_from_start || fill_ended.is_some())
-        .then(|| crate::step_profile::MainProfile::of(integrator.profile()));
+    if matches!(state.phase, Phase::Fill(_)) {
+        // Stopped or interrupted while filling.
+        state.fill_profile = Some(crate::step_profile::PhaseProfile::of(integrator.profile()));
+    } else {
+        state.main_profile = (main_from_start || fill_ended.is_some())
+            .then(|| crate::step_profile::PhaseProfile::of(integrator.profile()));
+    }
     // Writing the frames and encoding the animation can take longer than a short run: say so,
     // in one line that also reaches a log file (the bar is drawn only on a terminal).
     if !options.quiet {
@@ -1145,6 +1159,7 @@ fn finish(
         scene_path,
         fill_wall_time_s,
         main_wall_time_s,
+        fill_profile,
         main_profile,
         ..
     } = state;
@@ -1215,6 +1230,7 @@ fn finish(
             .as_ref()
             .map(|_| build::fill_method_of(scene).to_string()),
         fill_dt: scene.fill.as_ref().map(|f| f.dt),
+        fill_profile,
         main_profile,
         threads: rayon::current_num_threads(),
         seed: scene.simulation.seed,

@@ -1,18 +1,18 @@
-//! The main phase's step profile as `summary.json` reports it (`main_profile`): the library's
-//! own measurement of the paper's loop (`ballast_integrate::StepProfile`), stage by stage, and
-//! the work counts that say what a step cost (force evaluations, Newton and Krylov iterations,
-//! Newton matrices formed, retries, neighbour-list rebuilds).
+//! A phase's step profile as `summary.json` reports it (`fill_profile`, `main_profile`): the
+//! library's own measurement of the paper's loop (`ballast_integrate::StepProfile`), stage by
+//! stage, and the work counts that say what a step cost (force evaluations, Newton and Krylov
+//! iterations, Newton matrices formed, retries, neighbour-list rebuilds).
 //!
-//! It covers the main phase's steps taken by this process: a run resumed from a checkpoint
-//! reports the steps after the resume.
+//! It covers the phase's steps taken by this process: a run resumed from a checkpoint reports
+//! the steps after the resume.
 
 use ballast_integrate::{Stage, StepProfile};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// The main phase's step profile (module docs).
+/// A phase's step profile (module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MainProfile {
+pub struct PhaseProfile {
     /// Accepted steps.
     pub steps: usize,
     /// Accepted substeps (more than `steps` when faulty steps were retried as halves).
@@ -34,7 +34,7 @@ pub struct MainProfile {
     pub stage_wall_s: BTreeMap<String, f64>,
 }
 
-impl MainProfile {
+impl PhaseProfile {
     /// The figures of `profile`.
     pub fn of(profile: &StepProfile) -> Self {
         Self {
@@ -67,7 +67,7 @@ mod tests {
         let start = profile.start();
         std::thread::sleep(std::time::Duration::from_millis(1));
         profile.stop(Stage::LinearSolve, start);
-        let main = MainProfile::of(&profile);
+        let main = PhaseProfile::of(&profile);
         assert_eq!(main.stage_wall_s.len(), Stage::ALL.len());
         assert!(main.stage_wall_s["linear solve"] >= 1e-3, "{main:?}");
         assert_eq!(main.stage_wall_s["forces"], 0.0);

@@ -497,15 +497,17 @@ fn assert_deterministic(dir: &Path, label: &str, text: &str) -> Value {
         ] {
             assert!(map.remove(key).is_some(), "summary lacks `{key}`");
         }
-        // The step profile's counts are the simulation's; its stage times are the clock's.
-        let profile = map
-            .get_mut("main_profile")
-            .and_then(Value::as_object_mut)
-            .expect("summary lacks `main_profile`");
-        assert!(
-            profile.remove("stage_wall_s").is_some(),
-            "main_profile lacks its stage times"
-        );
+        // The step profiles' counts are the simulation's; their stage times are the clock's.
+        for phase in ["fill_profile", "main_profile"] {
+            let profile = map
+                .get_mut(phase)
+                .and_then(Value::as_object_mut)
+                .unwrap_or_else(|| panic!("summary lacks `{phase}`"));
+            assert!(
+                profile.remove("stage_wall_s").is_some(),
+                "{phase} lacks its stage times"
+            );
+        }
         v
     };
     assert_eq!(
@@ -557,6 +559,18 @@ fn runs_are_identical_across_thread_counts_and_repeats() {
     );
     assert!(count("force_evaluations") > count("steps"), "{summary}");
     assert!(count("list_rebuilds") > 0, "{summary}");
+    // The fill's profile holds the other steps, and its stages were timed.
+    let fill = &summary["fill_profile"];
+    assert_eq!(
+        fill["steps"].as_u64().map(|s| s + count("steps")),
+        summary["steps"].as_u64(),
+        "{summary}"
+    );
+    assert!(fill["list_rebuilds"].as_u64() > Some(0), "{summary}");
+    assert!(
+        fill["stage_wall_s"]["near level"].as_f64() > Some(0.0),
+        "{summary}"
+    );
 
     let explicit = replaced(&park, "integrator = \"park\"", "integrator = \"explicit\"");
     let explicit = replaced(&explicit, "jacobian = \"block\"\n", "");

@@ -3,12 +3,14 @@
 //! The far level of the paper (square hulls in sorted bound lists, optionally circle hulls) and a
 //! first cut of the near level (which vertices of a pair can reach a cell of the other body) are
 //! run with every body grown by a *skin* `s`, and then reused while no body has moved enough to
-//! invalidate them. With `u_i = |x_i - x_i^ref| + (R_i + m) |rot_i - rot_i^ref|` the largest
-//! displacement of any point of body `i` within its grown circle hull since the list was built
-//! (`R_i` the circle hull's radius, `m` the cell margin, `rot = (cos, sin)`: a point at distance
-//! `r` from the centroid moves by exactly `r |rot - rot^ref|` under rotation), the list is rebuilt
-//! as soon as some `u_i > 0.45 s`. Until then every vertex has moved less than `0.9 s` relative
-//! to any other body, so:
+//! invalidate them. With `u_i = |x_i - x_i^ref - T| + (R_i + m) |rot_i - rot_i^ref|` the largest
+//! displacement of any point of body `i` within its grown circle hull since the list was built,
+//! less a translation `T` common to all bodies (`R_i` the circle hull's radius, `m` the cell
+//! margin, `rot = (cos, sin)`: a point at distance `r` from the centroid moves by exactly
+//! `r |rot - rot^ref|` under rotation), the list is rebuilt as soon as some `u_i > 0.45 s`. Until
+//! then every vertex has moved less than `0.9 s` relative to any other body (the common
+//! translation cancels in a relative displacement, and every test below is invariant under a
+//! translation of all bodies), so:
 //!
 //! * a pair whose margin-grown boxes (and circles) overlap now had overlapping boxes grown by
 //!   `m + s / 2` when the list was built: it is in the list;
@@ -19,10 +21,15 @@
 //! order, that it finds over the whole collision heap of this step's boxes: the skin changes
 //! cost, never results. Verlet (1967) for molecular dynamics; the skin of DEM codes
 //! (LIGGGHTS' `neighbor` skin) is the same device. A skin of zero rebuilds every step.
+//!
+//! `T` may be any vector, chosen afresh at each check; it is the centre of the box of all
+//! displacements, which makes the largest `|x_i - x_i^ref - T|` at most `sqrt(2)` times the
+//! smallest possible. With `T = 0` (the usual Verlet test) a bed in a box vibrating at 7 mm and
+//! 45 Hz, which moves at up to 2 m/s as a whole, rebuilt its list every 11 steps.
 
 use crate::far_level::{BodyPair, SweepAndPrune};
 use crate::near_level::{CandidateVertex, CellParams, pair_candidates};
-use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose};
+use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2};
 use rayon::prelude::*;
 
 /// Share of the skin a body may move before the list is rebuilt: half the skin for each body
@@ -124,9 +131,30 @@ impl NeighbourList {
         &self.candidates[self.offsets[k] as usize..self.offsets[k + 1] as usize]
     }
 
-    /// Whether the list built for the reference poses still holds for `poses`.
+    /// Whether the list built for the reference poses still holds for `poses`: every body's
+    /// displacement since the build, less the bodies' common translation `T`, within the share
+    /// of the skin (module docs). `T` is the centre of the box of all displacements, so that a
+    /// bed moving with its vibrating box keeps its list; min and max are exact in any order, so
+    /// the answer does not depend on the thread count.
     fn holds_for(&self, poses: &[Pose]) -> bool {
         if !self.built || self.reference.len() != poses.len() {
+            return false;
+        }
+        let displacements = self
+            .reference
+            .par_iter()
+            .zip(poses.par_iter())
+            .with_min_len(4096)
+            .map(|(old, now)| {
+                let d = now.position - old.position;
+                (d, d)
+            });
+        let (low, high) = displacements.reduce(
+            || (Vec2::splat(f64::INFINITY), Vec2::splat(f64::NEG_INFINITY)),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
+        let common = 0.5 * (low + high);
+        if !common.is_finite() {
             return false;
         }
         let limit = REBUILD_SHARE * self.skin;
@@ -136,7 +164,7 @@ impl NeighbourList {
             .zip(poses.par_iter())
             .with_min_len(4096)
             .all(|((old, reach), now)| {
-                let moved = (now.position - old.position).length()
+                let moved = (now.position - old.position - common).length()
                     + reach * (now.rotation() - old.rotation()).length();
                 moved <= limit
             })

@@ -1,8 +1,8 @@
 //! The neighbour list and the near-level pass over it, tested in their own crate (until mutation
 //! testing, docs/testing.md, only ballast-integrate's tests ran them): the pass finds exactly the
 //! contacts of the near level over all pairs, the list holds only the pairs whose boxes grown by
-//! the margin and half the skin overlap, it is reused while no body has moved 0.45 skin, a
-//! translation alone beyond that rebuilds it, and its counts say so.
+//! the margin and half the skin overlap, it is reused while no body has moved 0.45 skin off the
+//! bodies' common translation, a translation alone beyond that rebuilds it, and its counts say so.
 
 use ballast_contact::near_level::{CellParams, detect_pair};
 use ballast_contact::{ElementKey, ListInputs, NearPass, NeighbourList};
@@ -102,8 +102,39 @@ fn the_list_holds_only_the_pairs_within_reach_and_counts_its_builds() {
     assert!(!refresh(&mut list, &shapes, &moved));
     assert_eq!((list.stats().builds, list.stats().refreshes), (1, 3));
 
-    // A translation (no rotation) of 0.6 skin: rebuilt.
+    // A translation (no rotation) of 0.8 skin of one body: 0.4 skin from the centre of all
+    // displacements (the common translation), so the list still holds; of 1 skin, rebuilt.
+    moved[3].position.x += 0.4 * SKIN;
+    assert!(!refresh(&mut list, &shapes, &moved));
     moved[3].position.x += 0.2 * SKIN;
     assert!(refresh(&mut list, &shapes, &moved));
-    assert_eq!((list.stats().builds, list.stats().refreshes), (2, 4));
+    assert_eq!((list.stats().builds, list.stats().refreshes), (2, 5));
+}
+
+#[test]
+fn a_translation_of_every_body_keeps_the_list_and_its_contacts() {
+    let (shapes, poses) = scene();
+    let mut list = NeighbourList::new(SKIN);
+    assert!(refresh(&mut list, &shapes, &poses));
+    // The whole scene carried 120 skins away (a bed riding on its vibrating box), with body 2
+    // moved a further 0.4 skin (the common translation is then 0.2 skin off everyone's) and
+    // body 5 turned so that its corners move 0.2 skin more.
+    let mut moved: Vec<Pose> = poses
+        .iter()
+        .map(|p| Pose::new(p.position + Vec2::new(100.0 * SKIN, -70.0 * SKIN), p.angle()))
+        .collect();
+    moved[2].position.y += 0.4 * SKIN;
+    let reach = shapes[5].bounding_radius() + MARGIN;
+    moved[5] = Pose::new(moved[5].position, 0.2 * SKIN / reach);
+    assert!(
+        !refresh(&mut list, &shapes, &moved),
+        "rebuilt after a common translation"
+    );
+    assert_eq!(list.stats().builds, 1);
+    let mut keys = Vec::new();
+    NearPass::new().run(&list, &moved, |i| &shapes[i], |_, _| CELL, &mut keys);
+    assert_eq!(keys, brute_force(&shapes, &moved));
+    // Body 2 a further 0.6 skin off the common motion: 1.0 skin against its neighbours.
+    moved[2].position.y += 0.6 * SKIN;
+    assert!(refresh(&mut list, &shapes, &moved));
 }
