@@ -342,7 +342,7 @@ impl Integrator {
             Method::Park(_) => {
                 let outcome = self.park.propose(world, dofs, h, profile)?;
                 report.newton_iterations += outcome.iterations;
-                report.force_evaluations += outcome.iterations + 1 + outcome.extra_evaluations;
+                report.force_evaluations += outcome.evaluations;
                 (
                     std::mem::take(&mut self.park.solver.trial),
                     &self.park.solver.evaluation.contact_forces,

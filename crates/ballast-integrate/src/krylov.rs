@@ -180,7 +180,7 @@ impl KrylovSolver {
             }
         }
         self.preconditioner
-            .assemble(world, evaluation, &self.diagonal, held, &dofs.slot);
+            .assemble(evaluation, &self.diagonal, held, &dofs.bodies);
         std::mem::swap(&mut self.stiffness, &mut evaluation.stiffness);
         let revision = (world.elements().revision(), dofs.revision);
         if revision.0 == 0 || revision != self.index_revision || self.index.len() != self.stiffness.len() {

@@ -177,9 +177,10 @@ pub(crate) struct ImplicitForm<'a> {
 pub(crate) struct NewtonOutcome {
     /// Linear solves.
     pub iterations: usize,
-    /// Evaluations besides one per iteration and the final one: derivatives evaluated again
-    /// at an iterate where a contact changed status.
-    pub extra_evaluations: usize,
+    /// Force evaluations: one per iterate, plus the derivatives evaluated again where a contact
+    /// changed status, the held forces after an early update that reversed a contact, and the
+    /// frozen active set's checks.
+    pub evaluations: usize,
 }
 
 /// The symbolic LU kept while the contact pattern does not change.
@@ -224,8 +225,8 @@ pub(crate) struct NewtonSolver {
 /// `dF/dq + alpha dF/dv` ([`Jacobians::Stiffness`]), and its solve, body by body.
 #[derive(Debug, Clone, Default)]
 pub struct BlockDiagonal {
-    blocks: Vec<[[f64; 3]; 3]>,
-    /// The inverse of each block, formed with the blocks (a solve is then a 3x3 product).
+    /// The inverse of each block (a solve is then a 3x3 product); the blocks themselves are
+    /// not kept.
     inverses: Vec<[[f64; 3]; 3]>,
 }
 
@@ -233,38 +234,41 @@ impl BlockDiagonal {
     /// Assembles the blocks from an evaluation with [`Jacobians::Stiffness`] at `alpha`.
     /// `diagonal` is the matrix's diagonal without contacts, `alpha^2 (m, m, I)` (plus any
     /// external spring's stiffness) per dynamic body, flattened; `held` marks the DOFs a guide
-    /// holds (empty: none); `slot[b]` is body `b`'s index among the dynamic bodies (`u32::MAX`
-    /// for the others). Contacts are added in element order, so the sums do not depend on the
-    /// thread count.
-    // Row and column indices mirror the block notation.
-    #[allow(clippy::needless_range_loop)]
-    pub fn assemble(
-        &mut self,
-        world: &World,
-        evaluation: &Evaluation,
-        diagonal: &[f64],
-        held: &[bool],
-        slot: &[u32],
-    ) {
-        let own = world
-            .elements()
-            .as_slice()
-            .iter()
-            .zip(&evaluation.stiffness)
-            .flat_map(|(e, stiffness)| {
-                let own = stiffness.own_blocks();
-                [
-                    (slot[e.key.vertex_body as usize], own.vertex),
-                    (slot[e.key.edge_body as usize], own.edge),
-                ]
+    /// holds (empty: none); `bodies[k]` is the body of DOF slot `k`. Each body sums its own
+    /// blocks over its contacts in element order (the evaluation's per-body incidence), in
+    /// parallel over the bodies, and inverts its block in the same pass: the same sums as a
+    /// serial scatter in element order ([`BlockDiagonal::assemble_from`]), whatever the thread
+    /// count, with no per-contact blocks stored.
+    pub fn assemble(&mut self, evaluation: &Evaluation, diagonal: &[f64], held: &[bool], bodies: &[u32]) {
+        let (incidence, stiffness) = (evaluation.incidence(), &evaluation.stiffness);
+        self.inverses.resize(bodies.len(), [[0.0; 3]; 3]);
+        self.inverses
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(256)
+            .for_each(|(k, inverse)| {
+                let d = &diagonal[3 * k..3 * k + 3];
+                let mut block = [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]];
+                for (element, side) in incidence.of(bodies[k] as usize) {
+                    let own = stiffness[element].own_block(side);
+                    for (row, own_row) in block.iter_mut().zip(&own) {
+                        for (b, o) in row.iter_mut().zip(own_row) {
+                            *b -= o;
+                        }
+                    }
+                }
+                if !held.is_empty() {
+                    hold_rows_and_columns(&mut block, &held[3 * k..3 * k + 3]);
+                }
+                *inverse = inverse3(&block);
             });
-        self.assemble_from(diagonal, held, own);
     }
 
     /// Assembles `diag(diagonal) - sum K` from `(DOF slot, own block K)` contributions in a
     /// fixed order (slot `u32::MAX`: a body without DOFs, skipped), replaces the rows and
     /// columns of `held` DOFs (empty: none) by the identity's, so that their increment is zero
-    /// and the free DOFs' solve is the reduced system's, and forms the inverses.
+    /// and the free DOFs' solve is the reduced system's, and forms the inverses: the serial
+    /// reference [`BlockDiagonal::assemble`] is tested against (it allocates its blocks).
     // Row and column indices mirror the block notation.
     #[allow(clippy::needless_range_loop)]
     pub fn assemble_from(
@@ -273,17 +277,15 @@ impl BlockDiagonal {
         held: &[bool],
         own_blocks: impl Iterator<Item = (u32, [[f64; 3]; 3])>,
     ) {
-        self.blocks.clear();
-        self.blocks.extend(
-            diagonal
-                .chunks(3)
-                .map(|d| [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]),
-        );
+        let mut blocks: Vec<[[f64; 3]; 3]> = diagonal
+            .chunks(3)
+            .map(|d| [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]])
+            .collect();
         for (slot, k) in own_blocks {
             if slot == u32::MAX {
                 continue;
             }
-            let block = &mut self.blocks[slot as usize];
+            let block = &mut blocks[slot as usize];
             for r in 0..3 {
                 for c in 0..3 {
                     block[r][c] -= k[r][c];
@@ -291,26 +293,17 @@ impl BlockDiagonal {
             }
         }
         if !held.is_empty() {
-            for (k, block) in self.blocks.iter_mut().enumerate() {
-                for d in (0..3).filter(|&d| held[3 * k + d]) {
-                    for e in 0..3 {
-                        block[d][e] = 0.0;
-                        block[e][d] = 0.0;
-                    }
-                    block[d][d] = 1.0;
-                }
+            for (k, block) in blocks.iter_mut().enumerate() {
+                hold_rows_and_columns(block, &held[3 * k..3 * k + 3]);
             }
         }
-        self.blocks
-            .par_iter()
-            .with_min_len(256)
-            .map(inverse3)
-            .collect_into_vec(&mut self.inverses);
+        self.inverses.clear();
+        self.inverses.extend(blocks.iter().map(inverse3));
     }
 
     /// Degrees of freedom (three per block).
     pub fn dofs(&self) -> usize {
-        3 * self.blocks.len()
+        3 * self.inverses.len()
     }
 
     /// `B_k^{-1} g` for block `k`.
@@ -480,7 +473,7 @@ impl NewtonSolver {
         let mut predicted_error = f64::INFINITY;
         let mut residual_norm = f64::INFINITY;
         let mut stalls = 0usize;
-        let mut forced_evaluations = 0usize;
+        let mut evaluations = 0usize;
         let mut solves = 0usize;
         // Residual and closed contacts of the iterate the last increment started from, and the
         // backtracking steps taken (line search across a kink, below).
@@ -536,6 +529,7 @@ impl NewtonSolver {
             let early = holding && !checking && !self.held.is_empty() && solves > 0 && early_updates > 0;
             let held = holding && !checking && !self.held.is_empty() && !early;
             self.evaluate(world, t_new, h, jacobians, held);
+            evaluations += 1;
             profile.stop(Stage::Forces, clock);
             // Whether an early update changed the held statuses, and whether the reversal rule
             // held a contact against the law's choice (then its forces are evaluated again).
@@ -562,7 +556,7 @@ impl NewtonSolver {
                     let clock = profile.start();
                     self.evaluate(world, t_new, h, jacobians, true);
                     profile.stop(Stage::Forces, clock);
-                    forced_evaluations += 1;
+                    evaluations += 1;
                 }
             }
             let clock = profile.start();
@@ -606,7 +600,7 @@ impl NewtonSolver {
             }
             let outcome = NewtonOutcome {
                 iterations: solves,
-                extra_evaluations: forced_evaluations,
+                evaluations,
             };
             let mut checked_and_changed = early_changed;
             if early_changed {
@@ -689,7 +683,7 @@ impl NewtonSolver {
                 let held = holding && !self.held.is_empty();
                 self.evaluate(world, t_new, h, derivatives, held);
                 profile.stop(Stage::Forces, clock);
-                forced_evaluations += 1;
+                evaluations += 1;
             }
             derivatives_likely = reuse && self.settings.derivatives_after_a_change && !forming && form_now;
             if form_now {
@@ -758,7 +752,7 @@ impl NewtonSolver {
             if increment == 0.0 && residual_converged && !holding {
                 return Ok(NewtonOutcome {
                     iterations: solves,
-                    extra_evaluations: forced_evaluations,
+                    evaluations,
                 });
             }
         }
@@ -810,7 +804,7 @@ impl NewtonSolver {
             JacobianMode::Block => {
                 dofs.newton_diagonal(alpha, &mut self.diagonal);
                 self.blocks
-                    .assemble(world, &self.evaluation, &self.diagonal, &dofs.held, &dofs.slot);
+                    .assemble(&self.evaluation, &self.diagonal, &dofs.held, &dofs.bodies);
                 profile.jacobian_updates += 1;
             }
             JacobianMode::Full => {
@@ -966,6 +960,20 @@ impl NewtonSolver {
             .map_err(|e| StepError::LinearSolve(format!("{e:?}")))?;
         cache.numeric = Some(lu);
         Ok(())
+    }
+}
+
+/// Replaces the rows and columns of the DOFs a guide holds (`held`, the body's three flags) by
+/// the identity's: their increment is zero and the free DOFs' solve is the reduced system's.
+// Row and column indices mirror the block notation.
+#[allow(clippy::needless_range_loop)]
+fn hold_rows_and_columns(block: &mut [[f64; 3]; 3], held: &[bool]) {
+    for d in (0..3).filter(|&d| held[d]) {
+        for e in 0..3 {
+            block[d][e] = 0.0;
+            block[e][d] = 0.0;
+        }
+        block[d][d] = 1.0;
     }
 }
 

@@ -260,6 +260,14 @@ pub struct Evaluation {
     incidence_revision: u64,
 }
 
+impl Evaluation {
+    /// The elements acting on each body, in element order (`ballast_contact::BodyIncidence`),
+    /// for the elements this evaluation was made with.
+    pub fn incidence(&self) -> &BodyIncidence {
+        &self.incidence
+    }
+}
+
 /// The external force on a body (`World::external_force`).
 fn external_force_on(body: &Body, gravity: Vec2, t: f64) -> Vec2 {
     if !body.is_dynamic() {

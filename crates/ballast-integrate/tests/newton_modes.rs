@@ -186,3 +186,63 @@ fn derivatives_after_a_change_save_evaluations_and_change_nothing() {
         "{second_on} second evaluations with the derivatives after a change, {second_off} without"
     );
 }
+
+/// The block diagonal summed per body over its contacts (in parallel, from the evaluation's
+/// incidence) is bitwise the serial scatter in element order, on a stack with friction (so
+/// the blocks are unsymmetric) and with a guide holding a DOF.
+#[test]
+fn the_block_diagonal_per_body_is_the_serial_scatter() {
+    let (world, _) = run(JacobianMode::Block, 5e-5, 20);
+    assert!(world.elements().as_slice().len() >= 6, "the stack touches");
+    let mut evaluation = Evaluation::default();
+    let alpha = 3e4;
+    world.evaluate(
+        world.states(),
+        world.time(),
+        5e-5,
+        Jacobians::Stiffness { alpha },
+        &mut evaluation,
+    );
+    let bodies = world.dof_bodies().to_vec();
+    let mut slot = vec![u32::MAX; world.bodies().len()];
+    for (k, &b) in bodies.iter().enumerate() {
+        slot[b as usize] = k as u32;
+    }
+    let diagonal: Vec<f64> = bodies
+        .iter()
+        .flat_map(|&b| {
+            let body = &world.bodies()[b as usize];
+            let a2 = alpha * alpha;
+            [a2 * body.mass, a2 * body.mass, a2 * body.inertia]
+        })
+        .collect();
+    for held in [vec![], {
+        let mut h = vec![false; diagonal.len()];
+        h[5] = true;
+        h
+    }] {
+        let mut per_body = BlockDiagonal::default();
+        per_body.assemble(&evaluation, &diagonal, &held, &bodies);
+        let mut serial = BlockDiagonal::default();
+        let own = world
+            .elements()
+            .as_slice()
+            .iter()
+            .zip(&evaluation.stiffness)
+            .flat_map(|(e, k)| {
+                let own = k.own_blocks();
+                [
+                    (slot[e.key.vertex_body as usize], own.vertex),
+                    (slot[e.key.edge_body as usize], own.edge),
+                ]
+            });
+        serial.assemble_from(&diagonal, &held, own);
+        assert_eq!(per_body.dofs(), serial.dofs());
+        for k in 0..bodies.len() {
+            for g in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]] {
+                let (a, b) = (per_body.apply_inverse(k, g), serial.apply_inverse(k, g));
+                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "body {k}");
+            }
+        }
+    }
+}
