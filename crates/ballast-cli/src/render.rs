@@ -164,6 +164,11 @@ impl RgbaFrame {
         Some([bytes[0], bytes[1], bytes[2], bytes[3]])
     }
 
+    /// The frame as an `image` buffer (its bytes moved, not copied).
+    pub fn into_image(self) -> RgbaImage {
+        RgbaImage::from_raw(self.width, self.height, self.rgba).expect("width x height x 4 bytes")
+    }
+
     /// Encodes the frame as PNG and writes it atomically.
     pub fn write_png(&self, path: &Path) -> Result<(), RenderError> {
         let mut encoded = Vec::new();
@@ -499,6 +504,17 @@ struct Layout {
     font_px: f32,
     header_px: u32,
     footer_px: u32,
+}
+
+/// Image widths, px, between which the text and bands are exactly proportional to the width
+/// (outside, the font stays readable at 11 px or stops growing at 30 px).
+const PROPORTIONAL_WIDTHS_PX: std::ops::RangeInclusive<u32> = 528..=1440;
+
+/// Whether a picture drawn at `width_px` looks like one drawn at `other_px` scaled: both widths
+/// lay out text and bands in proportion. Then an animation's frames are drawn at its own width
+/// instead of scaled down from larger frames.
+pub fn layouts_are_proportional(width_px: u32, other_px: u32) -> bool {
+    PROPORTIONAL_WIDTHS_PX.contains(&width_px) && PROPORTIONAL_WIDTHS_PX.contains(&other_px)
 }
 
 impl Layout {
@@ -1134,11 +1150,12 @@ where
     write_atomic(path, &encoded).map_err(|source| io_error(path, source))
 }
 
-/// How [`write_animation`] makes an animation from a run's frames (`[output]` `gif_width`,
+/// How [`write_animation_from`] makes an animation from a run's frames (`[output]` `gif_width`,
 /// `gif_frame_step`, `gif_colors`, docs/scene-format.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct GifOptions {
-    /// Width of the animation, px; wider frames are scaled down (aspect kept).
+    /// Width of the animation, px: its frames are drawn at this width (at most the frames'
+    /// own; aspect kept).
     pub width_px: u32,
     /// Every how many frames one is kept (the last frame always is).
     pub frame_step: usize,
@@ -1155,46 +1172,40 @@ const GIF_BATCH: usize = 16;
 /// Samples of the NeuQuant palette training: 1 is best and slowest, 30 fastest.
 const PALETTE_SAMPLE_FACTOR: i32 = 10;
 
-/// Writes an animated GIF (looping forever) from PNG frame files, small: the kept frames
-/// ([`GifOptions::frame_step`]) scaled to [`GifOptions::width_px`], one palette of
-/// [`GifOptions::colors`] colours trained (NeuQuant) on the first, middle and last frames, and
-/// every frame after the first stored as the rectangle of pixels that changed, the unchanged
-/// ones transparent (the settled bed of a compaction run changes little between samples).
-/// Returns the size of the file, bytes. Written atomically.
-pub fn write_animation<P: AsRef<Path>>(
-    frame_paths: &[P],
+/// `image` scaled down to `width_px` (triangle filter, aspect kept); as it is when not wider.
+pub fn scaled_to_width(image: RgbaImage, width_px: u32) -> RgbaImage {
+    let (w, h) = image.dimensions();
+    if w <= width_px {
+        return image;
+    }
+    let height = ((f64::from(h) * f64::from(width_px) / f64::from(w)).round() as u32).max(1);
+    image::imageops::resize(&image, width_px, height, image::imageops::FilterType::Triangle)
+}
+
+/// Writes an animated GIF (looping forever) of the frames `frame(0..count)`, small: the kept
+/// frames ([`GifOptions::frame_step`]; `frame` is called for those only, each the size of the
+/// first), one palette of [`GifOptions::colors`] colours trained (NeuQuant) on the first,
+/// middle and last frames, and every frame after the first stored as the rectangle of pixels
+/// that changed, the unchanged ones transparent (the settled bed of a compaction run changes
+/// little between samples). `frame` makes the picture at the animation's size: a run draws its
+/// states at [`GifOptions::width_px`] directly ([`RgbaFrame::into_image`]) where that looks
+/// like its frames scaled ([`layouts_are_proportional`]), which costs less than scaling them
+/// down ([`scaled_to_width`]). Returns the size of the file, bytes. Written atomically.
+pub fn write_animation_from(
+    count: usize,
+    frame: impl Fn(usize) -> Result<RgbaImage, RenderError> + Sync,
     options: &GifOptions,
     path: &Path,
 ) -> Result<u64, RenderError> {
     let step = options.frame_step.max(1);
-    let mut kept: Vec<&Path> = frame_paths.iter().step_by(step).map(AsRef::as_ref).collect();
-    if let Some(last) = frame_paths.last()
-        && !(frame_paths.len() - 1).is_multiple_of(step)
-    {
-        kept.push(last.as_ref());
+    let mut kept: Vec<usize> = (0..count).step_by(step).collect();
+    if count > 0 && !(count - 1).is_multiple_of(step) {
+        kept.push(count - 1);
     }
     if kept.is_empty() {
         return Err(RenderError::NoFrames);
     }
-    let load = |frame_path: &Path| -> Result<RgbaImage, RenderError> {
-        let image = image::ImageReader::open(frame_path)
-            .map_err(|source| io_error(frame_path, source))?
-            .with_guessed_format()
-            .map_err(|source| io_error(frame_path, source))?
-            .decode()?
-            .into_rgba8();
-        let (w, h) = image.dimensions();
-        if w <= options.width_px {
-            return Ok(image);
-        }
-        let height = ((f64::from(h) * f64::from(options.width_px) / f64::from(w)).round() as u32).max(1);
-        Ok(image::imageops::resize(
-            &image,
-            options.width_px,
-            height,
-            image::imageops::FilterType::Triangle,
-        ))
-    };
+    let load = |k: usize| frame(k);
     let colors = options.colors.clamp(2, 255) as usize;
     let mut training = Vec::new();
     for k in [0, kept.len() / 2, kept.len() - 1] {
@@ -1225,7 +1236,10 @@ pub fn write_animation<P: AsRef<Path>>(
                 found: image.dimensions(),
             });
         }
-        let mut cache = std::collections::HashMap::<[u8; 4], u8>::new();
+        // A fast hash: the cache only spares the palette searches (SipHash took 9 % of a run's
+        // rendering here).
+        let mut cache =
+            std::collections::HashMap::<[u8; 4], u8, _>::with_hasher(foldhash::fast::FixedState::default());
         Ok(image
             .pixels()
             .map(|p| *cache.entry(p.0).or_insert_with(|| quantiser.index_of(&p.0) as u8))
@@ -1292,10 +1306,10 @@ pub fn write_animation<P: AsRef<Path>>(
             let indices: Vec<Result<Vec<u8>, RenderError>> = batch
                 .par_iter()
                 .enumerate()
-                .map(|(j, frame_path)| {
+                .map(|(j, &frame_index)| {
                     let image = match (base + j, &first) {
                         (0, Some(image)) => image.clone(),
-                        _ => load(frame_path)?,
+                        _ => load(frame_index)?,
                     };
                     index_frame(base + j, image)
                 })
@@ -1388,6 +1402,65 @@ mod tests {
         assert_eq!(mapping.map(Vec2::new(-1.0, 0.5)), (0.0, 0.0));
         assert_eq!(mapping.map(Vec2::new(1.0, 0.0)), (400.0, 100.0));
         assert_eq!(mapping.map(Vec2::new(0.0, 0.25)), (200.0, 50.0));
+    }
+
+    /// A frame drawn at 560 px looks like the same frame drawn at 800 px and scaled down (what
+    /// lets an animation draw its frames at its own width), and at 200 px, where the text stays
+    /// readable, it does not.
+    #[test]
+    fn a_frame_drawn_at_a_proportional_width_is_the_larger_frame_scaled() {
+        let bodies: Vec<DrawnBody> = (0..40)
+            .map(|k| {
+                let c = Vec2::new(0.05 * (k % 8) as f64, 0.05 * (k / 8) as f64);
+                DrawnBody {
+                    vertices: [(-0.02, -0.015), (0.02, -0.02), (0.018, 0.02), (-0.015, 0.017)]
+                        .map(|(x, y)| c + Vec2::new(x, y))
+                        .to_vec(),
+                    value: k as f64 / 40.0,
+                    fixed: k < 8,
+                    driven: false,
+                }
+            })
+            .collect();
+        let differing = |width: u32| {
+            let large = FrameView::fit(&bodies, 0.03, 800).expect("view");
+            let small = FrameView::fit(&bodies, 0.03, width).expect("view");
+            let draw = |view: &FrameView| {
+                draw_frame(&bodies, None, view, ColorBy::Velocity, (0.0, 1.0), 0.5)
+                    .expect("frame")
+                    .into_image()
+            };
+            let direct = draw(&small);
+            let scaled = scaled_to_width(draw(&large), width);
+            // The heights may differ by the rounding of the scaled one; more, and the layouts
+            // differ.
+            assert_eq!(direct.width(), scaled.width());
+            if direct.height().abs_diff(scaled.height()) > 1 {
+                return None;
+            }
+            let height = direct.height().min(scaled.height());
+            let pixels = (width * height) as usize;
+            let count = (0..height)
+                .flat_map(|y| (0..width).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    let (a, b) = (direct.get_pixel(x, y), scaled.get_pixel(x, y));
+                    a.0.iter().zip(&b.0).any(|(p, q)| p.abs_diff(*q) > 40)
+                })
+                .count();
+            Some((count, pixels))
+        };
+        // Outlines are antialiased at the small size instead of blurred by the filter: a few
+        // percent of the pixels, along the edges.
+        assert!(layouts_are_proportional(560, 800));
+        let (count, pixels) = differing(560).expect("the same layout");
+        assert!(count * 20 < pixels, "{count} of {pixels} pixels differ at 560 px");
+        assert!(!layouts_are_proportional(200, 800));
+        if let Some((count, pixels)) = differing(200) {
+            assert!(
+                count * 5 > pixels,
+                "only {count} of {pixels} pixels differ at 200 px"
+            );
+        }
     }
 
     #[test]

@@ -84,6 +84,9 @@ fn check_contacts(
     Ok(())
 }
 
+/// Width of the frames and of the force-chain picture, px.
+const FRAME_WIDTH_PX: u32 = 800;
+
 /// `ballast render DIR`: frames `frames/NNNNN.png` from the saved states (coloured by speed or
 /// by contact force), the force-chain picture of the final state and, optionally, a GIF.
 /// Returns the number of frames.
@@ -171,7 +174,7 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
     // One view for all frames, fitted to the first; each frame is drawn and written on its own.
     let view = loaded
         .first()
-        .and_then(|state| FrameView::fit(&draw(&state.rows), 0.03, 800));
+        .and_then(|state| FrameView::fit(&draw(&state.rows), 0.03, FRAME_WIDTH_PX));
     let paths: Vec<PathBuf> = match view {
         None => Vec::new(),
         Some(v) => loaded
@@ -190,13 +193,33 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
     if gif && !paths.is_empty() {
         let path = dir.join("animation.gif");
         let options = settings.map(|s| s.gif).unwrap_or_default().options(80);
-        render::write_animation(&paths, &options, &path).map_err(|e| output_error(&path, e))?;
+        // The animation's frames drawn at its own width from the states (no larger than the
+        // frames'), in the same window, where that looks like the frames scaled; else the
+        // frames drawn again at their width and scaled down.
+        let gif_px = options.width_px.min(FRAME_WIDTH_PX);
+        let direct = render::layouts_are_proportional(gif_px, FRAME_WIDTH_PX);
+        let gif_view = loaded.first().and_then(|state| {
+            FrameView::fit(
+                &draw(&state.rows),
+                0.03,
+                if direct { gif_px } else { FRAME_WIDTH_PX },
+            )
+        });
+        if let Some(gif_view) = gif_view {
+            let frame = |k: usize| {
+                let state = &loaded[k];
+                render::draw_frame(&draw(&state.rows), None, &gif_view, color, (0.0, high), state.t)
+                    .map(|f| render::scaled_to_width(f.into_image(), gif_px))
+            };
+            render::write_animation_from(loaded.len(), frame, &options, &path)
+                .map_err(|e| output_error(&path, e))?;
+        }
     }
     // Force chains of the final state.
     if let Some((state, contacts)) = final_state {
         let bodies = draw(&state.rows);
         let contacts = crate::force_chains::force_chain_segments(&shapes, &state.rows, &contacts);
-        if let Some(v) = view.or_else(|| FrameView::fit(&bodies, 0.03, 800)) {
+        if let Some(v) = view.or_else(|| FrameView::fit(&bodies, 0.03, FRAME_WIDTH_PX)) {
             let path = dir.join("force_chains.png");
             render::render_force_chains(&bodies, &contacts, &v, state.t, &path)
                 .map_err(|e| output_error(&path, e))?;
