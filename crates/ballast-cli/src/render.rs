@@ -1205,11 +1205,10 @@ pub fn write_animation_from(
     if kept.is_empty() {
         return Err(RenderError::NoFrames);
     }
-    let load = |k: usize| frame(k);
     let colors = options.colors.clamp(2, 255) as usize;
     let mut training = Vec::new();
     for k in [0, kept.len() / 2, kept.len() - 1] {
-        training.extend_from_slice(load(kept[k])?.as_raw());
+        training.extend_from_slice(frame(kept[k])?.as_raw());
     }
     let quantiser = color_quant::NeuQuant::new(PALETTE_SAMPLE_FACTOR, colors, &training);
     let mut palette = quantiser.color_map_rgb();
@@ -1218,7 +1217,7 @@ pub fn write_animation_from(
     let delay = (options.delay_ms / 10).min(u32::from(u16::MAX)) as u16;
 
     let gif_error = |e: gif::EncodingError| RenderError::InvalidView(format!("GIF encoding: {e}"));
-    let first = load(kept[0])?;
+    let first = frame(kept[0])?;
     let (w, h) = first.dimensions();
     let (Ok(gif_width), Ok(gif_height)) = (u16::try_from(w), u16::try_from(h)) else {
         return Err(RenderError::InvalidView(format!(
@@ -1309,7 +1308,7 @@ pub fn write_animation_from(
                 .map(|(j, &frame_index)| {
                     let image = match (base + j, &first) {
                         (0, Some(image)) => image.clone(),
-                        _ => load(frame_index)?,
+                        _ => frame(frame_index)?,
                     };
                     index_frame(base + j, image)
                 })
