@@ -24,8 +24,10 @@
 //!
 //! `T` may be any vector, chosen afresh at each check; it is the centre of the box of all
 //! displacements, which makes the largest `|x_i - x_i^ref - T|` at most `sqrt(2)` times the
-//! smallest possible. With `T = 0` (the usual Verlet test) a bed in a box vibrating at 7 mm and
-//! 45 Hz, which moves at up to 2 m/s as a whole, rebuilt its list every 11 steps.
+//! smallest possible. With `T = 0` (the usual Verlet test) a bed riding on its vibrating box
+//! would count the box's own motion (up to 2 m/s at 7 mm and 45 Hz) against the skin; the
+//! README's vibrated bed, thrown off its box at every cycle, still rebuilds about every 12 steps
+//! with `T`, 9 % less often than without (docs/performance.md).
 
 use crate::far_level::{BodyPair, SweepAndPrune};
 use crate::near_level::{CandidateVertex, CellParams, pair_candidates};
