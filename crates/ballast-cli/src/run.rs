@@ -867,7 +867,8 @@ fn drive_to_the_end(
     let out = &options.out_dir;
     let progress = Progress::new(options.quiet, state.duration, state.tracker.steps, started);
     // The step profile measures each phase (`summary.json`'s `fill_profile` and
-    // `main_profile`): its clock costs two clock readings per stage, under 1 % of a step.
+    // `main_profile`): two clock readings per stage; the README's fill took 14.25-17.27 s timed
+    // against 14.27-17.03 s untimed, in alternate runs (docs/performance.md, 2026-12-18).
     let main_from_start = !matches!(state.phase, Phase::Fill(_));
     integrator.set_profiling(true);
     // Wall time of the fill (when this process ran it to its end) and of the main phase.

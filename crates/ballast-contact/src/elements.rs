@@ -71,7 +71,7 @@ impl PartialOrd for ElementKey {
 /// dashpot sized for this element's bodies. Only the dashpot depends on the element (on its
 /// effective mass, and for the explicit method on the step); the stiffnesses, the friction and
 /// the cap are the pair's, kept once in the owner's table instead of in every element (an
-/// element is 88 bytes instead of 128).
+/// element is 96 bytes instead of 128; tested below).
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, Copy, Default, PartialEq)]
 pub struct ElementLaw {
     /// Index of the pair's law in the table of the world the element belongs to
@@ -327,6 +327,13 @@ mod tests {
         assert_eq!(arrivals, vec![key(0, 2, 1, 0), key(2, 0, 3, 0)]);
         assert_eq!(elements.arrivals(&[]).count(), 0);
         assert_eq!(ContactElements::new().arrivals(&detected).count(), detected.len());
+    }
+
+    /// The size docs/performance.md's memory figures count on ("The element's law by
+    /// reference"): the law kept by reference made the element 96 bytes, from 128.
+    #[test]
+    fn an_element_is_96_bytes() {
+        assert_eq!(std::mem::size_of::<ContactElement>(), 96);
     }
 
     #[test]

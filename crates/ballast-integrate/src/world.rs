@@ -895,7 +895,13 @@ impl World {
     /// Element `e`'s full force law: its pair's with its own dashpot.
     #[inline]
     pub fn law_of(&self, e: &ContactElement) -> ContactLaw {
-        e.law.resolve(self.pair_laws[e.law.pair as usize].base())
+        self.resolve_law(&e.law)
+    }
+
+    /// The full force law of an element whose law is `law`.
+    #[inline]
+    fn resolve_law(&self, law: &ElementLaw) -> ContactLaw {
+        law.resolve(self.pair_laws[law.pair as usize].base())
     }
 
     /// Where a new contact element sits on its bodies and which force law it follows: both
@@ -938,7 +944,7 @@ impl World {
         let mut late = LateArrivals::default();
         for key in self.elements.arrivals(&detection.keys) {
             let (geometry, law) = self.describe(key);
-            let law = law.resolve(self.pair_laws[law.pair as usize].base());
+            let law = self.resolve_law(&law);
             let (vb, eb) = (key.vertex_body as usize, key.edge_body as usize);
             let input = ContactInput::new(&law, &geometry, 0.0, 0.0, &states[vb], &states[eb]);
             let depth = contact_force(&input).depth;
