@@ -147,8 +147,9 @@ impl ContactElements {
         &self.elements
     }
 
-    /// A number that names this set of keys: it changes at every synchronisation, and sets with
-    /// the same nonzero revision (a set and its clones) hold the same keys in the same order. 0
+    /// A number that names this set of keys: it changes at every synchronisation that changes
+    /// the keys, and sets with the same nonzero revision (a set and its clones) hold the same
+    /// keys in the same order. 0
     /// means unknown (a new or deserialised set): a cache keyed by it must be rebuilt.
     pub fn revision(&self) -> u64 {
         self.revision
@@ -198,7 +199,12 @@ impl ContactElements {
                 destroyed: 0,
             });
         changes.destroyed = old.len() - changes.kept;
-        self.revision = NEXT_REVISION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        // Every old key kept and no other: the same keys in the same order keep their revision
+        // (a bed at rest keeps its set for many steps, and the caches keyed by it stay valid).
+        let same_keys = changes.kept == n && old.len() == n;
+        if !same_keys || self.revision == 0 {
+            self.revision = NEXT_REVISION.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
         changes
     }
 
@@ -327,6 +333,33 @@ mod tests {
         assert_eq!(arrivals, vec![key(0, 2, 1, 0), key(2, 0, 3, 0)]);
         assert_eq!(elements.arrivals(&[]).count(), 0);
         assert_eq!(ContactElements::new().arrivals(&detected).count(), detected.len());
+    }
+
+    #[test]
+    fn the_revision_changes_with_the_keys_and_only_with_them() {
+        let mut elements = ContactElements::new();
+        assert_eq!(elements.revision(), 0);
+        let keys = [key(0, 1, 1, 0), key(2, 0, 1, 3)];
+        elements.synchronize(&keys, along(Vec2::X));
+        let first = elements.revision();
+        assert_ne!(first, 0);
+        // The same keys again: the same set, the same revision (caches keyed by it stay).
+        elements.synchronize(&keys, along(Vec2::X));
+        assert_eq!(elements.revision(), first);
+        // One key dropped, one moved to another edge, one added: a new revision each time.
+        elements.synchronize(&keys[..1], along(Vec2::X));
+        let dropped = elements.revision();
+        assert_ne!(dropped, first);
+        elements.synchronize(&[key(0, 1, 1, 1)], along(Vec2::X));
+        let moved = elements.revision();
+        assert_ne!(moved, dropped);
+        elements.synchronize(&[key(0, 1, 1, 1), key(2, 0, 1, 3)], along(Vec2::X));
+        assert_ne!(elements.revision(), moved);
+        // A set that lost its revision (deserialised) gets a new one even with the same keys.
+        let mut restored: ContactElements = elements.clone();
+        restored.revision = 0;
+        restored.synchronize(&[key(0, 1, 1, 1), key(2, 0, 1, 3)], along(Vec2::X));
+        assert_ne!(restored.revision(), 0);
     }
 
     /// The size docs/performance.md's memory figures count on ("The element's law by

@@ -37,8 +37,8 @@ pub use force_law::{
 pub use incidence::{BodyIncidence, Side};
 pub use material::{ContactLaw, ContactMaterial, DASHPOT_CAP, NormalDamping, PairLaw};
 pub use near_level::{
-    CandidateVertex, CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner, detect_candidates,
-    detect_pair, pair_candidates,
+    CandidateVertex, CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner,
+    detect_candidate_keys, detect_pair, pair_candidates,
 };
 pub use near_pass::{NearPass, NearPassOutcome};
 pub use neighbour_list::{ListInputs, NeighbourList, NeighbourStats};

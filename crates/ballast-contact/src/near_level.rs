@@ -22,6 +22,7 @@
 //! is inside the other polygon but in none of its cells has gone deeper than `d`: it creates no
 //! contact and is counted, since the dynamics treat it as a fault.
 
+use crate::ElementKey;
 use ballast_geom::{Polygon, Pose, Vec2, cross};
 
 /// Which body of a detected pair owns the penetrating vertex.
@@ -253,7 +254,7 @@ pub fn detect_pair(
             &direction,
             cell,
             &mut counts,
-            out,
+            |vertex, edge, depth| out.push(direction.contact(vertex, edge, depth)),
         );
     }
     counts
@@ -267,6 +268,27 @@ struct Direction<'a> {
     edge_polygon: &'a Polygon,
     edge_pose: &'a Pose,
     owner: VertexOwner,
+}
+
+impl Direction<'_> {
+    /// The contact of this direction's vertex `vertex` in the cell of edge `edge`.
+    fn contact(&self, vertex: usize, edge: usize, depth: f64) -> VertexEdgeContact {
+        VertexEdgeContact {
+            owner: self.owner,
+            vertex: vertex as u32,
+            edge: edge as u32,
+            depth,
+            normal: self
+                .edge_pose
+                .rotation()
+                .rotate(self.edge_polygon.edge_normal(edge)),
+            position: self.vertex_pose.position
+                + self
+                    .vertex_pose
+                    .rotation()
+                    .rotate(self.vertex_polygon.vertex(vertex)),
+        }
+    }
 }
 
 /// The two directions of a pair, in the near level's order: the first body's vertices, then
@@ -321,13 +343,15 @@ impl RelativeFrame {
 }
 
 /// The vertices `indices` of the direction's vertex polygon against the cells of its edge
-/// polygon, through one relative frame: a contact goes to `out`, a deep vertex to `counts`.
+/// polygon, through one relative frame: a contact goes to `found(vertex, edge, depth)`, a deep
+/// vertex to `counts`.
+#[inline(always)]
 fn test_vertices(
     indices: impl IntoIterator<Item = usize>,
     direction: &Direction<'_>,
     cell: CellParams,
     counts: &mut NearLevelCounts,
-    out: &mut Vec<VertexEdgeContact>,
+    mut found: impl FnMut(usize, usize, f64),
 ) {
     let Direction {
         vertex_polygon,
@@ -352,14 +376,7 @@ fn test_vertices(
         match classify_point(edge_polygon, local, cell) {
             CellHit::Cell { edge, depth } => {
                 counts.contacts += 1;
-                out.push(VertexEdgeContact {
-                    owner,
-                    vertex: i as u32,
-                    edge: edge as u32,
-                    depth,
-                    normal: edge_pose.rotation().rotate(edge_polygon.edge_normal(edge)),
-                    position: vertex_pose.position + vertex_pose.rotation().rotate(v),
-                });
+                found(i, edge, depth);
             }
             CellHit::Deep => {
                 counts.deep_vertices += 1;
@@ -450,17 +467,22 @@ pub fn pair_candidates(
     out.len() - before
 }
 
-/// [`detect_pair`] restricted to `candidates` (from [`pair_candidates`], in its order):
-/// the same contacts in the same order as long as no vertex has moved by `reach` or more
-/// relative to the other body since the candidates were listed.
-pub fn detect_candidates(
+/// The keys of the contacts [`detect_pair`] finds between bodies `first` and `second` (ids
+/// `ids`, in that order), restricted to `candidates` (from [`pair_candidates`], in its
+/// order), appended to `keys`: the same contacts in the same order as long as no vertex has
+/// moved by `reach` or more relative to the other body since the candidates were listed. Only
+/// the keys: the near level over a whole world needs no more, and a contact's normal and
+/// position come from its element's geometry.
+#[allow(clippy::too_many_arguments)]
+pub fn detect_candidate_keys(
     first: &Polygon,
     first_pose: &Pose,
     second: &Polygon,
     second_pose: &Pose,
     cell: CellParams,
     candidates: &[CandidateVertex],
-    out: &mut Vec<VertexEdgeContact>,
+    ids: (u32, u32),
+    keys: &mut Vec<ElementKey>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
     let split = candidates.partition_point(|c| c.owner() == VertexOwner::First);
@@ -471,8 +493,19 @@ pub fn detect_candidates(
             .zip(both_directions(first, first_pose, second, second_pose))
     {
         if !listed.is_empty() {
+            let (vertex_body, edge_body) = match direction.owner {
+                VertexOwner::First => ids,
+                VertexOwner::Second => (ids.1, ids.0),
+            };
             let indices = listed.iter().map(|c| c.vertex() as usize);
-            test_vertices(indices, &direction, cell, &mut counts, out);
+            test_vertices(indices, &direction, cell, &mut counts, |vertex, edge, _| {
+                keys.push(ElementKey::new(
+                    vertex_body,
+                    vertex as u32,
+                    edge_body,
+                    edge as u32,
+                ))
+            });
         }
     }
     counts

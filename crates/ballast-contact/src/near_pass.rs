@@ -8,7 +8,7 @@
 //! vertex by vertex, so the concatenation is already sorted by [`ElementKey`].
 
 use crate::elements::ElementKey;
-use crate::near_level::{CellParams, VertexEdgeContact, VertexOwner, detect_candidates};
+use crate::near_level::{VertexOwner, detect_candidate_keys};
 use crate::neighbour_list::NeighbourList;
 use ballast_geom::{Polygon, Pose};
 use rayon::prelude::*;
@@ -21,8 +21,6 @@ const CHUNK: usize = 256;
 struct Chunk {
     /// Keys of the contacts found, in key order.
     keys: Vec<ElementKey>,
-    /// The contacts of the pair being tested.
-    raw: Vec<VertexEdgeContact>,
     /// Vertices deeper than the depth of sensitivity.
     deep: usize,
     /// One pair `(vertex body, edge body)` with a deep vertex.
@@ -52,20 +50,18 @@ impl NearPass {
         Self::default()
     }
 
-    /// Tests every pair of `list` (current for `poses`) and writes the keys of the
-    /// contacts found into `keys`, sorted. `shape(i)` is body `i`'s polygon in its frame and
-    /// `cell(a, b)` the sensitivity cell of a pair.
-    pub fn run<'a, S, C>(
+    /// Tests every pair of `list` (current for `poses`) in the sensitivity cell it was listed
+    /// with, and writes the keys of the contacts found into `keys`, sorted. `shape(i)` is body
+    /// `i`'s polygon in its frame.
+    pub fn run<'a, S>(
         &mut self,
         list: &NeighbourList,
         poses: &[Pose],
         shape: S,
-        cell: C,
         keys: &mut Vec<ElementKey>,
     ) -> NearPassOutcome
     where
         S: Fn(usize) -> &'a Polygon + Sync,
-        C: Fn(usize, usize) -> CellParams + Sync,
     {
         let pairs = list.pairs();
         let chunks = pairs.len().div_ceil(CHUNK);
@@ -79,29 +75,25 @@ impl NearPass {
                 chunk.deep_pair = None;
                 let start = c * CHUNK;
                 for (k, &(a, b)) in pairs.iter().enumerate().skip(start).take(CHUNK) {
-                    let (a, b) = (a as usize, b as usize);
-                    chunk.raw.clear();
-                    let counts = detect_candidates(
-                        shape(a),
-                        &poses[a],
-                        shape(b),
-                        &poses[b],
-                        cell(a, b),
+                    let counts = detect_candidate_keys(
+                        shape(a as usize),
+                        &poses[a as usize],
+                        shape(b as usize),
+                        &poses[b as usize],
+                        list.cell(k),
                         list.candidates(k),
-                        &mut chunk.raw,
+                        (a, b),
+                        &mut chunk.keys,
                     );
                     if counts.deep_vertices > 0 {
                         chunk.deep += counts.deep_vertices;
                         // Named (vertex body, edge body), as `NearPassOutcome::deep_pair` says.
                         let pair = match counts.first_deep_owner {
-                            Some(VertexOwner::Second) => (b as u32, a as u32),
-                            _ => (a as u32, b as u32),
+                            Some(VertexOwner::Second) => (b, a),
+                            _ => (a, b),
                         };
                         chunk.deep_pair.get_or_insert(pair);
                     }
-                    chunk
-                        .keys
-                        .extend(chunk.raw.iter().map(|c| c.key(a as u32, b as u32)));
                 }
             });
         let mut outcome = NearPassOutcome {

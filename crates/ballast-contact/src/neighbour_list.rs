@@ -75,6 +75,25 @@ pub struct ListInputs<'a, S, K, C> {
     pub cell: C,
 }
 
+/// What one chunk of a rebuild lists: its pairs with candidates, their cells, how many candidates
+/// each has, and the candidates.
+#[derive(Debug, Clone, Default)]
+struct ChunkScratch {
+    pairs: Vec<BodyPair>,
+    cells: Vec<CellParams>,
+    counts: Vec<u32>,
+    candidates: Vec<CandidateVertex>,
+}
+
+impl ChunkScratch {
+    fn clear(&mut self) {
+        self.pairs.clear();
+        self.cells.clear();
+        self.counts.clear();
+        self.candidates.clear();
+    }
+}
+
 /// The neighbour list (module docs).
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
@@ -89,11 +108,14 @@ pub struct NeighbourList {
     reach: Vec<f64>,
     /// Pairs with candidates, sorted.
     pairs: Vec<BodyPair>,
+    /// The sensitivity cell of each pair, fixed when it was listed (its candidates depend on
+    /// it): the near level reads it in list order instead of looking up two bodies' materials.
+    cells: Vec<CellParams>,
     /// `candidates[offsets[k]..offsets[k + 1]]` belong to `pairs[k]`.
     offsets: Vec<u32>,
     candidates: Vec<CandidateVertex>,
-    /// Per chunk of a rebuild: its pairs, their candidate counts, their candidates.
-    scratch: Vec<(Vec<BodyPair>, Vec<u32>, Vec<CandidateVertex>)>,
+    /// Per chunk of a rebuild: what it lists, concatenated in heap order afterwards.
+    scratch: Vec<ChunkScratch>,
     built: bool,
     stats: NeighbourStats,
 }
@@ -126,6 +148,11 @@ impl NeighbourList {
     /// The pairs that have candidates, sorted `(i, j)`, `i < j`.
     pub fn pairs(&self) -> &[BodyPair] {
         &self.pairs
+    }
+
+    /// The sensitivity cell of `pairs()[k]`.
+    pub fn cell(&self, k: usize) -> CellParams {
+        self.cells[k]
     }
 
     /// Candidate vertices of `pairs()[k]`, in the near level's order.
@@ -225,33 +252,41 @@ impl NeighbourList {
         self.heap
             .par_chunks(CHUNK)
             .zip(self.scratch.par_iter_mut())
-            .for_each(|(heap, (pairs, counts, candidates))| {
-                pairs.clear();
-                counts.clear();
-                candidates.clear();
+            .for_each(|(heap, chunk)| {
+                chunk.clear();
                 for &(a, b) in heap {
                     let (i, j) = (a as usize, b as usize);
+                    let pair_cell = cell(a, b);
                     let found = pair_candidates(
                         shape(i),
                         &poses[i],
                         shape(j),
                         &poses[j],
-                        cell(a, b),
+                        pair_cell,
                         skin,
-                        candidates,
+                        &mut chunk.candidates,
                     );
                     if found > 0 {
-                        pairs.push((a, b));
-                        counts.push(found as u32);
+                        chunk.pairs.push((a, b));
+                        chunk.cells.push(pair_cell);
+                        chunk.counts.push(found as u32);
                     }
                 }
             });
         self.pairs.clear();
+        self.cells.clear();
         self.candidates.clear();
         self.offsets.clear();
         self.offsets.push(0);
-        for (pairs, counts, candidates) in &self.scratch[..chunks] {
+        for ChunkScratch {
+            pairs,
+            cells,
+            counts,
+            candidates,
+        } in &self.scratch[..chunks]
+        {
             self.pairs.extend_from_slice(pairs);
+            self.cells.extend_from_slice(cells);
             self.candidates.extend_from_slice(candidates);
             let mut end = *self.offsets.last().unwrap_or(&0);
             for &c in counts {

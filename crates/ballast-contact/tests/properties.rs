@@ -6,7 +6,8 @@
 
 use ballast_contact::far_level::{SweepAndPrune, brute_force_pairs};
 use ballast_contact::{
-    CellParams, VertexEdgeContact, VertexOwner, detect_candidates, detect_pair, pair_candidates,
+    CellParams, ElementKey, VertexEdgeContact, VertexOwner, detect_candidate_keys, detect_pair,
+    pair_candidates,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2, cross, perp};
 use proptest::prelude::*;
@@ -420,6 +421,11 @@ fn moved(pose: &Pose, radius: f64, bound: f64, share: f64, direction: f64, turn_
     Pose::new(pose.position + shift, pose.angle() + turn)
 }
 
+/// The element keys of contacts found between bodies 0 and 1, in their order.
+fn keys_of(contacts: &[VertexEdgeContact]) -> Vec<ElementKey> {
+    contacts.iter().map(|c| c.key(0, 1)).collect()
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(1024))]
 
@@ -451,8 +457,10 @@ proptest! {
         let mut whole = Vec::new();
         let all = detect_pair(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
         let mut listed = Vec::new();
-        let some = detect_candidates(&p.first, &fa, &p.second, &fb, p.cell, &candidates, &mut listed);
-        prop_assert_eq!(&whole, &listed);
+        let some = detect_candidate_keys(
+            &p.first, &fa, &p.second, &fb, p.cell, &candidates, (0, 1), &mut listed,
+        );
+        prop_assert_eq!(&keys_of(&whole), &listed);
         prop_assert_eq!(all, some);
     }
 }
@@ -488,15 +496,19 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
     );
     let (mut whole, mut listed) = (Vec::new(), Vec::new());
     detect_pair(&tri, &after, &square, &Pose::default(), cell, &mut whole);
-    detect_candidates(
-        &tri,
-        &after,
-        &square,
-        &Pose::default(),
-        cell,
-        &candidates,
-        &mut listed,
-    );
+    let listed_keys = |candidates: &[_], listed: &mut Vec<ElementKey>| {
+        detect_candidate_keys(
+            &tri,
+            &after,
+            &square,
+            &Pose::default(),
+            cell,
+            candidates,
+            (0, 1),
+            listed,
+        )
+    };
+    listed_keys(&candidates, &mut listed);
     assert_eq!(whole.len(), 1);
     assert!(listed.is_empty());
     // With a skin of 5 mm the same motion is covered.
@@ -511,16 +523,8 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
         &mut candidates,
     );
     listed.clear();
-    detect_candidates(
-        &tri,
-        &after,
-        &square,
-        &Pose::default(),
-        cell,
-        &candidates,
-        &mut listed,
-    );
-    assert_eq!(whole, listed);
+    listed_keys(&candidates, &mut listed);
+    assert_eq!(keys_of(&whole), listed);
 }
 
 #[test]
