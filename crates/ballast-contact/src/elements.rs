@@ -185,6 +185,7 @@ impl ContactElements {
         // Reuse the buffer of two steps ago as it is: every slot is overwritten below.
         let n = detected.len();
         self.elements.truncate(n);
+        crate::buffers::reserve_with_slack(&mut self.elements, n);
         self.elements.resize(n, ContactElement::default());
         let old = &self.previous;
         let mut changes = self

@@ -42,6 +42,7 @@ impl BodyIncidence {
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.offsets[..bodies]);
         self.entries.clear();
+        crate::buffers::reserve_with_slack(&mut self.entries, 2 * elements.len());
         self.entries.resize(2 * elements.len(), 0);
         for (i, e) in elements.iter().enumerate() {
             let i = i as u32;

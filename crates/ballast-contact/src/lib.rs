@@ -15,10 +15,12 @@
 //! - [`force_law`]: the linear visco-elastic normal force and two-mode dry friction of one
 //!   element, with its analytic Jacobian.
 //! - [`incidence`]: which elements act on each body, for the per-body sums of forces.
+//! - [`buffers`]: how the step's reused per-contact buffers grow.
 //! - [`material`]: contact materials, pair laws and the restitution-to-damping relation.
 //! - [`step_fitted_damping`]: the explicit method's own restitution at its step, and a dashpot
 //!   fitted to it.
 
+pub mod buffers;
 pub mod elements;
 pub mod far_level;
 pub mod force_law;
@@ -29,6 +31,7 @@ pub mod near_pass;
 pub mod neighbour_list;
 pub mod step_fitted_damping;
 
+pub use buffers::reserve_with_slack;
 pub use elements::{ContactElement, ContactElements, ElementChanges, ElementKey, ElementLaw};
 pub use force_law::{
     BodyState, ContactForce, ContactGeometry, ContactInput, ContactJacobian, ContactStatus, ContactStiffness,

@@ -101,6 +101,8 @@ impl NearPass {
             ..Default::default()
         };
         keys.clear();
+        let found: usize = self.chunks[..chunks].iter().map(|c| c.keys.len()).sum();
+        crate::buffers::reserve_with_slack(keys, found);
         for chunk in &self.chunks[..chunks] {
             keys.extend_from_slice(&chunk.keys);
             outcome.deep_vertices += chunk.deep;

@@ -25,7 +25,7 @@ use ballast_contact::{
     BodyIncidence, BodyState, CellParams, ContactElement, ContactElements, ContactForce, ContactGeometry,
     ContactInput, ContactLaw, ContactMaterial, ContactStatus, ContactStiffness, ElementChanges, ElementKey,
     ElementLaw, ListInputs, NearPass, NeighbourList, NeighbourStats, PairLaw, Side, StepFittedDamping,
-    contact_force, contact_force_and_stiffness,
+    contact_force, contact_force_and_stiffness, reserve_with_slack,
 };
 use ballast_geom::{Polygon, Pose, Vec2};
 use rayon::prelude::*;
@@ -1020,6 +1020,7 @@ impl World {
     ) {
         let elements = self.elements.as_slice();
         debug_assert!(frozen.is_none_or(|f| f.len() == elements.len()));
+        reserve_with_slack(&mut out.contact_forces, elements.len());
         out.contact_forces.resize(elements.len(), ContactForce::default());
         // One sine and cosine per body, not per contact; none at all at the current states,
         // whose rotations the last detection computed.
@@ -1056,6 +1057,7 @@ impl World {
             Jacobians::Stiffness { alpha } => {
                 // Every entry is written below: a buffer of the right length (the Krylov
                 // solver hands its last one back) is not cleared first.
+                reserve_with_slack(&mut out.stiffness, elements.len());
                 out.stiffness.resize(elements.len(), ContactStiffness::default());
                 out.contact_forces
                     .par_iter_mut()
