@@ -1376,7 +1376,7 @@ fn target_table(results: &Results) -> String {
     rows.push(vec![
         "the README's main job (1000 stones, 1 s at 7 mm, 45 Hz), wall".into(),
         "<= 20 s".into(),
-        "not run by the bench: measured from `summary.json` (the section \"Rebuilds off the common motion, the block diagonal per body, drawn animations\")".into(),
+        "not run by the bench: measured from `summary.json` (the section \"The near level reports keys only; a listed pair keeps its cell\")".into(),
         "-".into(),
     ]);
     let with_peer = results.lammps.as_ref().is_some_and(|r| !r.is_empty());
