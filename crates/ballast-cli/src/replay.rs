@@ -198,13 +198,13 @@ pub fn render_directory(dir: &Path, by_force: bool, gif: bool) -> Result<usize, 
         // frames drawn again at their width and scaled down.
         let gif_px = options.width_px.min(FRAME_WIDTH_PX);
         let direct = render::layouts_are_proportional(gif_px, FRAME_WIDTH_PX);
-        let gif_view = loaded.first().and_then(|state| {
-            FrameView::fit(
-                &draw(&state.rows),
-                0.03,
-                if direct { gif_px } else { FRAME_WIDTH_PX },
-            )
-        });
+        let gif_view = if direct {
+            loaded
+                .first()
+                .and_then(|state| FrameView::fit(&draw(&state.rows), 0.03, gif_px))
+        } else {
+            view
+        };
         if let Some(gif_view) = gif_view {
             let frame = |k: usize| {
                 let state = &loaded[k];

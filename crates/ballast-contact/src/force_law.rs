@@ -493,8 +493,7 @@ impl ContactStiffness {
         std::array::from_fn(|r| std::array::from_fn(|c| self.entry(r, c)))
     }
 
-    /// The own 3x3 block of `K` of the body on `side` of the contact (the same entries as
-    /// [`ContactStiffness::own_blocks`]).
+    /// The own 3x3 block of `K` of the body on `side` of the contact.
     #[inline]
     pub fn own_block(&self, side: crate::Side) -> [[f64; 3]; 3] {
         // One branch per side, so that every entry's indices are constants (`geometric` folds).
@@ -507,8 +506,8 @@ impl ContactStiffness {
     /// Each body's own 3x3 block of `K`.
     pub fn own_blocks(&self) -> OwnBlocks {
         OwnBlocks {
-            vertex: std::array::from_fn(|r| std::array::from_fn(|c| self.entry(r, c))),
-            edge: std::array::from_fn(|r| std::array::from_fn(|c| self.entry(3 + r, 3 + c))),
+            vertex: self.own_block(crate::Side::Vertex),
+            edge: self.own_block(crate::Side::Edge),
         }
     }
 }
