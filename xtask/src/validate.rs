@@ -168,7 +168,7 @@ pub struct Case {
 }
 
 /// All cases, in the order of the table.
-pub const CASES: [Case; 8] = [
+pub const CASES: [Case; 9] = [
     Case {
         name: "oscillator",
         run: oscillator,
@@ -200,6 +200,10 @@ pub const CASES: [Case; 8] = [
     Case {
         name: "steel-drop",
         run: steel_drop,
+    },
+    Case {
+        name: "face-contact",
+        run: face_contact,
     },
 ];
 
@@ -1339,5 +1343,80 @@ pub fn steel_drop(_mode: Mode) -> anyhow::Result<CaseReport> {
     report.notes.push(format!(
         "0.1 x 0.05 m steel block, {mass:.2} kg, k_n = 1e9 N/m, c_n = 2.8e5 N s/m per corner, dropped {STEEL_DROP_HEIGHTS:?} m (worst reported): the law's e = {law_e:.4} (zeta of the pair {zeta:.4})"
     ));
+    Ok(report)
+}
+
+/// Case 9: two equal 0.1 m boxes side by side on a floor at the same height, the left sliding
+/// at 1 m/s into the right (docs/near-level.md, "Support rule"), explicit and Park-block at
+/// the same fine step: the corners enter the struck box on the lines of its top and bottom
+/// edges. The struck box takes the momentum (frictionless: the pair's is kept), they part with
+/// the restitution of the four parallel elements of two aligned faces, `e(2 zeta)`, and the
+/// overlap guard (`ballast_integrate::largest_overlap`) stays below its warning share.
+pub fn face_contact(_mode: Mode) -> anyhow::Result<CaseReport> {
+    let mut report = CaseReport::default();
+    let e = 0.5;
+    let params = ContactParams {
+        normal_damping: NormalDamping::Restitution(e),
+        ..ContactParams::elastic(1e8, 0.01)
+    };
+    let zeta = damping_ratio_for_restitution(e, DASHPOT_CAP)?;
+    let parallel_e = material::restitution(2.0 * zeta, DASHPOT_CAP);
+    let h: f64 = 1e-5;
+    for method in [Method::Explicit, PARK_BLOCK] {
+        let mut world = World::new(
+            vec![params.material()],
+            Vec2::new(0.0, -G),
+            DetectionSettings::for_method(method),
+        )?;
+        world.add_body(scenes::fixed(scenes::rectangle_at(
+            Vec2::new(0.5, -0.05),
+            1.2,
+            0.1,
+        )?))?;
+        let a = world.add_body(scenes::dynamic(
+            scenes::rectangle_at(Vec2::new(0.35, 0.05), 0.1, 0.1)?,
+            Vec2::new(1.0, 0.0),
+        ))? as usize;
+        let b = world.add_body(scenes::dynamic(
+            scenes::rectangle_at(Vec2::new(0.5, 0.05), 0.1, 0.1)?,
+            Vec2::ZERO,
+        ))? as usize;
+        let mut integrator = integrator(method);
+        let mut largest = 0.0f64;
+        let mut failure = None;
+        for step in 0..(0.2 / h).round() as usize {
+            if let Err(err) = integrator.step(&mut world, h) {
+                failure = Some(err);
+                break;
+            }
+            if step % 100 == 0 {
+                largest = largest.max(ballast_integrate::largest_overlap(&world).map_or(0.0, |o| o.share));
+            }
+        }
+        let name = format!("two boxes face to face, {method} (h = {h:.0e} s)");
+        if let Some(err) = failure {
+            report.failed(name, &err);
+            continue;
+        }
+        let (va, vb) = (world.states()[a].velocity.x, world.states()[b].velocity.x);
+        report.check(
+            format!("{name}: momentum after / before"),
+            1.0,
+            va + vb,
+            Tolerance::Absolute(1e-6),
+        );
+        report.check(
+            format!("{name}: e against e(2 zeta)"),
+            parallel_e,
+            vb - va,
+            Tolerance::Relative(0.02),
+        );
+        report.check(
+            format!("{name}: largest overlap share"),
+            0.0,
+            largest,
+            Tolerance::AtMost(ballast_integrate::OVERLAP_WARNING_SHARE),
+        );
+    }
     Ok(report)
 }

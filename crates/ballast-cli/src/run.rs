@@ -204,6 +204,10 @@ pub struct Sample {
     pub sliding_fraction: f64,
     /// Deepest penetration, m.
     pub max_penetration: f64,
+    /// Largest overlap area of two bodies as a share of the smaller one's area, by exact
+    /// clipping (the interpenetration guard, `ballast_integrate::largest_overlap`; 0 for none).
+    #[serde(default)]
+    pub max_overlap: f64,
     /// Displacement of the box from rest, m.
     pub box_x: f64,
     /// Displacement of the box from rest, m.
@@ -267,6 +271,11 @@ pub struct Summary {
     pub final_bed_height: f64,
     /// Deepest penetration seen, m.
     pub max_penetration: f64,
+    /// Largest overlap of two bodies seen at a sample, as a share of the smaller one's area
+    /// (the interpenetration guard; 0 for none).
+    pub max_overlap: f64,
+    /// Where and when that overlap was seen (`null` for none).
+    pub max_overlap_at: Option<OverlapSeen>,
     /// Newton iterations over the run.
     pub newton_iterations_total: u64,
     /// Force evaluations over the run.
@@ -317,6 +326,19 @@ pub fn say(line: std::fmt::Arguments<'_>) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
+/// The largest overlap of two bodies a run has seen (summary.json `max_overlap_at`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct OverlapSeen {
+    /// Overlap area over the smaller body's area.
+    pub share: f64,
+    /// Overlap area, m^2 per metre of thickness.
+    pub area: f64,
+    /// Time of the sample, s.
+    pub t: f64,
+    /// The two bodies, by scene id (walls by name).
+    pub bodies: [String; 2],
+}
+
 /// Everything the loop tracks between samples.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Tracker {
@@ -330,6 +352,9 @@ struct Tracker {
     late_arrivals: u64,
     max_contacts: usize,
     max_penetration: f64,
+    /// The largest overlap of two bodies seen at a sample.
+    #[serde(default)]
+    max_overlap: Option<OverlapSeen>,
     /// Work of driven bodies, applied loads and exciters so far, J.
     energy_input: f64,
     /// Kinetic plus potential energy at the start, J.
@@ -546,6 +571,7 @@ pub fn run(scene: &Scene, scene_path: &Path, options: &RunOptions) -> Result<Sum
         late_arrivals: 0,
         max_contacts: 0,
         max_penetration: 0.0,
+        max_overlap: None,
         energy_input: 0.0,
         initial_energy: 0.0,
         placed_energy: 0.0,
@@ -1186,6 +1212,24 @@ fn finish(
     }
     let last = tracker.samples.last().cloned();
     let mut warnings = warnings;
+    if let Some(seen) = tracker
+        .max_overlap
+        .as_ref()
+        .filter(|o| o.share > ballast_integrate::OVERLAP_WARNING_SHARE)
+    {
+        let warning = format!(
+            "bodies {} and {} overlapped by {:.1} % of the smaller one's area at t = {:.6} s, \
+             more than the {:.0} % a vertex-to-edge contact of depth below d leaves: they may \
+             have passed through each other (summary.json max_overlap; docs/near-level.md)",
+            seen.bodies[0],
+            seen.bodies[1],
+            100.0 * seen.share,
+            seen.t,
+            100.0 * ballast_integrate::OVERLAP_WARNING_SHARE
+        );
+        say(format_args!("warning: {warning}"));
+        warnings.push(warning);
+    }
     if tracker.late_arrivals > 0 {
         warnings.push(format!(
             "{} contact(s) arrived within one step even at an eighth of dt: their force started a \
@@ -1212,6 +1256,8 @@ fn finish(
         final_porosity: last.as_ref().map_or(f64::NAN, |s| s.porosity),
         final_bed_height: last.as_ref().map_or(f64::NAN, |s| s.bed_height),
         max_penetration: tracker.max_penetration,
+        max_overlap: tracker.max_overlap.as_ref().map_or(0.0, |o| o.share),
+        max_overlap_at: tracker.max_overlap.clone(),
         newton_iterations_total: tracker.newton,
         force_evaluations_total: tracker.evaluations,
         max_contacts: tracker.max_contacts,
@@ -1372,6 +1418,21 @@ fn sample(
         .map(|&(i, _)| world.guide_reaction(i, &evaluation).unwrap_or((0.0, 0.0)))
         .collect();
     let stored = world.kinetic_energy() + world.potential_energy() + world.elastic_energy(&evaluation);
+    let overlap = ballast_integrate::largest_overlap(world);
+    if let Some(o) = overlap
+        && tracker
+            .max_overlap
+            .as_ref()
+            .is_none_or(|seen| o.share > seen.share)
+    {
+        let refs = outputs::body_refs(scene, built);
+        tracker.max_overlap = Some(OverlapSeen {
+            share: o.share,
+            area: o.area,
+            t,
+            bodies: [o.bodies.0, o.bodies.1].map(|i| refs[i as usize].to_string()),
+        });
+    }
     tracker.samples.push(Sample {
         t,
         phase: phase.to_string(),
@@ -1382,6 +1443,7 @@ fn sample(
         coordination: contacts.coordination,
         sliding_fraction: contacts.sliding_fraction,
         max_penetration: contacts.max_penetration,
+        max_overlap: overlap.map_or(0.0, |o| o.share),
         box_x,
         box_y,
         sleeper_settlement,

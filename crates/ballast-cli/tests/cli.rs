@@ -1543,3 +1543,64 @@ fn a_run_with_closed_output_streams_completes() {
         "the run must have tried to print a warning: {summary}"
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// The overlap guard (docs/near-level.md, "The overlap guard")
+
+/// The two boxes of `tests/scenes/two-boxes-face-to-face.toml` push each other: the struck box
+/// moves off, and the run's largest overlap is the small one of a held contact, with no warning.
+/// Two equal triangles face to face, which no vertex cell sees, pass through each other: the
+/// guard measures it and the run warns on stderr and in summary.json.
+#[test]
+fn the_overlap_guard_is_in_every_run_and_warns_on_a_pass_through() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("boxes");
+    let output = run_scene(&scene_path("two-boxes-face-to-face.toml"), &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let summary: Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let share = summary["max_overlap"].as_f64().unwrap();
+    assert!(share > 0.0 && share < 0.05, "{share}");
+    assert_eq!(summary["warnings"], serde_json::json!([]));
+    let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    assert!(series.lines().next().unwrap().contains("max_overlap"));
+    let last = std::fs::read_to_string(out.join("bodies.csv")).unwrap();
+    let x_of = |id: &str| -> f64 {
+        let row = last.lines().find(|l| l.starts_with(&format!("{id},"))).unwrap();
+        row.split(',').nth(1).unwrap().parse().unwrap()
+    };
+    assert!(x_of("1") - x_of("0") > 0.09, "the boxes crossed: {last}");
+
+    // Equal triangles (corners of 60 degrees), centred, face to face at 1 m/s.
+    let triangles = scene_text("two-boxes-face-to-face.toml")
+        .replace(
+            "vertices = [[0.30, 0.0], [0.40, 0.0], [0.40, 0.1], [0.30, 0.1]]",
+            "vertices = [[0.30, 0.05], [0.40, -0.0077350269], [0.40, 0.1077350269]]",
+        )
+        .replace(
+            "vertices = [[0.45, 0.0], [0.55, 0.0], [0.55, 0.1], [0.45, 0.1]]",
+            "vertices = [[0.41, 0.1077350269], [0.41, -0.0077350269], [0.51, 0.05]]",
+        )
+        .replace(
+            "[container]\nwidth = 1.0\nheight = 0.5\nmaterial = \"granite\"\n",
+            "",
+        )
+        .replace("duration = 0.3", "duration = 0.05\ngravity = [0.0, 0.0]");
+    let scene = write_scene(dir.path(), "triangles.toml", &triangles);
+    let out = dir.path().join("triangles");
+    let output = run_scene(&scene, &out);
+    assert!(output.status.success(), "{}", stderr_of(&output));
+    let summary: Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["max_overlap"].as_f64().unwrap() > 0.05, "{summary}");
+    let warnings = summary["warnings"].as_array().unwrap();
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("overlapped")),
+        "{warnings:?}"
+    );
+    assert!(
+        stderr_of(&output).contains("overlapped"),
+        "{}",
+        stderr_of(&output)
+    );
+}

@@ -40,7 +40,7 @@ pub use force_law::{
 pub use incidence::{BodyIncidence, Side};
 pub use material::{ContactLaw, ContactMaterial, DASHPOT_CAP, NormalDamping, PairLaw};
 pub use near_level::{
-    CandidateVertex, CellHit, CellParams, NearLevelCounts, VertexEdgeContact, VertexOwner,
+    CandidateVertex, CellHit, CellParams, NearLevelCounts, VertexCorner, VertexEdgeContact, VertexOwner,
     detect_candidate_keys, detect_pair, pair_candidates,
 };
 pub use near_pass::{NearPass, NearPassOutcome};

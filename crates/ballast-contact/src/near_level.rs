@@ -17,6 +17,16 @@
 //! before depth `d`, the same three conditions describe a triangle; no special case is needed.
 //! `margin >= 0` lets a step pick up vertices just outside the edge as zero-force elements.
 //!
+//! Which edge a vertex bears on (the support rule, docs/near-level.md): a vertex can bear on
+//! an edge when neither of its own two edges runs deeper below that edge's line
+//! ([`VertexCorner::supports`]). A vertex without an element takes the paper's cell, unless it
+//! lies on that cell's line and cannot bear on its edge (a corner entering a face exactly on the
+//! line of the neighbouring edge: two boxes meeting face to face); it then takes the shallowest
+//! edge it can bear on whose strip (over the edge, down to `d`) holds it
+//! ([`classify_vertex`]). A vertex with an element keeps its edge past the corner's bisector
+//! only when its own edge runs square into the neighbouring edge's line
+//! ([`classify_vertex_after`]). Without the rule the bodies pass through each other.
+//!
 //! In a non-convex polygon thinner than `2 d` the cells of opposite edges can overlap; a vertex
 //! then takes only its shallowest cell (at most one contact per vertex per polygon). A vertex that
 //! is inside the other polygon but in none of its cells has gone deeper than `d`: it creates no
@@ -96,10 +106,38 @@ pub enum CellHit {
     Outside,
 }
 
-/// Classifies `point`, given in the polygon's own frame, against the polygon's cells.
+/// Classifies `point`, given in the polygon's own frame, against the polygon's cells: the
+/// paper's rule for a bare point. A vertex of another polygon is classified by
+/// [`classify_vertex`], which also knows the corner the vertex sits on.
 pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit {
+    paper_cell(polygon, point, cell).hit
+}
+
+/// The paper's classification of a point, and whether the point is near enough to the polygon
+/// (within the margin of every edge line of a convex polygon, within the grown bounding circle
+/// of any) that an edge's band could hold it.
+#[derive(Debug, Clone, Copy)]
+struct PaperCell {
+    hit: CellHit,
+    near: bool,
+}
+
+impl PaperCell {
+    fn far() -> Self {
+        Self {
+            hit: CellHit::Outside,
+            near: false,
+        }
+    }
+
+    fn near(hit: CellHit) -> Self {
+        Self { hit, near: true }
+    }
+}
+
+fn paper_cell(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCell {
     if point.distance_squared(polygon.centroid()) > (polygon.bounding_radius() + cell.margin).powi(2) {
-        return CellHit::Outside;
+        return PaperCell::far();
     }
     let n = polygon.len();
     let vertices = polygon.vertices();
@@ -124,7 +162,13 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
             // bisectors a point is never further outside a neighbouring line than outside its
             // own, so no cell can hold it.
             if convex {
-                return CellHit::Outside;
+                // Exactly on a line without margin, the point may still be inside the polygon
+                // (on the line of one edge, over the span of another).
+                return if d_e < -cell.margin - BOUNDARY_TOLERANCE * cell.depth {
+                    PaperCell::far()
+                } else {
+                    PaperCell::near(CellHit::Outside)
+                };
             }
             continue;
         }
@@ -146,7 +190,7 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
             best = Some((j, d_e));
         }
     }
-    match best {
+    PaperCell::near(match best {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
         // A convex polygon contains exactly the points inside every edge line: no crossing test.
         None if convex && !inside_every_edge => CellHit::Outside,
@@ -154,7 +198,7 @@ pub fn classify_point(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellH
         // (d_e = 0 exactly, where the crossing rule may call it inside).
         None if is_inside() && distance_to_boundary(polygon, point) > cell.depth => CellHit::Deep,
         None => CellHit::Outside,
-    }
+    })
 }
 
 /// Largest convex polygon classified by [`classify_convex`] (its depths fit on the stack).
@@ -164,22 +208,30 @@ const CONVEX_FAST_PATH_VERTICES: usize = 16;
 /// with the same result: all edge depths first in one branch-free pass (a point outside one edge
 /// line by the margin is outside every cell), then the bisector tests only for the edges whose
 /// depth is within the cell's range.
-fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit {
+fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCell {
     let n = polygon.len();
     let vertices = polygon.vertices();
     let directions = polygon.edge_directions();
     let bisectors = polygon.bisectors();
     let mut depths = [0.0f64; CONVEX_FAST_PATH_VERTICES];
     let mut outside = false;
+    let mut beyond = false;
     let mut inside_every_edge = true;
     for j in 0..n {
         let d_e = cross(directions[j], point - vertices[j]);
         depths[j] = d_e;
         outside |= d_e <= -cell.margin;
+        beyond |= d_e < -cell.margin - BOUNDARY_TOLERANCE * cell.depth;
         inside_every_edge &= d_e > 0.0;
     }
     if outside {
-        return CellHit::Outside;
+        // Exactly on a line without margin, the point may still be inside the polygon (on the
+        // line of one edge, over the span of another): near, for the support rule.
+        return if beyond {
+            PaperCell::far()
+        } else {
+            PaperCell::near(CellHit::Outside)
+        };
     }
     let mut best: Option<(usize, f64)> = None;
     for (j, &d_e) in depths[..n].iter().enumerate() {
@@ -193,15 +245,211 @@ fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> CellHit 
             best = Some((j, d_e));
         }
     }
-    match best {
+    PaperCell::near(match best {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
         None if !inside_every_edge => CellHit::Outside,
         None if polygon.contains_point(point) && distance_to_boundary(polygon, point) > cell.depth => {
             CellHit::Deep
         }
         None => CellHit::Outside,
+    })
+}
+
+/// The corner of the vertex's own polygon at a penetrating vertex: the unit directions of the
+/// edge that ends at the vertex and of the edge that starts there, in the frame of the polygon
+/// whose cells are tested.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VertexCorner {
+    /// Direction of the edge from the previous vertex to this one.
+    pub incoming: Vec2,
+    /// Direction of the edge from this vertex to the next one.
+    pub outgoing: Vec2,
+}
+
+impl VertexCorner {
+    /// The corner at vertex `i` of `polygon`, rotated by `rotation` (a unit complex number) into
+    /// the frame of the other polygon.
+    pub fn of(polygon: &Polygon, i: usize, rotation: Vec2) -> Self {
+        let directions = polygon.edge_directions();
+        let previous = if i == 0 { directions.len() - 1 } else { i - 1 };
+        Self {
+            incoming: rotation.rotate(directions[previous]),
+            outgoing: rotation.rotate(directions[i]),
+        }
+    }
+
+    /// Whether the vertex can bear on an edge of direction `edge_direction`: neither of its own
+    /// edges leaves it deeper below that edge's line (by more than [`SUPPORT_TOLERANCE`] per
+    /// metre along the edge), so that the vertex is the point of its polygon that reaches
+    /// furthest through the edge, the support point in the inward normal's direction
+    /// (docs/near-level.md, "Support rule").
+    #[inline]
+    pub fn supports(&self, edge_direction: Vec2) -> bool {
+        self.deeper_run(edge_direction) <= SUPPORT_TOLERANCE
+    }
+
+    /// How steeply the vertex's own edges run deeper below a line of direction
+    /// `edge_direction`: the larger of the sines of their angles below it (negative when both
+    /// rise out of it).
+    #[inline]
+    pub fn deeper_run(&self, edge_direction: Vec2) -> f64 {
+        // d_e = cross(e, r) = r . u, with u = (-e.y, e.x) the edge's inward normal.
+        let inward = Vec2::new(-edge_direction.y, edge_direction.x);
+        self.outgoing.dot(inward).max(-self.incoming.dot(inward))
     }
 }
+
+/// How far a vertex's own edge may run deeper below an edge line, per metre along it, with the
+/// vertex still counted as bearing on that edge (the sine of about 5.7 degrees): faces within
+/// that angle of parallel bear at both of their corners, as face-to-face contact needs.
+pub const SUPPORT_TOLERANCE: f64 = 0.1;
+
+/// Classifies vertex `point` of another polygon, given in `polygon`'s own frame with its
+/// `corner`, against `polygon`'s cells, for a vertex without an element (docs/near-level.md,
+/// "Support rule"): the paper's cell ([`classify_point`]), unless its depth is zero (the vertex
+/// on its line, within the round-off allowance) and the vertex cannot bear on its edge; then the
+/// shallowest edge it can bear on whose band holds it: a depth `-margin < d_e <= d` (in the
+/// polygon when `d_e > 0`), over the edge's span `0 <= (r - v_j) . e_j <= L_j` or in its paper
+/// cell. With no such edge the paper's answer (a cell, deep or outside) stands.
+pub fn classify_vertex(polygon: &Polygon, point: Vec2, corner: &VertexCorner, cell: CellParams) -> CellHit {
+    let paper = paper_cell(polygon, point, cell);
+    if let CellHit::Cell { edge, depth } = paper.hit
+        && (corner.supports(polygon.edge_direction(edge)) || depth > BOUNDARY_TOLERANCE * cell.depth)
+    {
+        return paper.hit;
+    }
+    if !paper.near {
+        return paper.hit;
+    }
+    match supported_cell(polygon, point, corner, cell) {
+        Some((edge, depth)) => CellHit::Cell { edge, depth },
+        None => paper.hit,
+    }
+}
+
+/// The shallowest edge of `polygon` that `corner` can bear on and whose band holds `point`
+/// ([`classify_vertex`]), with its depth.
+fn supported_cell(
+    polygon: &Polygon,
+    point: Vec2,
+    corner: &VertexCorner,
+    cell: CellParams,
+) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for (j, &direction) in polygon.edge_directions().iter().enumerate() {
+        let d_e = cross(direction, point - polygon.vertex(j));
+        if in_depth_band(d_e, cell)
+            && best.is_none_or(|(_, d)| d_e < d)
+            && corner.supports(direction)
+            && over_edge(polygon, point, j, cell)
+        {
+            best = Some((j, d_e));
+        }
+    }
+    let (edge, depth) = best?;
+    (depth <= 0.0 || in_material(polygon, point, cell)).then_some((edge, depth))
+}
+
+/// The depth of `point` below edge `edge` of `polygon` when the edge's band holds it (the
+/// depth band, over the edge, in the material below the edge line), for an element that keeps
+/// its edge ([`classify_vertex_after`]).
+fn band_depth(polygon: &Polygon, point: Vec2, edge: usize, cell: CellParams) -> Option<f64> {
+    let d_e = cross(polygon.edge_direction(edge), point - polygon.vertex(edge));
+    (in_depth_band(d_e, cell)
+        && over_edge(polygon, point, edge, cell)
+        && (d_e <= 0.0 || in_material(polygon, point, cell)))
+    .then_some(d_e)
+}
+
+/// Whether depth `d_e` is in a band's range, `-margin < d_e <= d` (on the line within the
+/// round-off allowance counts as inside the margin).
+#[inline]
+fn in_depth_band(d_e: f64, cell: CellParams) -> bool {
+    d_e > -cell.margin - BOUNDARY_TOLERANCE * cell.depth && d_e <= cell.depth
+}
+
+/// Whether `point` lies over edge `j` of `polygon`: over its span, `0 <= (r - v_j) . e_j <= L_j`
+/// (within the round-off allowance: a corner of a face that meets this one exactly lies over
+/// its end), or between the bisectors of its paper cell (which reach past the span at a reflex
+/// vertex).
+fn over_edge(polygon: &Polygon, point: Vec2, j: usize, cell: CellParams) -> bool {
+    let k = if j + 1 == polygon.len() { 0 } else { j + 1 };
+    let rel = point - polygon.vertex(j);
+    let along = polygon.edge_direction(j).dot(rel);
+    let allowance = BOUNDARY_TOLERANCE * cell.depth;
+    (-allowance..=polygon.edge_length(j) + allowance).contains(&along)
+        || (cross(polygon.bisector(j), rel) <= 0.0
+            && -cross(polygon.bisector(k), point - polygon.vertex(k)) < 0.0)
+}
+
+/// Whether `point` is in `polygon`, its boundary included (within the round-off allowance of a
+/// line: a vertex of a face that meets another exactly lies on the line of the neighbouring
+/// edge). Below an edge line a band holds only such points: beyond the far side of a part
+/// thinner than d a contact would be one without touching.
+fn in_material(polygon: &Polygon, point: Vec2, cell: CellParams) -> bool {
+    let on_the_line = BOUNDARY_TOLERANCE * cell.depth;
+    if polygon.is_convex() {
+        let directions = polygon.edge_directions();
+        (0..polygon.len()).all(|j| cross(directions[j], point - polygon.vertex(j)) >= -on_the_line)
+    } else {
+        polygon.contains_point(point) || distance_to_boundary(polygon, point) <= on_the_line
+    }
+}
+
+/// How steeply (the sine of the angle, 72 degrees) a vertex's own edge must run deeper below the
+/// neighbouring edge for the vertex to keep its element's edge past the corner's bisector
+/// ([`holds_past_the_corner`]). Below it the paper's transfer at the bisector, where the two
+/// depths are equal, stands: an element that changes edge at unequal depths adds or takes
+/// elastic energy (the validation's elastic box measures it).
+const FACE_ENTRY_RUN: f64 = 0.95;
+
+/// Whether a vertex whose element bears on edge `held` keeps it after crossing into the paper's
+/// cell of the neighbouring edge `next` (docs/near-level.md, "Support rule"): when the corner
+/// between them is not acute and one of the vertex's own edges runs steeply deeper below
+/// `next` (a face entering `held` square to `next`, which moving on into the stone never takes
+/// deeper below `next`).
+fn holds_past_the_corner(polygon: &Polygon, corner: &VertexCorner, held: usize, next: usize) -> bool {
+    let (e_held, e_next) = (polygon.edge_direction(held), polygon.edge_direction(next));
+    let n = polygon.len();
+    let neighbours = next == (held + 1) % n || held == (next + 1) % n;
+    // At a corner of interior angle alpha between consecutive edges, e_held . e_next = -cos alpha.
+    neighbours && e_held.dot(e_next) >= -SUPPORT_TOLERANCE && corner.deeper_run(e_next) > FACE_ENTRY_RUN
+}
+
+/// [`classify_vertex`] for a vertex whose element of the last step bears on edge `previous` of
+/// `polygon` (`None`: it had none), docs/near-level.md, "Support rule": the element keeps its
+/// edge while the edge's band holds the vertex, unless the vertex has crossed into the paper's
+/// cell of another edge that it can bear on (the paper's transfer at a corner, where the two
+/// depths are equal). So an element that a corner holds past the bisector stays on its face,
+/// and no element changes edge while its two depths differ, which would add or take elastic
+/// energy.
+pub fn classify_vertex_after(
+    polygon: &Polygon,
+    point: Vec2,
+    corner: &VertexCorner,
+    cell: CellParams,
+    previous: Option<usize>,
+) -> CellHit {
+    let Some(held) = previous else {
+        return classify_vertex(polygon, point, corner, cell);
+    };
+    let paper = paper_cell(polygon, point, cell);
+    if let CellHit::Cell { edge, .. } = paper.hit
+        && (edge == held || !holds_past_the_corner(polygon, corner, held, edge))
+    {
+        return paper.hit;
+    }
+    if paper.near
+        && let Some(depth) = band_depth(polygon, point, held, cell)
+    {
+        return CellHit::Cell { edge: held, depth };
+    }
+    classify_vertex(polygon, point, corner, cell)
+}
+
+/// Distance, as a share of the depth of sensitivity, within which a point counts as on an edge
+/// line for the support rule: round-off of the rigid transforms, far below any penetration.
+const BOUNDARY_TOLERANCE: f64 = 1e-9;
 
 /// Distance from `point` to the nearest edge segment of `polygon`, m.
 fn distance_to_boundary(polygon: &Polygon, point: Vec2) -> f64 {
@@ -254,6 +502,7 @@ pub fn detect_pair(
             &direction,
             cell,
             &mut counts,
+            |_| None,
             |vertex, edge, depth| out.push(direction.contact(vertex, edge, depth)),
         );
     }
@@ -342,15 +591,17 @@ impl RelativeFrame {
     }
 }
 
-/// The vertices `indices` of the direction's vertex polygon against the cells of its edge
-/// polygon, through one relative frame: a contact goes to `found(vertex, edge, depth)`, a deep
-/// vertex to `counts`.
+/// The vertices `indices` (increasing) of the direction's vertex polygon against the cells of
+/// its edge polygon, through one relative frame: a contact goes to `found(vertex, edge, depth)`,
+/// a deep vertex to `counts`. `held(vertex)` is the edge of the vertex's element of the last
+/// step, if any ([`classify_vertex_after`]).
 #[inline(always)]
 fn test_vertices(
     indices: impl IntoIterator<Item = usize>,
     direction: &Direction<'_>,
     cell: CellParams,
     counts: &mut NearLevelCounts,
+    mut held: impl FnMut(usize) -> Option<usize>,
     mut found: impl FnMut(usize, usize, f64),
 ) {
     let Direction {
@@ -361,8 +612,11 @@ fn test_vertices(
         owner,
     } = *direction;
     let frame = RelativeFrame::new(vertex_pose, edge_pose);
-    // Every cell lies inside the polygon's own box grown by the margin: a cheap first test.
-    let bounds = edge_polygon.local_bounds().expanded(cell.margin);
+    // Every cell lies inside the polygon's own box grown by the margin (and the support rule's
+    // round-off allowance): a cheap first test.
+    let bounds = edge_polygon
+        .local_bounds()
+        .expanded(cell.margin + BOUNDARY_TOLERANCE * cell.depth);
     for i in indices {
         let v = vertex_polygon.vertex(i);
         let local = frame.apply(v);
@@ -373,7 +627,8 @@ fn test_vertices(
         {
             continue;
         }
-        match classify_point(edge_polygon, local, cell) {
+        let corner = VertexCorner::of(vertex_polygon, i, frame.rotation);
+        match classify_vertex_after(edge_polygon, local, &corner, cell, held(i)) {
             CellHit::Cell { edge, depth } => {
                 counts.contacts += 1;
                 found(i, edge, depth);
@@ -422,10 +677,11 @@ impl CandidateVertex {
 /// Whether `point` (edge polygon frame) is within `reach` of every place a cell of
 /// `edge_polygon` (with outward margin `margin`) could hold a point: inside the polygon's
 /// bounding circle and box grown by `margin + reach`, and for a convex polygon inside every edge
-/// line moved out by `margin + reach`. Each of these distances is 1-Lipschitz in the point, so a
+/// line moved out by `margin + reach` (each grown by the support rule's round-off allowance). Each of these distances is 1-Lipschitz in the point, so a
 /// point that fails the test cannot reach a cell (or go deep) by moving less than `reach`.
-fn may_reach_a_cell(edge_polygon: &Polygon, point: Vec2, margin: f64, reach: f64) -> bool {
-    let grow = margin + reach;
+fn may_reach_a_cell(edge_polygon: &Polygon, point: Vec2, cell: CellParams, reach: f64) -> bool {
+    // The support rule counts points within round-off of an edge line as on it.
+    let grow = cell.margin + BOUNDARY_TOLERANCE * cell.depth + reach;
     let bounds = edge_polygon.local_bounds().expanded(grow);
     if point.x < bounds.min.x || point.x > bounds.max.x || point.y < bounds.min.y || point.y > bounds.max.y {
         return false;
@@ -459,7 +715,7 @@ pub fn pair_candidates(
     for d in both_directions(first, first_pose, second, second_pose) {
         let frame = RelativeFrame::new(d.vertex_pose, d.edge_pose);
         for (i, v) in d.vertex_polygon.vertices().iter().enumerate() {
-            if may_reach_a_cell(d.edge_polygon, frame.apply(*v), cell.margin, reach) {
+            if may_reach_a_cell(d.edge_polygon, frame.apply(*v), cell, reach) {
                 out.push(CandidateVertex::new(d.owner, i as u32));
             }
         }
@@ -470,9 +726,11 @@ pub fn pair_candidates(
 /// The keys of the contacts [`detect_pair`] finds between bodies `first` and `second` (ids
 /// `ids`, in that order), restricted to `candidates` (from [`pair_candidates`], in its
 /// order), appended to `keys`: the same contacts in the same order as long as no vertex has
-/// moved by `reach` or more relative to the other body since the candidates were listed. Only
-/// the keys: the near level over a whole world needs no more, and a contact's normal and
-/// position come from its element's geometry.
+/// moved by `reach` or more relative to the other body since the candidates were listed, and
+/// the pair held no elements. `held` are the keys of the pair's elements of the last step, in
+/// key order: a vertex with one keeps its edge while the edge's band holds it
+/// ([`classify_vertex_after`]). Only the keys: the near level over a whole world needs no more,
+/// and a contact's normal and position come from its element's geometry.
 #[allow(clippy::too_many_arguments)]
 pub fn detect_candidate_keys(
     first: &Polygon,
@@ -482,6 +740,7 @@ pub fn detect_candidate_keys(
     cell: CellParams,
     candidates: &[CandidateVertex],
     ids: (u32, u32),
+    held: &[ElementKey],
     keys: &mut Vec<ElementKey>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
@@ -498,14 +757,33 @@ pub fn detect_candidate_keys(
                 VertexOwner::Second => (ids.1, ids.0),
             };
             let indices = listed.iter().map(|c| c.vertex() as usize);
-            test_vertices(indices, &direction, cell, &mut counts, |vertex, edge, _| {
-                keys.push(ElementKey::new(
-                    vertex_body,
-                    vertex as u32,
-                    edge_body,
-                    edge as u32,
-                ))
-            });
+            // The direction's elements, by vertex (key order), walked with the vertices.
+            let mut of_direction = held
+                .iter()
+                .filter(|k| k.vertex_body == vertex_body && k.edge_body == edge_body)
+                .peekable();
+            let held_edge = |vertex: usize| {
+                while of_direction.next_if(|k| (k.vertex as usize) < vertex).is_some() {}
+                of_direction
+                    .peek()
+                    .filter(|k| k.vertex as usize == vertex)
+                    .map(|k| k.edge as usize)
+            };
+            test_vertices(
+                indices,
+                &direction,
+                cell,
+                &mut counts,
+                held_edge,
+                |vertex, edge, _| {
+                    keys.push(ElementKey::new(
+                        vertex_body,
+                        vertex as u32,
+                        edge_body,
+                        edge as u32,
+                    ))
+                },
+            );
         }
     }
     counts

@@ -7,7 +7,7 @@
 //! the thread count. The list is sorted and each pair reports its contacts owner by owner,
 //! vertex by vertex, so the concatenation is already sorted by [`ElementKey`].
 
-use crate::elements::ElementKey;
+use crate::elements::{ContactElement, ElementKey};
 use crate::near_level::{VertexOwner, detect_candidate_keys};
 use crate::neighbour_list::NeighbourList;
 use ballast_geom::{Polygon, Pose};
@@ -25,6 +25,8 @@ struct Chunk {
     deep: usize,
     /// One pair `(vertex body, edge body)` with a deep vertex.
     deep_pair: Option<(u32, u32)>,
+    /// The keys of the pair under test's elements of the last step.
+    held: Vec<ElementKey>,
 }
 
 /// What a near-level pass found besides the keys.
@@ -52,12 +54,15 @@ impl NearPass {
 
     /// Tests every pair of `list` (current for `poses`) in the sensitivity cell it was listed
     /// with, and writes the keys of the contacts found into `keys`, sorted. `shape(i)` is body
-    /// `i`'s polygon in its frame.
+    /// `i`'s polygon in its frame; `held` are the elements of the last step, in key order, whose
+    /// vertices keep their edges while the edges' bands hold them
+    /// (`near_level::classify_vertex_after`).
     pub fn run<'a, S>(
         &mut self,
         list: &NeighbourList,
         poses: &[Pose],
         shape: S,
+        held: &[ContactElement],
         keys: &mut Vec<ElementKey>,
     ) -> NearPassOutcome
     where
@@ -74,7 +79,22 @@ impl NearPass {
                 chunk.deep = 0;
                 chunk.deep_pair = None;
                 let start = c * CHUNK;
+                // Elements are in key order, pair first, as the list's pairs are: one search
+                // per chunk, then a cursor.
+                let pair_of = |e: &ContactElement| {
+                    let k = &e.key;
+                    (k.vertex_body.min(k.edge_body), k.vertex_body.max(k.edge_body))
+                };
+                let mut cursor = held.partition_point(|e| pair_of(e) < pairs[start]);
                 for (k, &(a, b)) in pairs.iter().enumerate().skip(start).take(CHUNK) {
+                    while cursor < held.len() && pair_of(&held[cursor]) < (a, b) {
+                        cursor += 1;
+                    }
+                    chunk.held.clear();
+                    while cursor < held.len() && pair_of(&held[cursor]) == (a, b) {
+                        chunk.held.push(held[cursor].key);
+                        cursor += 1;
+                    }
                     let counts = detect_candidate_keys(
                         shape(a as usize),
                         &poses[a as usize],
@@ -83,6 +103,7 @@ impl NearPass {
                         list.cell(k),
                         list.candidates(k),
                         (a, b),
+                        &chunk.held,
                         &mut chunk.keys,
                     );
                     if counts.deep_vertices > 0 {

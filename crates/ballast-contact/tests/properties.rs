@@ -6,7 +6,7 @@
 
 use ballast_contact::far_level::{SweepAndPrune, brute_force_pairs};
 use ballast_contact::{
-    CellParams, ElementKey, VertexEdgeContact, VertexOwner, detect_candidate_keys, detect_pair,
+    CellParams, ElementKey, VertexCorner, VertexEdgeContact, VertexOwner, detect_candidate_keys, detect_pair,
     pair_candidates,
 };
 use ballast_geom::{Aabb, BoundingCircle, Polygon, Pose, Vec2, cross, perp};
@@ -319,6 +319,12 @@ fn bisector_distances(polygon: &Polygon, pose: &Pose, edge: usize, point: Vec2) 
     (cross(b0, point - e0), -cross(b1, point - e1))
 }
 
+/// Whether vertex `vertex` of `polygon` (at `pose`) can bear on an edge of world direction
+/// `direction` (the support rule, docs/near-level.md).
+fn supports(polygon: &Polygon, pose: &Pose, vertex: usize, direction: Vec2) -> bool {
+    VertexCorner::of(polygon, vertex, pose.rotation()).supports(direction)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
 
@@ -358,8 +364,8 @@ proptest! {
 
     /// Every reported contact is geometrically what it says, recomputed in world coordinates:
     /// the depth is the signed distance of the vertex below the edge's line, within the cell's
-    /// range, the vertex lies between the cell's bisectors, the position is the vertex and the
-    /// normal the edge's outward unit normal.
+    /// range, the vertex lies between the cell's bisectors or (when it can bear on the edge) over
+    /// the edge's span, the position is the vertex and the normal the edge's outward unit normal.
     #[test]
     fn reported_depths_are_distances_to_the_edge_line(p in placement()) {
         let contacts = detect(&p.first, &p.first_pose, &p.second, &p.second_pose, p.cell);
@@ -381,12 +387,19 @@ proptest! {
             prop_assert!((c.normal.dot(vertex - e0) + distance).abs() <= tol, "normal does not point out");
             prop_assert!(c.normal.dot(direction).abs() <= round_off(length, 1.0), "normal not perpendicular to the edge");
             let (d_b, d_b_next) = bisector_distances(edge_polygon, edge_pose, c.edge as usize, vertex);
-            prop_assert!(d_b <= tol && d_b_next <= tol, "outside the cell's wedge: {} {}", d_b, d_b_next);
+            let along = direction.dot(vertex - e0);
+            let over_the_span = along >= -tol && along <= length + tol;
+            let bears = supports(vertex_polygon, vertex_pose, c.vertex as usize, direction);
+            prop_assert!(
+                (d_b <= tol && d_b_next <= tol) || (bears && over_the_span),
+                "outside the cell's wedge ({} {}) and not a supported contact over the span", d_b, d_b_next
+            );
         }
     }
 
     /// A vertex put inside a cell (between its bisectors, at a depth within the cell's range) is
-    /// reported, in that cell at the depth it was put, or in a shallower cell of the same polygon.
+    /// reported, in that cell at the depth it was put, or in a shallower cell of the same polygon,
+    /// or (when it cannot bear on that cell's edge) in a deeper cell whose edge it bears on.
     #[test]
     fn a_vertex_placed_in_a_cell_is_found_at_its_depth(p in placement()) {
         let target = p.second_pose.transform_point(p.second.vertex(p.vertex));
@@ -405,7 +418,15 @@ proptest! {
         if c.edge as usize == p.edge {
             prop_assert!((c.depth - p.depth).abs() <= tol, "depth {} placed at {}", c.depth, p.depth);
         } else {
-            prop_assert!(c.depth <= p.depth + tol, "cell {} at {} is deeper than the placed {}", c.edge, c.depth, p.depth);
+            let (_, _, placed) = world_edge(&p.first, &p.first_pose, p.edge);
+            let (_, _, reported) = world_edge(&p.first, &p.first_pose, c.edge as usize);
+            let bears = |direction| supports(&p.second, &p.second_pose, p.vertex, direction);
+            if bears(placed) {
+                prop_assert!(c.depth <= p.depth + tol, "cell {} at {} is deeper than the placed {}", c.edge, c.depth, p.depth);
+            }
+            if c.depth > p.depth + tol {
+                prop_assert!(bears(reported) && !bears(placed), "cell {} at {} is deeper than the placed {} without the support rule", c.edge, c.depth, p.depth);
+            }
         }
     }
 }
@@ -458,7 +479,7 @@ proptest! {
         let all = detect_pair(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
         let mut listed = Vec::new();
         let some = detect_candidate_keys(
-            &p.first, &fa, &p.second, &fb, p.cell, &candidates, (0, 1), &mut listed,
+            &p.first, &fa, &p.second, &fb, p.cell, &candidates, (0, 1), &[], &mut listed,
         );
         prop_assert_eq!(&keys_of(&whole), &listed);
         prop_assert_eq!(all, some);
@@ -505,6 +526,7 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
             cell,
             candidates,
             (0, 1),
+            &[],
             listed,
         )
     };

@@ -17,6 +17,7 @@ pub mod math;
 pub mod polygon;
 pub mod stone;
 
+pub use clip::overlap_area;
 pub use error::PolygonError;
 pub use grading::{
     AREMA_NO4_MM, GradingBand, GradingCurve, GradingError, SieveAnalysisError, sieve_analysis,

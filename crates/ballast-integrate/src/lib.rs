@@ -17,6 +17,7 @@ pub mod integrator;
 mod krylov;
 pub mod motion;
 mod newton;
+pub mod overlap;
 pub mod park;
 pub mod profile;
 pub mod world;
@@ -26,6 +27,7 @@ pub use error::StepError;
 pub use integrator::{DEFAULT_MAX_HALVINGS, Integrator, Method, StepControl, StepReport};
 pub use motion::{Kinematics, LoadCycle, PrescribedMotion, Vibration};
 pub use newton::{BlockDiagonal, JacobianMode, NewtonSettings, solve3};
+pub use overlap::{OVERLAP_WARNING_SHARE, PairOverlap, largest_overlap};
 pub use park::ParkHistory;
 pub use profile::{Stage, StepProfile};
 pub use world::{
