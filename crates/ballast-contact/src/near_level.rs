@@ -20,9 +20,9 @@
 //! Which edge a vertex bears on (the support rule, docs/near-level.md): a vertex can bear on
 //! an edge when neither of its own two edges runs deeper below that edge's line
 //! ([`VertexCorner::supports`]). A vertex without an element takes the paper's cell, unless it
-//! lies on that cell's line and cannot bear on its edge (a corner entering a face exactly on the
-//! line of the neighbouring edge: two boxes meeting face to face); it then takes the shallowest
-//! edge it can bear on whose strip (over the edge, down to `d`) holds it
+//! cannot bear on its edge and lies on that cell's line (a corner entering a face exactly on the
+//! line of the neighbouring edge: two boxes meeting face to face) or is a face entered square to
+//! it; it then takes an edge it can bear on whose strip (over the edge, down to `d`) holds it
 //! ([`classify_vertex`]). A vertex with an element keeps its edge past the corner's bisector
 //! only when its own edge runs square into the neighbouring edge's line
 //! ([`classify_vertex_after`]). Without the rule the bodies pass through each other.
@@ -306,17 +306,24 @@ pub const SUPPORT_TOLERANCE: f64 = 0.1;
 
 /// Classifies vertex `point` of another polygon, given in `polygon`'s own frame with its
 /// `corner`, against `polygon`'s cells, for a vertex without an element (docs/near-level.md,
-/// "Support rule"): the paper's cell ([`classify_point`]), unless its depth is zero (the vertex
-/// on its line, within the round-off allowance) and the vertex cannot bear on its edge; then the
-/// shallowest edge it can bear on whose band holds it: a depth `-margin < d_e <= d` (in the
-/// polygon when `d_e > 0`), over the edge's span `0 <= (r - v_j) . e_j <= L_j` or in its paper
-/// cell. With no such edge the paper's answer (a cell, deep or outside) stands.
+/// "Support rule"): the paper's cell ([`classify_point`]), unless the vertex cannot bear on its
+/// edge and either the cell's depth is zero (the vertex on its line, within the round-off
+/// allowance), when it takes the shallowest edge it can bear on whose band holds it (a depth
+/// `-margin < d_e <= d`, in the polygon when `d_e > 0`, over the edge's span
+/// `0 <= (r - v_j) . e_j <= L_j` or in its paper cell), or it is a face entered square to the
+/// cell's edge ([`entered_face`]). Otherwise the paper's answer (a cell, deep or outside) stands.
 pub fn classify_vertex(polygon: &Polygon, point: Vec2, corner: &VertexCorner, cell: CellParams) -> CellHit {
     let paper = paper_cell(polygon, point, cell);
-    if let CellHit::Cell { edge, depth } = paper.hit
-        && (corner.supports(polygon.edge_direction(edge)) || depth > BOUNDARY_TOLERANCE * cell.depth)
-    {
-        return paper.hit;
+    if let CellHit::Cell { edge, depth } = paper.hit {
+        if corner.supports(polygon.edge_direction(edge)) {
+            return paper.hit;
+        }
+        if depth > BOUNDARY_TOLERANCE * cell.depth {
+            // Past the line: only a face entered square to the cell's edge bears on the
+            // neighbouring face instead, as an element that holds it there would.
+            return entered_face(polygon, point, corner, cell, edge)
+                .map_or(paper.hit, |(edge, depth)| CellHit::Cell { edge, depth });
+        }
     }
     if !paper.near {
         return paper.hit;
@@ -348,6 +355,27 @@ fn supported_cell(
     }
     let (edge, depth) = best?;
     (depth <= 0.0 || in_material(polygon, point, cell)).then_some((edge, depth))
+}
+
+/// The neighbour of edge `cell_edge` that a vertex in `cell_edge`'s paper cell bears on as a face
+/// entered square to `cell_edge` ([`holds_past_the_corner`]), when that neighbour's band holds
+/// it, with its depth (the shallower of the two neighbours).
+fn entered_face(
+    polygon: &Polygon,
+    point: Vec2,
+    corner: &VertexCorner,
+    cell: CellParams,
+    cell_edge: usize,
+) -> Option<(usize, f64)> {
+    let n = polygon.len();
+    [(cell_edge + n - 1) % n, (cell_edge + 1) % n]
+        .into_iter()
+        .filter(|&face| {
+            holds_past_the_corner(polygon, corner, face, cell_edge)
+                && corner.supports(polygon.edge_direction(face))
+        })
+        .filter_map(|face| band_depth(polygon, point, face, cell).map(|depth| (face, depth)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// The depth of `point` below edge `edge` of `polygon` when the edge's band holds it (the
