@@ -72,6 +72,10 @@ pub struct Args {
     /// With `--profile`: vibrate the box at the paper's 7 mm, 45 Hz.
     #[arg(long)]
     vibrate: bool,
+    /// With `--profile`: stop after this many steps (or the budget), so that two builds compare
+    /// over the same steps, e.g. by instruction counts under `valgrind --tool=callgrind`.
+    #[arg(long)]
+    steps: Option<usize>,
     /// The Markdown file whose generated sections are replaced.
     #[arg(long, default_value = "docs/performance.md")]
     doc: PathBuf,
@@ -309,7 +313,7 @@ fn integrator(method: Method) -> Integrator {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let plan = Plan::of(&args);
     if let Some(method) = &args.profile {
-        return profile(method, &plan, args.seed, args.skin, args.vibrate);
+        return profile(method, &plan, args.seed, args.skin, args.vibrate, args.steps);
     }
     let started = Instant::now();
     let load_before = sys::load_average();
@@ -373,7 +377,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// Steps one deposited bed with one method for the budget (for profilers), and prints the rate.
-fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: bool) -> anyhow::Result<()> {
+fn profile(
+    method: &str,
+    plan: &Plan,
+    seed: u64,
+    skin: Option<f64>,
+    vibrate: bool,
+    max_steps: Option<usize>,
+) -> anyhow::Result<()> {
     let method = match method {
         "explicit" => Method::Explicit,
         "park-none" => Method::Park(JacobianMode::None),
@@ -407,7 +418,7 @@ fn profile(method: &str, plan: &Plan, seed: u64, skin: Option<f64>, vibrate: boo
         integrator.set_profiling(true);
         let clock = sys::CpuClock::start();
         let mut steps = 0usize;
-        while clock.seconds() < plan.budget {
+        while clock.seconds() < plan.budget && max_steps.is_none_or(|m| steps < m) {
             integrator.step(&mut world, h)?;
             steps += 1;
         }

@@ -135,18 +135,26 @@ impl PaperCell {
     }
 }
 
+#[inline(always)]
 fn paper_cell(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCell {
     if point.distance_squared(polygon.centroid()) > (polygon.bounding_radius() + cell.margin).powi(2) {
         return PaperCell::far();
     }
+    if polygon.is_convex() && polygon.len() <= CONVEX_FAST_PATH_VERTICES {
+        classify_convex(polygon, point, cell)
+    } else {
+        paper_cell_general(polygon, point, cell)
+    }
+}
+
+/// [`paper_cell`] for a non-convex polygon or a convex one of many vertices.
+#[inline(never)]
+fn paper_cell_general(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCell {
     let n = polygon.len();
     let vertices = polygon.vertices();
     let directions = polygon.edge_directions();
     let bisectors = polygon.bisectors();
     let convex = polygon.is_convex();
-    if convex && n <= CONVEX_FAST_PATH_VERTICES {
-        return classify_convex(polygon, point, cell);
-    }
     let mut best: Option<(usize, f64)> = None;
     let mut inside_every_edge = true;
     // Whether the point is inside the polygon, computed at most once and only when needed.
@@ -208,22 +216,26 @@ const CONVEX_FAST_PATH_VERTICES: usize = 16;
 /// with the same result: all edge depths first in one branch-free pass (a point outside one edge
 /// line by the margin is outside every cell), then the bisector tests only for the edges whose
 /// depth is within the cell's range.
+#[inline(always)]
 fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCell {
     let n = polygon.len();
     let vertices = polygon.vertices();
     let directions = polygon.edge_directions();
     let bisectors = polygon.bisectors();
     let mut depths = [0.0f64; CONVEX_FAST_PATH_VERTICES];
-    let mut outside = false;
-    let mut beyond = false;
-    let mut inside_every_edge = true;
+    // The three tests below need only the smallest depth.
+    let mut shallowest = f64::INFINITY;
     for j in 0..n {
         let d_e = cross(directions[j], point - vertices[j]);
         depths[j] = d_e;
-        outside |= d_e <= -cell.margin;
-        beyond |= d_e < -cell.margin - BOUNDARY_TOLERANCE * cell.depth;
-        inside_every_edge &= d_e > 0.0;
+        // Not f64::min, whose NaN rule costs a blend per edge: a NaN point is caught upstream.
+        if d_e < shallowest {
+            shallowest = d_e;
+        }
     }
+    let outside = shallowest <= -cell.margin;
+    let beyond = shallowest < -cell.margin - BOUNDARY_TOLERANCE * cell.depth;
+    let inside_every_edge = shallowest > 0.0;
     if outside {
         // Exactly on a line without margin, the point may still be inside the polygon (on the
         // line of one edge, over the span of another): near, for the support rule.
@@ -256,45 +268,53 @@ fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCel
 }
 
 /// The corner of the vertex's own polygon at a penetrating vertex: the unit directions of the
-/// edge that ends at the vertex and of the edge that starts there, in the frame of the polygon
-/// whose cells are tested.
+/// edge that ends at the vertex and of the edge that starts there, in the vertex's own frame,
+/// with the rotation from the frame of the polygon whose cells are tested into it (one rotation
+/// per test instead of two per corner).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VertexCorner {
-    /// Direction of the edge from the previous vertex to this one.
-    pub incoming: Vec2,
-    /// Direction of the edge from this vertex to the next one.
-    pub outgoing: Vec2,
+    /// Direction of the edge from the previous vertex to this one (vertex frame).
+    incoming: Vec2,
+    /// Direction of the edge from this vertex to the next one (vertex frame).
+    outgoing: Vec2,
+    /// The rotation from the edge polygon's frame into the vertex's (a unit complex number).
+    into_vertex_frame: Vec2,
 }
 
 impl VertexCorner {
-    /// The corner at vertex `i` of `polygon`, rotated by `rotation` (a unit complex number) into
-    /// the frame of the other polygon.
+    /// The corner at vertex `i` of `polygon`, whose frame `rotation` (a unit complex number)
+    /// turns into the frame of the other polygon.
+    #[inline]
     pub fn of(polygon: &Polygon, i: usize, rotation: Vec2) -> Self {
         let directions = polygon.edge_directions();
         let previous = if i == 0 { directions.len() - 1 } else { i - 1 };
         Self {
-            incoming: rotation.rotate(directions[previous]),
-            outgoing: rotation.rotate(directions[i]),
+            incoming: directions[previous],
+            outgoing: directions[i],
+            into_vertex_frame: Vec2::new(rotation.x, -rotation.y),
         }
     }
 
-    /// Whether the vertex can bear on an edge of direction `edge_direction`: neither of its own
-    /// edges leaves it deeper below that edge's line (by more than [`SUPPORT_TOLERANCE`] per
-    /// metre along the edge), so that the vertex is the point of its polygon that reaches
-    /// furthest through the edge, the support point in the inward normal's direction
-    /// (docs/near-level.md, "Support rule").
+    /// Whether the vertex can bear on an edge of direction `edge_direction` (the other
+    /// polygon's frame): neither of its own edges leaves it deeper below that edge's line (by
+    /// more than [`SUPPORT_TOLERANCE`] per metre along the edge), so that the vertex is the point
+    /// of its polygon that reaches furthest through the edge, the support point in the inward
+    /// normal's direction (docs/near-level.md, "Support rule").
     #[inline]
     pub fn supports(&self, edge_direction: Vec2) -> bool {
         self.deeper_run(edge_direction) <= SUPPORT_TOLERANCE
     }
 
     /// How steeply the vertex's own edges run deeper below a line of direction
-    /// `edge_direction`: the larger of the sines of their angles below it (negative when both
-    /// rise out of it).
+    /// `edge_direction` (the other polygon's frame): the larger of the sines of their angles
+    /// below it (negative when both rise out of it).
     #[inline]
     pub fn deeper_run(&self, edge_direction: Vec2) -> f64 {
-        // d_e = cross(e, r) = r . u, with u = (-e.y, e.x) the edge's inward normal.
-        let inward = Vec2::new(-edge_direction.y, edge_direction.x);
+        // d_e = cross(e, r) = r . u, with u = (-e.y, e.x) the edge's inward normal, turned into
+        // the vertex's frame.
+        let inward = self
+            .into_vertex_frame
+            .rotate(Vec2::new(-edge_direction.y, edge_direction.x));
         self.outgoing.dot(inward).max(-self.incoming.dot(inward))
     }
 }
@@ -313,24 +333,81 @@ pub const SUPPORT_TOLERANCE: f64 = 0.1;
 /// `0 <= (r - v_j) . e_j <= L_j` or in its paper cell), or it is a face entered square to the
 /// cell's edge ([`entered_face`]). Otherwise the paper's answer (a cell, deep or outside) stands.
 pub fn classify_vertex(polygon: &Polygon, point: Vec2, corner: &VertexCorner, cell: CellParams) -> CellHit {
+    classify(polygon, point, || *corner, cell, || None)
+}
+
+/// The support rule for a vertex whose element of the last step bears on edge `held()`, if any
+/// ([`classify_vertex`], [`classify_vertex_after`]). `corner` and `held` are computed only where
+/// they are needed: a candidate vertex far from every cell needs neither, one in a cell whose
+/// edge it can bear on (almost every contact of a step) no `held`.
+#[inline(always)]
+fn classify(
+    polygon: &Polygon,
+    point: Vec2,
+    corner: impl FnOnce() -> VertexCorner,
+    cell: CellParams,
+    held: impl FnOnce() -> Option<usize>,
+) -> CellHit {
     let paper = paper_cell(polygon, point, cell);
-    if let CellHit::Cell { edge, depth } = paper.hit {
-        if corner.supports(polygon.edge_direction(edge)) {
-            return paper.hit;
-        }
-        if depth > BOUNDARY_TOLERANCE * cell.depth {
-            // Past the line: only a face entered square to the cell's edge bears on the
-            // neighbouring face instead, as an element that holds it there would.
-            return entered_face(polygon, point, corner, cell, edge)
-                .map_or(paper.hit, |(edge, depth)| CellHit::Cell { edge, depth });
-        }
-    }
     if !paper.near {
         return paper.hit;
     }
+    // A vertex that can bear on its paper cell's edge takes it, whatever its element held: an
+    // element keeps another edge only against a cell it cannot bear on.
+    let corner = corner();
+    if let CellHit::Cell { edge, .. } = paper.hit
+        && corner.supports(polygon.edge_direction(edge))
+    {
+        return paper.hit;
+    }
+    let held = held();
+    if let (CellHit::Cell { edge, .. }, Some(held)) = (paper.hit, held)
+        && edge == held
+    {
+        return paper.hit;
+    }
+    support_rule(polygon, point, &corner, cell, held, paper.hit)
+}
+
+/// [`classify`] past its common cases, given the paper's answer `paper`.
+#[inline(never)]
+fn support_rule(
+    polygon: &Polygon,
+    point: Vec2,
+    corner: &VertexCorner,
+    cell: CellParams,
+    held: Option<usize>,
+    paper: CellHit,
+) -> CellHit {
+    if let Some(held) = held {
+        if let CellHit::Cell { edge, .. } = paper
+            && !holds_past_the_corner(polygon, corner, held, edge)
+        {
+            return paper;
+        }
+        if let Some(depth) = band_depth(polygon, point, held, cell) {
+            return CellHit::Cell { edge: held, depth };
+        }
+    }
+    if let CellHit::Cell { edge, depth } = paper {
+        if corner.supports(polygon.edge_direction(edge)) {
+            return paper;
+        }
+        let on_the_line = BOUNDARY_TOLERANCE * cell.depth;
+        if depth > on_the_line {
+            // Past the line: only a face entered square to the cell's edge bears on the
+            // neighbouring face instead, as an element that holds it there would.
+            return entered_face(polygon, point, corner, cell, edge)
+                .map_or(paper, |(edge, depth)| CellHit::Cell { edge, depth });
+        }
+        if depth < -on_the_line {
+            // In the margin, outside: nothing to bear on yet.
+            return paper;
+        }
+    }
     match supported_cell(polygon, point, corner, cell) {
         Some((edge, depth)) => CellHit::Cell { edge, depth },
-        None => paper.hit,
+        None => paper,
     }
 }
 
@@ -458,21 +535,7 @@ pub fn classify_vertex_after(
     cell: CellParams,
     previous: Option<usize>,
 ) -> CellHit {
-    let Some(held) = previous else {
-        return classify_vertex(polygon, point, corner, cell);
-    };
-    let paper = paper_cell(polygon, point, cell);
-    if let CellHit::Cell { edge, .. } = paper.hit
-        && (edge == held || !holds_past_the_corner(polygon, corner, held, edge))
-    {
-        return paper.hit;
-    }
-    if paper.near
-        && let Some(depth) = band_depth(polygon, point, held, cell)
-    {
-        return CellHit::Cell { edge: held, depth };
-    }
-    classify_vertex(polygon, point, corner, cell)
+    classify(polygon, point, || *corner, cell, || previous)
 }
 
 /// Distance, as a share of the depth of sensitivity, within which a point counts as on an edge
@@ -655,8 +718,8 @@ fn test_vertices(
         {
             continue;
         }
-        let corner = VertexCorner::of(vertex_polygon, i, frame.rotation);
-        match classify_vertex_after(edge_polygon, local, &corner, cell, held(i)) {
+        let corner = || VertexCorner::of(vertex_polygon, i, frame.rotation);
+        match classify(edge_polygon, local, corner, cell, || held(i)) {
             CellHit::Cell { edge, depth } => {
                 counts.contacts += 1;
                 found(i, edge, depth);
@@ -755,12 +818,12 @@ pub fn pair_candidates(
 /// `ids`, in that order), restricted to `candidates` (from [`pair_candidates`], in its
 /// order), appended to `keys`: the same contacts in the same order as long as no vertex has
 /// moved by `reach` or more relative to the other body since the candidates were listed, and
-/// the pair held no elements. `held` are the keys of the pair's elements of the last step, in
-/// key order: a vertex with one keeps its edge while the edge's band holds it
+/// the pair held no elements. `held` are the elements of the last step (the pair's, or all of a
+/// world's), in key order: a vertex with one keeps its edge while the edge's band holds it
 /// ([`classify_vertex_after`]). Only the keys: the near level over a whole world needs no more,
 /// and a contact's normal and position come from its element's geometry.
 #[allow(clippy::too_many_arguments)]
-pub fn detect_candidate_keys(
+pub fn detect_candidate_keys<H: AsRef<ElementKey>>(
     first: &Polygon,
     first_pose: &Pose,
     second: &Polygon,
@@ -768,7 +831,7 @@ pub fn detect_candidate_keys(
     cell: CellParams,
     candidates: &[CandidateVertex],
     ids: (u32, u32),
-    held: &[ElementKey],
+    held: &[H],
     keys: &mut Vec<ElementKey>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
@@ -785,16 +848,18 @@ pub fn detect_candidate_keys(
                 VertexOwner::Second => (ids.1, ids.0),
             };
             let indices = listed.iter().map(|c| c.vertex() as usize);
-            // The direction's elements, by vertex (key order), walked with the vertices.
-            let mut of_direction = held
-                .iter()
-                .filter(|k| k.vertex_body == vertex_body && k.edge_body == edge_body)
-                .peekable();
+            // The vertex's element, if any: a search in key order (pair, owner, vertex), made
+            // only for the few vertices whose cell they cannot bear on.
             let held_edge = |vertex: usize| {
-                while of_direction.next_if(|k| (k.vertex as usize) < vertex).is_some() {}
-                of_direction
-                    .peek()
-                    .filter(|k| k.vertex as usize == vertex)
+                let target = ElementKey::new(vertex_body, vertex as u32, edge_body, 0);
+                let at = held.partition_point(|k| *k.as_ref() < target);
+                held.get(at)
+                    .map(AsRef::as_ref)
+                    .filter(|k| {
+                        k.vertex_body == vertex_body
+                            && k.vertex as usize == vertex
+                            && k.edge_body == edge_body
+                    })
                     .map(|k| k.edge as usize)
             };
             test_vertices(

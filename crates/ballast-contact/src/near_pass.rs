@@ -25,8 +25,6 @@ struct Chunk {
     deep: usize,
     /// One pair `(vertex body, edge body)` with a deep vertex.
     deep_pair: Option<(u32, u32)>,
-    /// The keys of the pair under test's elements of the last step.
-    held: Vec<ElementKey>,
 }
 
 /// What a near-level pass found besides the keys.
@@ -79,22 +77,7 @@ impl NearPass {
                 chunk.deep = 0;
                 chunk.deep_pair = None;
                 let start = c * CHUNK;
-                // Elements are in key order, pair first, as the list's pairs are: one search
-                // per chunk, then a cursor.
-                let pair_of = |e: &ContactElement| {
-                    let k = &e.key;
-                    (k.vertex_body.min(k.edge_body), k.vertex_body.max(k.edge_body))
-                };
-                let mut cursor = held.partition_point(|e| pair_of(e) < pairs[start]);
                 for (k, &(a, b)) in pairs.iter().enumerate().skip(start).take(CHUNK) {
-                    while cursor < held.len() && pair_of(&held[cursor]) < (a, b) {
-                        cursor += 1;
-                    }
-                    chunk.held.clear();
-                    while cursor < held.len() && pair_of(&held[cursor]) == (a, b) {
-                        chunk.held.push(held[cursor].key);
-                        cursor += 1;
-                    }
                     let counts = detect_candidate_keys(
                         shape(a as usize),
                         &poses[a as usize],
@@ -103,7 +86,7 @@ impl NearPass {
                         list.cell(k),
                         list.candidates(k),
                         (a, b),
-                        &chunk.held,
+                        held,
                         &mut chunk.keys,
                     );
                     if counts.deep_vertices > 0 {
