@@ -305,6 +305,21 @@ impl VertexCorner {
         self.deeper_run(edge_direction) <= SUPPORT_TOLERANCE
     }
 
+    /// Whether one of the vertex's own edges lies along a line of direction `edge_direction`
+    /// (the other polygon's frame), within [`FACE_ALONG_TOLERANCE`]: the vertex is a corner of
+    /// a face pressed flat against that line.
+    #[inline]
+    pub fn lies_along(&self, edge_direction: Vec2) -> bool {
+        let inward = self
+            .into_vertex_frame
+            .rotate(Vec2::new(-edge_direction.y, edge_direction.x));
+        self.outgoing
+            .dot(inward)
+            .abs()
+            .min(self.incoming.dot(inward).abs())
+            <= FACE_ALONG_TOLERANCE
+    }
+
     /// How steeply the vertex's own edges run deeper below a line of direction
     /// `edge_direction` (the other polygon's frame): the larger of the sines of their angles
     /// below it (negative when both rise out of it).
@@ -318,6 +333,13 @@ impl VertexCorner {
         self.outgoing.dot(inward).max(-self.incoming.dot(inward))
     }
 }
+
+/// How far from parallel (the sine of the angle, about 1.1 degrees) a vertex's own edge may be
+/// to a face for the vertex to count as a corner of a face pressed flat against it
+/// ([`VertexCorner::lies_along`]): a vertex without an element takes the neighbouring face of its
+/// cell's edge only then ([`entered_face`]), so that its depth across that face is the faces'
+/// overlap.
+pub const FACE_ALONG_TOLERANCE: f64 = 0.02;
 
 /// How far a vertex's own edge may run deeper below an edge line, per metre along it, with the
 /// vertex still counted as bearing on that edge (the sine of about 5.7 degrees): faces within
@@ -435,8 +457,9 @@ fn supported_cell(
 }
 
 /// The neighbour of edge `cell_edge` that a vertex in `cell_edge`'s paper cell bears on as a face
-/// entered square to `cell_edge` ([`holds_past_the_corner`]), when that neighbour's band holds
-/// it, with its depth (the shallower of the two neighbours).
+/// entered square to `cell_edge` ([`holds_past_the_corner`]) and pressed flat against the
+/// neighbour ([`VertexCorner::lies_along`]), when that neighbour's band holds it, with its depth
+/// (the shallower of the two neighbours).
 fn entered_face(
     polygon: &Polygon,
     point: Vec2,
@@ -448,8 +471,10 @@ fn entered_face(
     [(cell_edge + n - 1) % n, (cell_edge + 1) % n]
         .into_iter()
         .filter(|&face| {
+            let along = polygon.edge_direction(face);
             holds_past_the_corner(polygon, corner, face, cell_edge)
-                && corner.supports(polygon.edge_direction(face))
+                && corner.supports(along)
+                && corner.lies_along(along)
         })
         .filter_map(|face| band_depth(polygon, point, face, cell).map(|depth| (face, depth)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
