@@ -53,18 +53,6 @@ impl ElementKey {
     }
 }
 
-impl AsRef<ElementKey> for ElementKey {
-    fn as_ref(&self) -> &ElementKey {
-        self
-    }
-}
-
-impl AsRef<ElementKey> for ContactElement {
-    fn as_ref(&self) -> &ElementKey {
-        &self.key
-    }
-}
-
 impl Ord for ElementKey {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.prefix()

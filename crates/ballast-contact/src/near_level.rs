@@ -19,13 +19,12 @@
 //!
 //! Which edge a vertex bears on (the support rule, docs/near-level.md): a vertex can bear on
 //! an edge when neither of its own two edges runs deeper below that edge's line
-//! ([`VertexCorner::supports`]). A vertex without an element takes the paper's cell, unless it
-//! cannot bear on its edge and lies on that cell's line (a corner entering a face exactly on the
-//! line of the neighbouring edge: two boxes meeting face to face) or is a face entered square to
-//! it; it then takes an edge it can bear on whose strip (over the edge, down to `d`) holds it
-//! ([`classify_vertex`]). A vertex with an element keeps its edge past the corner's bisector
-//! only when its own edge runs square into the neighbouring edge's line
-//! ([`classify_vertex_after`]). Without the rule the bodies pass through each other.
+//! ([`VertexCorner::supports`]). A vertex takes the paper's cell, unless it cannot bear on its
+//! edge and lies on that cell's line (a corner entering a face exactly on the line of the
+//! neighbouring edge: two boxes meeting face to face) or is the corner of a face entered square
+//! to it and pressed flat against the neighbouring edge; it then takes an edge it can bear on
+//! whose strip (over the edge, down to `d`) holds it ([`classify_vertex`]). Without the rule the
+//! bodies pass through each other.
 //!
 //! In a non-convex polygon thinner than `2 d` the cells of opposite edges can overlap; a vertex
 //! then takes only its shallowest cell (at most one contact per vertex per polygon). A vertex that
@@ -355,70 +354,46 @@ pub const SUPPORT_TOLERANCE: f64 = 0.1;
 /// `0 <= (r - v_j) . e_j <= L_j` or in its paper cell), or it is a face entered square to the
 /// cell's edge ([`entered_face`]). Otherwise the paper's answer (a cell, deep or outside) stands.
 pub fn classify_vertex(polygon: &Polygon, point: Vec2, corner: &VertexCorner, cell: CellParams) -> CellHit {
-    classify(polygon, point, || *corner, cell, || None)
+    classify(polygon, point, || *corner, cell)
 }
 
-/// The support rule for a vertex whose element of the last step bears on edge `held()`, if any
-/// ([`classify_vertex`], [`classify_vertex_after`]). `corner` and `held` are computed only where
-/// they are needed: a candidate vertex far from every cell needs neither, one in a cell whose
-/// edge it can bear on (almost every contact of a step) no `held`.
+/// The support rule ([`classify_vertex`]). `corner` is computed only where it is needed: a
+/// candidate vertex far from every cell needs none.
 #[inline(always)]
 fn classify(
     polygon: &Polygon,
     point: Vec2,
     corner: impl FnOnce() -> VertexCorner,
     cell: CellParams,
-    held: impl FnOnce() -> Option<usize>,
 ) -> CellHit {
     let paper = paper_cell(polygon, point, cell);
     if !paper.near {
         return paper.hit;
     }
-    // A vertex that can bear on its paper cell's edge takes it, whatever its element held: an
-    // element keeps another edge only against a cell it cannot bear on.
     let corner = corner();
     if let CellHit::Cell { edge, .. } = paper.hit
         && corner.supports(polygon.edge_direction(edge))
     {
         return paper.hit;
     }
-    let held = held();
-    if let (CellHit::Cell { edge, .. }, Some(held)) = (paper.hit, held)
-        && edge == held
-    {
-        return paper.hit;
-    }
-    support_rule(polygon, point, &corner, cell, held, paper.hit)
+    support_rule(polygon, point, &corner, cell, paper.hit)
 }
 
-/// [`classify`] past its common cases, given the paper's answer `paper`.
+/// [`classify`] past its common case (a vertex that can bear on its paper cell's edge), given the
+/// paper's answer `paper`.
 #[inline(never)]
 fn support_rule(
     polygon: &Polygon,
     point: Vec2,
     corner: &VertexCorner,
     cell: CellParams,
-    held: Option<usize>,
     paper: CellHit,
 ) -> CellHit {
-    if let Some(held) = held {
-        if let CellHit::Cell { edge, .. } = paper
-            && !holds_past_the_corner(polygon, corner, held, edge)
-        {
-            return paper;
-        }
-        if let Some(depth) = band_depth(polygon, point, held, cell) {
-            return CellHit::Cell { edge: held, depth };
-        }
-    }
     if let CellHit::Cell { edge, depth } = paper {
-        if corner.supports(polygon.edge_direction(edge)) {
-            return paper;
-        }
         let on_the_line = BOUNDARY_TOLERANCE * cell.depth;
         if depth > on_the_line {
             // Past the line: only a face entered square to the cell's edge bears on the
-            // neighbouring face instead, as an element that holds it there would.
+            // neighbouring face instead.
             return entered_face(polygon, point, corner, cell, edge)
                 .map_or(paper, |(edge, depth)| CellHit::Cell { edge, depth });
         }
@@ -457,7 +432,7 @@ fn supported_cell(
 }
 
 /// The neighbour of edge `cell_edge` that a vertex in `cell_edge`'s paper cell bears on as a face
-/// entered square to `cell_edge` ([`holds_past_the_corner`]) and pressed flat against the
+/// entered square to `cell_edge` ([`entered_square`]) and pressed flat against the
 /// neighbour ([`VertexCorner::lies_along`]), when that neighbour's band holds it, with its depth
 /// (the shallower of the two neighbours).
 fn entered_face(
@@ -472,7 +447,7 @@ fn entered_face(
         .into_iter()
         .filter(|&face| {
             let along = polygon.edge_direction(face);
-            holds_past_the_corner(polygon, corner, face, cell_edge)
+            entered_square(polygon, corner, face, cell_edge)
                 && corner.supports(along)
                 && corner.lies_along(along)
         })
@@ -481,8 +456,7 @@ fn entered_face(
 }
 
 /// The depth of `point` below edge `edge` of `polygon` when the edge's band holds it (the
-/// depth band, over the edge, in the material below the edge line), for an element that keeps
-/// its edge ([`classify_vertex_after`]).
+/// depth band, over the edge, in the material below the edge line).
 fn band_depth(polygon: &Polygon, point: Vec2, edge: usize, cell: CellParams) -> Option<f64> {
     let d_e = cross(polygon.edge_direction(edge), point - polygon.vertex(edge));
     (in_depth_band(d_e, cell)
@@ -526,41 +500,24 @@ fn in_material(polygon: &Polygon, point: Vec2, cell: CellParams) -> bool {
     }
 }
 
-/// How steeply (the sine of the angle, 72 degrees) a vertex's own edge must run deeper below the
-/// neighbouring edge for the vertex to keep its element's edge past the corner's bisector
-/// ([`holds_past_the_corner`]). Below it the paper's transfer at the bisector, where the two
-/// depths are equal, stands: an element that changes edge at unequal depths adds or takes
-/// elastic energy (the validation's elastic box measures it).
+/// How steeply (the sine of the angle, 72 degrees) a vertex's own edge must run deeper below its
+/// paper cell's edge for the vertex to count as the corner of a face entered square to that edge
+/// ([`entered_square`]). Below it the paper's cell stands; the narrower the exceptions, the
+/// fewer changes of edge at unequal depths, which add or take elastic energy (the validation's
+/// elastic box measures it).
 const FACE_ENTRY_RUN: f64 = 0.95;
 
-/// Whether a vertex whose element bears on edge `held` keeps it after crossing into the paper's
-/// cell of the neighbouring edge `next` (docs/near-level.md, "Support rule"): when the corner
-/// between them is not acute and one of the vertex's own edges runs steeply deeper below
-/// `next` (a face entering `held` square to `next`, which moving on into the stone never takes
-/// deeper below `next`).
-fn holds_past_the_corner(polygon: &Polygon, corner: &VertexCorner, held: usize, next: usize) -> bool {
-    let (e_held, e_next) = (polygon.edge_direction(held), polygon.edge_direction(next));
+/// Whether a vertex in the paper's cell of edge `cell_edge` is the corner of a face entered
+/// square to it across the neighbouring edge `face` (docs/near-level.md, "Support rule"): the
+/// corner between the two edges is not acute and one of the vertex's own edges runs steeply
+/// deeper below `cell_edge`, so that the vertex came in through `face` and, moving on into the
+/// stone, never goes deeper below `cell_edge`.
+fn entered_square(polygon: &Polygon, corner: &VertexCorner, face: usize, cell_edge: usize) -> bool {
+    let (e_face, e_cell) = (polygon.edge_direction(face), polygon.edge_direction(cell_edge));
     let n = polygon.len();
-    let neighbours = next == (held + 1) % n || held == (next + 1) % n;
-    // At a corner of interior angle alpha between consecutive edges, e_held . e_next = -cos alpha.
-    neighbours && e_held.dot(e_next) >= -SUPPORT_TOLERANCE && corner.deeper_run(e_next) > FACE_ENTRY_RUN
-}
-
-/// [`classify_vertex`] for a vertex whose element of the last step bears on edge `previous` of
-/// `polygon` (`None`: it had none), docs/near-level.md, "Support rule": the element keeps its
-/// edge while the edge's band holds the vertex, unless the vertex has crossed into the paper's
-/// cell of another edge that it can bear on (the paper's transfer at a corner, where the two
-/// depths are equal). So an element that a corner holds past the bisector stays on its face,
-/// and no element changes edge while its two depths differ, which would add or take elastic
-/// energy.
-pub fn classify_vertex_after(
-    polygon: &Polygon,
-    point: Vec2,
-    corner: &VertexCorner,
-    cell: CellParams,
-    previous: Option<usize>,
-) -> CellHit {
-    classify(polygon, point, || *corner, cell, || previous)
+    let neighbours = cell_edge == (face + 1) % n || face == (cell_edge + 1) % n;
+    // At a corner of interior angle alpha between consecutive edges, e_face . e_cell = -cos alpha.
+    neighbours && e_face.dot(e_cell) >= -SUPPORT_TOLERANCE && corner.deeper_run(e_cell) > FACE_ENTRY_RUN
 }
 
 /// Distance, as a share of the depth of sensitivity, within which a point counts as on an edge
@@ -618,7 +575,6 @@ pub fn detect_pair(
             &direction,
             cell,
             &mut counts,
-            |_| None,
             |vertex, edge, depth| out.push(direction.contact(vertex, edge, depth)),
         );
     }
@@ -709,15 +665,13 @@ impl RelativeFrame {
 
 /// The vertices `indices` (increasing) of the direction's vertex polygon against the cells of
 /// its edge polygon, through one relative frame: a contact goes to `found(vertex, edge, depth)`,
-/// a deep vertex to `counts`. `held(vertex)` is the edge of the vertex's element of the last
-/// step, if any ([`classify_vertex_after`]).
+/// a deep vertex to `counts`.
 #[inline(always)]
 fn test_vertices(
     indices: impl IntoIterator<Item = usize>,
     direction: &Direction<'_>,
     cell: CellParams,
     counts: &mut NearLevelCounts,
-    mut held: impl FnMut(usize) -> Option<usize>,
     mut found: impl FnMut(usize, usize, f64),
 ) {
     let Direction {
@@ -744,7 +698,7 @@ fn test_vertices(
             continue;
         }
         let corner = || VertexCorner::of(vertex_polygon, i, frame.rotation);
-        match classify(edge_polygon, local, corner, cell, || held(i)) {
+        match classify(edge_polygon, local, corner, cell) {
             CellHit::Cell { edge, depth } => {
                 counts.contacts += 1;
                 found(i, edge, depth);
@@ -842,13 +796,11 @@ pub fn pair_candidates(
 /// The keys of the contacts [`detect_pair`] finds between bodies `first` and `second` (ids
 /// `ids`, in that order), restricted to `candidates` (from [`pair_candidates`], in its
 /// order), appended to `keys`: the same contacts in the same order as long as no vertex has
-/// moved by `reach` or more relative to the other body since the candidates were listed, and
-/// the pair held no elements. `held` are the elements of the last step (the pair's, or all of a
-/// world's), in key order: a vertex with one keeps its edge while the edge's band holds it
-/// ([`classify_vertex_after`]). Only the keys: the near level over a whole world needs no more,
-/// and a contact's normal and position come from its element's geometry.
+/// moved by `reach` or more relative to the other body since the candidates were listed. Only
+/// the keys: the near level over a whole world needs no more, and a contact's normal and
+/// position come from its element's geometry.
 #[allow(clippy::too_many_arguments)]
-pub fn detect_candidate_keys<H: AsRef<ElementKey>>(
+pub fn detect_candidate_keys(
     first: &Polygon,
     first_pose: &Pose,
     second: &Polygon,
@@ -856,7 +808,6 @@ pub fn detect_candidate_keys<H: AsRef<ElementKey>>(
     cell: CellParams,
     candidates: &[CandidateVertex],
     ids: (u32, u32),
-    held: &[H],
     keys: &mut Vec<ElementKey>,
 ) -> NearLevelCounts {
     let mut counts = NearLevelCounts::default();
@@ -873,35 +824,14 @@ pub fn detect_candidate_keys<H: AsRef<ElementKey>>(
                 VertexOwner::Second => (ids.1, ids.0),
             };
             let indices = listed.iter().map(|c| c.vertex() as usize);
-            // The vertex's element, if any: a search in key order (pair, owner, vertex), made
-            // only for the few vertices whose cell they cannot bear on.
-            let held_edge = |vertex: usize| {
-                let target = ElementKey::new(vertex_body, vertex as u32, edge_body, 0);
-                let at = held.partition_point(|k| *k.as_ref() < target);
-                held.get(at)
-                    .map(AsRef::as_ref)
-                    .filter(|k| {
-                        k.vertex_body == vertex_body
-                            && k.vertex as usize == vertex
-                            && k.edge_body == edge_body
-                    })
-                    .map(|k| k.edge as usize)
-            };
-            test_vertices(
-                indices,
-                &direction,
-                cell,
-                &mut counts,
-                held_edge,
-                |vertex, edge, _| {
-                    keys.push(ElementKey::new(
-                        vertex_body,
-                        vertex as u32,
-                        edge_body,
-                        edge as u32,
-                    ))
-                },
-            );
+            test_vertices(indices, &direction, cell, &mut counts, |vertex, edge, _| {
+                keys.push(ElementKey::new(
+                    vertex_body,
+                    vertex as u32,
+                    edge_body,
+                    edge as u32,
+                ))
+            });
         }
     }
     counts

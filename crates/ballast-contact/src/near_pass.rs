@@ -7,7 +7,7 @@
 //! the thread count. The list is sorted and each pair reports its contacts owner by owner,
 //! vertex by vertex, so the concatenation is already sorted by [`ElementKey`].
 
-use crate::elements::{ContactElement, ElementKey};
+use crate::elements::ElementKey;
 use crate::near_level::{VertexOwner, detect_candidate_keys};
 use crate::neighbour_list::NeighbourList;
 use ballast_geom::{Polygon, Pose};
@@ -52,15 +52,12 @@ impl NearPass {
 
     /// Tests every pair of `list` (current for `poses`) in the sensitivity cell it was listed
     /// with, and writes the keys of the contacts found into `keys`, sorted. `shape(i)` is body
-    /// `i`'s polygon in its frame; `held` are the elements of the last step, in key order, whose
-    /// vertices keep their edges while the edges' bands hold them
-    /// (`near_level::classify_vertex_after`).
+    /// `i`'s polygon in its frame.
     pub fn run<'a, S>(
         &mut self,
         list: &NeighbourList,
         poses: &[Pose],
         shape: S,
-        held: &[ContactElement],
         keys: &mut Vec<ElementKey>,
     ) -> NearPassOutcome
     where
@@ -86,7 +83,6 @@ impl NearPass {
                         list.cell(k),
                         list.candidates(k),
                         (a, b),
-                        held,
                         &mut chunk.keys,
                     );
                     if counts.deep_vertices > 0 {

@@ -69,7 +69,7 @@ fn the_pass_over_the_list_finds_the_contacts_of_all_pairs() {
     let mut list = NeighbourList::new(SKIN);
     assert!(refresh(&mut list, &shapes, &poses));
     let mut keys = Vec::new();
-    let outcome = NearPass::new().run(&list, &poses, |i| &shapes[i], &[], &mut keys);
+    let outcome = NearPass::new().run(&list, &poses, |i| &shapes[i], &mut keys);
     let expected = brute_force(&shapes, &poses);
     // Each overlap puts two corners of one square into the other's cells.
     assert_eq!(expected.len(), 14, "{expected:?}");
@@ -132,7 +132,7 @@ fn a_translation_of_every_body_keeps_the_list_and_its_contacts() {
     );
     assert_eq!(list.stats().builds, 1);
     let mut keys = Vec::new();
-    NearPass::new().run(&list, &moved, |i| &shapes[i], &[], &mut keys);
+    NearPass::new().run(&list, &moved, |i| &shapes[i], &mut keys);
     assert_eq!(keys, brute_force(&shapes, &moved));
     // Body 2 a further 0.6 skin off the common motion: 1.0 skin against its neighbours.
     moved[2].position.y += 0.6 * SKIN;

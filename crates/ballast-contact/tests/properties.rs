@@ -319,9 +319,6 @@ fn bisector_distances(polygon: &Polygon, pose: &Pose, edge: usize, point: Vec2) 
     (cross(b0, point - e0), -cross(b1, point - e1))
 }
 
-/// No elements from a step before: the stateless near level.
-const NO_ELEMENTS: &[ElementKey] = &[];
-
 /// Whether vertex `vertex` of `polygon` (at `pose`) can bear on an edge of world direction
 /// `direction` (the support rule, docs/near-level.md).
 fn supports(polygon: &Polygon, pose: &Pose, vertex: usize, direction: Vec2) -> bool {
@@ -482,7 +479,7 @@ proptest! {
         let all = detect_pair(&p.first, &fa, &p.second, &fb, p.cell, &mut whole);
         let mut listed = Vec::new();
         let some = detect_candidate_keys(
-            &p.first, &fa, &p.second, &fb, p.cell, &candidates, (0, 1), NO_ELEMENTS, &mut listed,
+            &p.first, &fa, &p.second, &fb, p.cell, &candidates, (0, 1), &mut listed,
         );
         prop_assert_eq!(&keys_of(&whole), &listed);
         prop_assert_eq!(all, some);
@@ -529,7 +526,6 @@ fn a_candidate_list_without_skin_misses_contacts_after_motion() {
             cell,
             candidates,
             (0, 1),
-            NO_ELEMENTS,
             listed,
         )
     };

@@ -870,13 +870,9 @@ impl World {
 
         let clock = profile.start();
         let mut keys = std::mem::take(&mut self.spare_keys);
-        let found = self.near_pass.run(
-            &self.neighbours,
-            &poses,
-            |i: usize| &bodies[i].shape,
-            self.elements.as_slice(),
-            &mut keys,
-        );
+        let found = self
+            .near_pass
+            .run(&self.neighbours, &poses, |i: usize| &bodies[i].shape, &mut keys);
         profile.stop(Stage::NearLevel, clock);
         Detection {
             states,

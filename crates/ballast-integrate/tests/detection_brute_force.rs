@@ -1,11 +1,10 @@
 //! The world's contact set against brute force at every step of a moving pile: after each
 //! accepted step, the elements of the world are exactly the vertex-edge contacts that the
-//! near-level pair test finds over all pairs of bodies with at least one dynamic body and all
-//! their vertices, given the elements of the step before (the support rule's history), with the
+//! near-level pair test finds over all pairs of bodies with at least one dynamic body, with the
 //! skin of the neighbour list, the cell margin and the circle filter on (none of which may
 //! change the set), with the explicit method and with Park.
 
-use ballast_contact::{CellParams, ElementKey, NormalDamping, detect_candidate_keys, pair_candidates};
+use ballast_contact::{CellParams, ElementKey, NormalDamping, detect_pair};
 use ballast_geom::Vec2;
 use ballast_integrate::*;
 
@@ -30,77 +29,43 @@ fn pile() -> World {
     world
 }
 
-/// Brute force: the pair test over every pair with a dynamic body and every vertex of both,
-/// with the elements `held` from before the step (a vertex keeps its element's edge where the
-/// support rule says so, docs/near-level.md), keys sorted; and how many lie in the margin.
-fn brute_force_keys(world: &World, held: &[ElementKey]) -> (Vec<ElementKey>, usize) {
+/// Brute force: the pair test over every pair with a dynamic body, keys sorted.
+fn brute_force_keys(world: &World) -> (Vec<ElementKey>, usize) {
     let cell = CellParams {
         depth: DEPTH,
         margin: MARGIN_FRACTION * DEPTH,
     };
     let bodies = world.bodies();
     let mut keys = Vec::new();
-    let mut every_vertex = Vec::new();
+    let mut found = Vec::new();
+    let mut in_margin = 0;
     for a in 0..bodies.len() {
         for b in a + 1..bodies.len() {
             if !(bodies[a].is_dynamic() || bodies[b].is_dynamic()) {
                 continue;
             }
-            let (shape_a, pose_a, shape_b, pose_b) =
-                (&bodies[a].shape, world.pose(a), &bodies[b].shape, world.pose(b));
-            every_vertex.clear();
-            pair_candidates(
-                shape_a,
-                &pose_a,
-                shape_b,
-                &pose_b,
+            found.clear();
+            let counts = detect_pair(
+                &bodies[a].shape,
+                &world.pose(a),
+                &bodies[b].shape,
+                &world.pose(b),
                 cell,
-                f64::INFINITY,
-                &mut every_vertex,
-            );
-            assert_eq!(every_vertex.len(), shape_a.len() + shape_b.len());
-            let of_pair: Vec<ElementKey> = held
-                .iter()
-                .filter(|k| {
-                    (k.vertex_body.min(k.edge_body), k.vertex_body.max(k.edge_body)) == (a as u32, b as u32)
-                })
-                .copied()
-                .collect();
-            let counts = detect_candidate_keys(
-                shape_a,
-                &pose_a,
-                shape_b,
-                &pose_b,
-                cell,
-                &every_vertex,
-                (a as u32, b as u32),
-                &of_pair,
-                &mut keys,
+                &mut found,
             );
             assert_eq!(
                 counts.deep_vertices, 0,
                 "an accepted step has a deep vertex ({a}, {b})"
             );
+            for c in &found {
+                in_margin += (c.depth <= 0.0) as usize;
+                keys.push(c.key(a as u32, b as u32));
+            }
         }
     }
-    let in_margin = keys.iter().filter(|k| depth_of(world, k) <= 0.0).count();
     let order = |k: &ElementKey| (k.vertex_body, k.vertex, k.edge_body, k.edge);
     keys.sort_by_key(order);
     (keys, in_margin)
-}
-
-/// The depth of element `k`'s vertex below its edge's line now, m.
-fn depth_of(world: &World, k: &ElementKey) -> f64 {
-    let (vb, eb) = (k.vertex_body as usize, k.edge_body as usize);
-    let p = world
-        .pose(vb)
-        .transform_point(world.bodies()[vb].shape.vertex(k.vertex as usize));
-    let edge = &world.bodies()[eb].shape;
-    let a = world.pose(eb).transform_point(edge.vertex(k.edge as usize));
-    let t = world
-        .pose(eb)
-        .transform_vector(edge.edge_direction(k.edge as usize));
-    ballast_geom::cross(t, p - a)
 }
 
 fn world_keys(world: &World) -> Vec<ElementKey> {
@@ -116,12 +81,11 @@ fn compare_every_step(method: Method, h: f64, steps: usize) {
     integrator.max_halvings = ballast_integrate::DEFAULT_MAX_HALVINGS;
     let (mut most, mut margin_contacts, mut reused) = (0, 0, 0);
     for step in 0..steps {
-        let held: Vec<ElementKey> = world.elements().as_slice().iter().map(|e| e.key).collect();
         let report = integrator
             .step(&mut world, h)
             .unwrap_or_else(|e| panic!("{method} step {step}: {e}"));
         reused += (!report.detection.list_rebuilt) as usize;
-        let (expected, in_margin) = brute_force_keys(&world, &held);
+        let (expected, in_margin) = brute_force_keys(&world);
         let actual = world_keys(&world);
         if actual != expected {
             let missing: Vec<_> = expected.iter().filter(|k| !actual.contains(k)).collect();
