@@ -142,10 +142,9 @@ mod tests {
         assert_eq!(area_in_window(&l, &none, &mut s), 0.0);
     }
 
-    #[test]
-    fn u_shape_split_in_two_pieces_keeps_exact_area() {
-        // U-shape: a window across the top of both arms cuts it into two separate pieces.
-        let u = [
+    /// A U of area 7: a 3 x 3 square less the notch [1, 2] x [1, 3].
+    fn u_shape() -> [Vec2; 8] {
+        [
             Vec2::new(0.0, 0.0),
             Vec2::new(3.0, 0.0),
             Vec2::new(3.0, 3.0),
@@ -154,7 +153,13 @@ mod tests {
             Vec2::new(1.0, 1.0),
             Vec2::new(1.0, 3.0),
             Vec2::new(0.0, 3.0),
-        ];
+        ]
+    }
+
+    #[test]
+    fn u_shape_split_in_two_pieces_keeps_exact_area() {
+        // U-shape: a window across the top of both arms cuts it into two separate pieces.
+        let u = u_shape();
         let w = Aabb {
             min: Vec2::new(-1.0, 2.0),
             max: Vec2::new(4.0, 4.0),
@@ -189,16 +194,7 @@ mod tests {
         // The U of the test above (area 7) against a square over its notch and right arm:
         // [1.5, 3.5] x [0.5, 2.5] covers of the U the right arm's [2, 3] x [1, 2.5] (1.5) and
         // the base's [1.5, 3] x [0.5, 1] (0.75).
-        let u = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(3.0, 0.0),
-            Vec2::new(3.0, 3.0),
-            Vec2::new(2.0, 3.0),
-            Vec2::new(2.0, 1.0),
-            Vec2::new(1.0, 1.0),
-            Vec2::new(1.0, 3.0),
-            Vec2::new(0.0, 3.0),
-        ];
+        let u = u_shape();
         let sq = square(1.5, 0.5, 2.0);
         let mut s = Default::default();
         assert_relative_eq!(overlap_area(&sq, &u, false, &mut s), 2.25, epsilon = 1e-14);

@@ -52,6 +52,23 @@ fn restitution_of_parallel_elements(e: f64, n: f64) -> f64 {
     restitution(n.sqrt() * zeta, DASHPOT_CAP)
 }
 
+/// A floor 1.2 m wide and, on it, a 0.1 m box at x = 0.30-0.40 m sliding at 1 m/s towards +x;
+/// returns the box's index.
+fn floor_and_sliding_box(world: &mut World) -> usize {
+    add(
+        world,
+        rectangle(-0.1, -0.1, 1.1, 0.0),
+        BodyKind::Fixed,
+        Vec2::ZERO,
+    );
+    add(
+        world,
+        rectangle(0.30, 0.0, 0.40, 0.1),
+        BodyKind::Dynamic,
+        Vec2::new(1.0, 0.0),
+    )
+}
+
 /// The scene: two equal 0.1 m granite boxes side by side on the floor, at the same
 /// height; the left one slides at 1 m/s into the right one. The struck box takes the momentum
 /// and they part with the restitution of four parallel elements (both corners of each face in
@@ -59,18 +76,7 @@ fn restitution_of_parallel_elements(e: f64, n: f64) -> f64 {
 #[test]
 fn two_boxes_meeting_face_to_face_push_each_other() {
     let mut world = granite_world(1e8, 0.5, 0.0, 0.01, GRAVITY);
-    add(
-        &mut world,
-        rectangle(-0.1, -0.1, 1.1, 0.0),
-        BodyKind::Fixed,
-        Vec2::ZERO,
-    );
-    let a = add(
-        &mut world,
-        rectangle(0.30, 0.0, 0.40, 0.1),
-        BodyKind::Dynamic,
-        Vec2::new(1.0, 0.0),
-    );
+    let a = floor_and_sliding_box(&mut world);
     let b = add(
         &mut world,
         rectangle(0.45, 0.0, 0.55, 0.1),
@@ -105,23 +111,12 @@ fn two_boxes_meeting_face_to_face_push_each_other() {
 #[test]
 fn a_box_sliding_into_a_wall_rebounds() {
     let mut world = granite_world(1e8, 0.5, 0.0, 0.01, GRAVITY);
-    add(
-        &mut world,
-        rectangle(-0.1, -0.1, 1.1, 0.0),
-        BodyKind::Fixed,
-        Vec2::ZERO,
-    );
+    let a = floor_and_sliding_box(&mut world);
     add(
         &mut world,
         rectangle(0.6, 0.0, 0.7, 0.5),
         BodyKind::Fixed,
         Vec2::ZERO,
-    );
-    let a = add(
-        &mut world,
-        rectangle(0.30, 0.0, 0.40, 0.1),
-        BodyKind::Dynamic,
-        Vec2::new(1.0, 0.0),
     );
     let mut furthest = f64::NEG_INFINITY;
     let mut tilt = 0.0f64;
