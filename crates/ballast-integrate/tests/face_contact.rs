@@ -1,7 +1,8 @@
 //! Contact at aligned faces and corners (docs/near-level.md, "Support rule"): bodies that meet
-//! face to face push each other and never pass through. Every test here failed with the paper's
-//! cells alone, which hand a corner entering a face exactly on the line of the neighbouring
-//! edge to that edge's cell at depth 0.
+//! face to face push each other and never pass through. Every test here but the last (which
+//! shows the model's limit, seen by the overlap guard) failed with the paper's cells alone,
+//! which hand a corner entering a face exactly on the line of the neighbouring edge to that
+//! edge's cell at depth 0.
 
 use ballast_contact::NormalDamping;
 use ballast_contact::material::{DASHPOT_CAP, damping_ratio_for_restitution, restitution};
