@@ -1351,7 +1351,8 @@ pub fn steel_drop(_mode: Mode) -> anyhow::Result<CaseReport> {
 /// the same fine step: the corners enter the struck box on the lines of its top and bottom
 /// edges. The struck box takes the momentum (frictionless: the pair's is kept), they part with
 /// the restitution of the four parallel elements of two aligned faces, `e(2 zeta)`, and the
-/// overlap guard (`ballast_integrate::largest_overlap`) stays below its warning share.
+/// overlap guard (`ballast_integrate::largest_overlap`) sees the pressed faces' overlap and
+/// stays below its warning share.
 pub fn face_contact(_mode: Mode) -> anyhow::Result<CaseReport> {
     let mut report = CaseReport::default();
     let e = 0.5;
@@ -1416,6 +1417,14 @@ pub fn face_contact(_mode: Mode) -> anyhow::Result<CaseReport> {
             0.0,
             largest,
             Tolerance::AtMost(ballast_integrate::OVERLAP_WARNING_SHARE),
+        );
+        // The pressed faces do overlap (by the contact's depth): a guard that saw nothing would
+        // be blind, not reassuring.
+        report.check(
+            format!("{name}: the guard sees the pressed faces' overlap"),
+            0.0,
+            largest,
+            Tolerance::AtLeast(1e-6),
         );
     }
     Ok(report)

@@ -58,6 +58,13 @@ impl CellParams {
     pub fn with_depth(depth: f64) -> Self {
         Self { depth, margin: 0.0 }
     }
+
+    /// Distance within which a point counts as on an edge line for the support rule, m
+    /// ([`BOUNDARY_TOLERANCE`] of the depth): round-off of the rigid transforms.
+    #[inline]
+    fn on_the_line(&self) -> f64 {
+        BOUNDARY_TOLERANCE * self.depth
+    }
 }
 
 /// One vertex inside one sensitivity cell.
@@ -171,7 +178,7 @@ fn paper_cell_general(polygon: &Polygon, point: Vec2, cell: CellParams) -> Paper
             if convex {
                 // Exactly on a line without margin, the point may still be inside the polygon
                 // (on the line of one edge, over the span of another).
-                return if d_e < -cell.margin - BOUNDARY_TOLERANCE * cell.depth {
+                return if d_e < -cell.margin - cell.on_the_line() {
                     PaperCell::far()
                 } else {
                     PaperCell::near(CellHit::Outside)
@@ -233,7 +240,7 @@ fn classify_convex(polygon: &Polygon, point: Vec2, cell: CellParams) -> PaperCel
         }
     }
     let outside = shallowest <= -cell.margin;
-    let beyond = shallowest < -cell.margin - BOUNDARY_TOLERANCE * cell.depth;
+    let beyond = shallowest < -cell.margin - cell.on_the_line();
     let inside_every_edge = shallowest > 0.0;
     if outside {
         // Exactly on a line without margin, the point may still be inside the polygon (on the
@@ -309,9 +316,7 @@ impl VertexCorner {
     /// a face pressed flat against that line.
     #[inline]
     pub fn lies_along(&self, edge_direction: Vec2) -> bool {
-        let inward = self
-            .into_vertex_frame
-            .rotate(Vec2::new(-edge_direction.y, edge_direction.x));
+        let inward = self.inward_normal(edge_direction);
         self.outgoing
             .dot(inward)
             .abs()
@@ -324,20 +329,23 @@ impl VertexCorner {
     /// below it (negative when both rise out of it).
     #[inline]
     pub fn deeper_run(&self, edge_direction: Vec2) -> f64 {
-        // d_e = cross(e, r) = r . u, with u = (-e.y, e.x) the edge's inward normal, turned into
-        // the vertex's frame.
-        let inward = self
-            .into_vertex_frame
-            .rotate(Vec2::new(-edge_direction.y, edge_direction.x));
+        let inward = self.inward_normal(edge_direction);
         self.outgoing.dot(inward).max(-self.incoming.dot(inward))
+    }
+
+    /// The inward normal `u = (-e.y, e.x)` of a line of direction `e` (the other polygon's
+    /// frame; `d_e = cross(e, r) = r . u`), turned into the vertex's frame.
+    #[inline]
+    fn inward_normal(&self, edge_direction: Vec2) -> Vec2 {
+        self.into_vertex_frame
+            .rotate(Vec2::new(-edge_direction.y, edge_direction.x))
     }
 }
 
 /// How far from parallel (the sine of the angle, about 1.1 degrees) a vertex's own edge may be
 /// to a face for the vertex to count as a corner of a face pressed flat against it
-/// ([`VertexCorner::lies_along`]): a vertex without an element takes the neighbouring face of its
-/// cell's edge only then ([`entered_face`]), so that its depth across that face is the faces'
-/// overlap.
+/// ([`VertexCorner::lies_along`]): a vertex takes the neighbouring face of its cell's edge only
+/// then ([`entered_face`]), so that its depth across that face is the faces' overlap.
 pub const FACE_ALONG_TOLERANCE: f64 = 0.02;
 
 /// How far a vertex's own edge may run deeper below an edge line, per metre along it, with the
@@ -346,8 +354,7 @@ pub const FACE_ALONG_TOLERANCE: f64 = 0.02;
 pub const SUPPORT_TOLERANCE: f64 = 0.1;
 
 /// Classifies vertex `point` of another polygon, given in `polygon`'s own frame with its
-/// `corner`, against `polygon`'s cells, for a vertex without an element (docs/near-level.md,
-/// "Support rule"): the paper's cell ([`classify_point`]), unless the vertex cannot bear on its
+/// `corner`, against `polygon`'s cells (docs/near-level.md, "Support rule"): the paper's cell ([`classify_point`]), unless the vertex cannot bear on its
 /// edge and either the cell's depth is zero (the vertex on its line, within the round-off
 /// allowance), when it takes the shallowest edge it can bear on whose band holds it (a depth
 /// `-margin < d_e <= d`, in the polygon when `d_e > 0`, over the edge's span
@@ -390,7 +397,7 @@ fn support_rule(
     paper: CellHit,
 ) -> CellHit {
     if let CellHit::Cell { edge, depth } = paper {
-        let on_the_line = BOUNDARY_TOLERANCE * cell.depth;
+        let on_the_line = cell.on_the_line();
         if depth > on_the_line {
             // Past the line: only a face entered square to the cell's edge bears on the
             // neighbouring face instead.
@@ -469,7 +476,7 @@ fn band_depth(polygon: &Polygon, point: Vec2, edge: usize, cell: CellParams) -> 
 /// round-off allowance counts as inside the margin).
 #[inline]
 fn in_depth_band(d_e: f64, cell: CellParams) -> bool {
-    d_e > -cell.margin - BOUNDARY_TOLERANCE * cell.depth && d_e <= cell.depth
+    d_e > -cell.margin - cell.on_the_line() && d_e <= cell.depth
 }
 
 /// Whether `point` lies over edge `j` of `polygon`: over its span, `0 <= (r - v_j) . e_j <= L_j`
@@ -480,8 +487,7 @@ fn over_edge(polygon: &Polygon, point: Vec2, j: usize, cell: CellParams) -> bool
     let k = if j + 1 == polygon.len() { 0 } else { j + 1 };
     let rel = point - polygon.vertex(j);
     let along = polygon.edge_direction(j).dot(rel);
-    let allowance = BOUNDARY_TOLERANCE * cell.depth;
-    (-allowance..=polygon.edge_length(j) + allowance).contains(&along)
+    (-cell.on_the_line()..=polygon.edge_length(j) + cell.on_the_line()).contains(&along)
         || (cross(polygon.bisector(j), rel) <= 0.0
             && -cross(polygon.bisector(k), point - polygon.vertex(k)) < 0.0)
 }
@@ -491,7 +497,7 @@ fn over_edge(polygon: &Polygon, point: Vec2, j: usize, cell: CellParams) -> bool
 /// edge). Below an edge line a band holds only such points: beyond the far side of a part
 /// thinner than d a contact would be one without touching.
 fn in_material(polygon: &Polygon, point: Vec2, cell: CellParams) -> bool {
-    let on_the_line = BOUNDARY_TOLERANCE * cell.depth;
+    let on_the_line = cell.on_the_line();
     if polygon.is_convex() {
         let directions = polygon.edge_directions();
         (0..polygon.len()).all(|j| cross(directions[j], point - polygon.vertex(j)) >= -on_the_line)
@@ -521,7 +527,8 @@ fn entered_square(polygon: &Polygon, corner: &VertexCorner, face: usize, cell_ed
 }
 
 /// Distance, as a share of the depth of sensitivity, within which a point counts as on an edge
-/// line for the support rule: round-off of the rigid transforms, far below any penetration.
+/// line for the support rule ([`CellParams::on_the_line`]): round-off of the rigid transforms,
+/// far below any penetration.
 const BOUNDARY_TOLERANCE: f64 = 1e-9;
 
 /// Distance from `point` to the nearest edge segment of `polygon`, m.
@@ -686,7 +693,7 @@ fn test_vertices(
     // round-off allowance): a cheap first test.
     let bounds = edge_polygon
         .local_bounds()
-        .expanded(cell.margin + BOUNDARY_TOLERANCE * cell.depth);
+        .expanded(cell.margin + cell.on_the_line());
     for i in indices {
         let v = vertex_polygon.vertex(i);
         let local = frame.apply(v);
@@ -747,11 +754,12 @@ impl CandidateVertex {
 /// Whether `point` (edge polygon frame) is within `reach` of every place a cell of
 /// `edge_polygon` (with outward margin `margin`) could hold a point: inside the polygon's
 /// bounding circle and box grown by `margin + reach`, and for a convex polygon inside every edge
-/// line moved out by `margin + reach` (each grown by the support rule's round-off allowance). Each of these distances is 1-Lipschitz in the point, so a
-/// point that fails the test cannot reach a cell (or go deep) by moving less than `reach`.
+/// line moved out by `margin + reach` (each grown by the support rule's round-off allowance).
+/// Each of these distances is 1-Lipschitz in the point, so a point that fails the test cannot
+/// reach a cell (or go deep) by moving less than `reach`.
 fn may_reach_a_cell(edge_polygon: &Polygon, point: Vec2, cell: CellParams, reach: f64) -> bool {
     // The support rule counts points within round-off of an edge line as on it.
-    let grow = cell.margin + BOUNDARY_TOLERANCE * cell.depth + reach;
+    let grow = cell.margin + cell.on_the_line() + reach;
     let bounds = edge_polygon.local_bounds().expanded(grow);
     if point.x < bounds.min.x || point.x > bounds.max.x || point.y < bounds.min.y || point.y > bounds.max.y {
         return false;
